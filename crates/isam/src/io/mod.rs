@@ -1,0 +1,143 @@
+//! Datasets: readers for the iSAM text, g2o and TORO formats, a g2o writer and trajectory writers.
+//!
+//! [`read`] / [`read_str`] produce a [`Dataset`]: measurements in replay order (see [`dataset`]),
+//! the file's vertex values, and a gauge prior. The format is detected from the content by
+//! [`detect_format`] unless given. Every problem in a file is an [`crate::Error::Parse`] naming the
+//! file and the 1-based line; readers never panic.
+//!
+//! Keys: pose ids map to [`Key::pose`](crate::key::Key::pose), landmark ids (iSAM `LANDMARK`'s second
+//! id, g2o `VERTEX_XY` / `EDGE_SE2_XY`'s second id, `VERTEX_TRACKXYZ`) to
+//! [`Key::landmark`](crate::key::Key::landmark).
+//!
+//! - [`isam_text`]: `ODOMETRY`, `EDGE2`, `LANDMARK`, `EDGE3` (square-root information).
+//! - [`g2o`]: `VERTEX_SE2`, `EDGE_SE2`, `VERTEX_XY`, `EDGE_SE2_XY`, `VERTEX_SE3:QUAT`,
+//!   `EDGE_SE3:QUAT`, `VERTEX_TRACKXYZ`, `EDGE_SE3_TRACKXYZ`, `FIX` (information).
+//! - [`toro`]: `VERTEX2`, `EDGE2`, `VERTEX3`, `EDGE3` (information).
+//! - [`writers`]: g2o output; [`trajectory`]: TUM and KITTI trajectories.
+
+pub mod dataset;
+pub mod g2o;
+pub mod isam_text;
+mod lexer;
+pub mod toro;
+pub mod trajectory;
+pub mod writers;
+
+pub use dataset::{Dataset, DatasetMeasurement, Entry};
+pub use trajectory::{write_kitti, write_kitti_to, write_tum, write_tum_to};
+pub use writers::{write_g2o, write_g2o_to};
+
+use crate::error::{Error, Result};
+use std::path::Path;
+
+/// A dataset file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Format {
+    /// iSAM 1.7 text: measurements with square-root information, no vertices.
+    Isam,
+    /// g2o: vertices and edges with information matrices.
+    G2o,
+    /// TORO: `VERTEX2`/`EDGE2` (and 3D) with information in TORO's order.
+    Toro,
+}
+
+impl Format {
+    /// The lower-case name: "isam", "g2o" or "toro".
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Isam => "isam",
+            Format::G2o => "g2o",
+            Format::Toro => "toro",
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Format {
+    type Err = Error;
+    /// "isam" (or "txt"), "g2o", "toro" (or "graph"), case-insensitive.
+    fn from_str(s: &str) -> Result<Format> {
+        match s.to_ascii_lowercase().as_str() {
+            "isam" | "txt" => Ok(Format::Isam),
+            "g2o" => Ok(Format::G2o),
+            "toro" | "graph" => Ok(Format::Toro),
+            _ => Err(Error::InvalidParameter {
+                name: "format",
+                message: format!("unknown format '{s}'; expected isam, g2o or toro"),
+            }),
+        }
+    }
+}
+
+const G2O_NAMES: &[&str] = &[
+    "VERTEX_SE2",
+    "EDGE_SE2",
+    "VERTEX_XY",
+    "EDGE_SE2_XY",
+    "VERTEX_SE3:QUAT",
+    "EDGE_SE3:QUAT",
+    "VERTEX_TRACKXYZ",
+    "EDGE_SE3_TRACKXYZ",
+    "FIX",
+    "PARAMS_SE3OFFSET",
+];
+
+/// The format of a text from its content: the first record name decides (`ODOMETRY`, `EDGE2`,
+/// `Constraint2`, `LANDMARK`, `EDGE3` → iSAM; g2o names → g2o; `VERTEX2` / `VERTEX3` → TORO). As
+/// iSAM and TORO share `EDGE2` / `EDGE3`, a file with a `VERTEX2` or `VERTEX3` record anywhere is
+/// TORO. `None` for an empty text or an unknown first record.
+pub fn detect_format(text: &str) -> Option<Format> {
+    let (_, first, _) = lexer::records(text).next()?;
+    if G2O_NAMES.contains(&first) {
+        return Some(Format::G2o);
+    }
+    if first == "VERTEX2" || first == "VERTEX3" {
+        return Some(Format::Toro);
+    }
+    if isam_text::RECORDS.contains(&first) {
+        let toro = lexer::records(text).any(|(_, name, _)| name == "VERTEX2" || name == "VERTEX3");
+        return Some(if toro { Format::Toro } else { Format::Isam });
+    }
+    None
+}
+
+/// Read a dataset file; `format` `None` detects it from the content.
+pub fn read(path: &Path, format: Option<Format>) -> Result<Dataset> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    let text = lexer::decode(path, bytes)?;
+    read_text(path, &text, format)
+}
+
+/// Read a dataset from text; `name` is used as its path in errors and [`Dataset::name`]
+/// (`<input>` when empty).
+pub fn read_str(text: &str, name: &str, format: Option<Format>) -> Result<Dataset> {
+    read_text(&lexer::text_path(name), text, format)
+}
+
+fn read_text(path: &Path, text: &str, format: Option<Format>) -> Result<Dataset> {
+    let format = match format.or_else(|| detect_format(text)) {
+        Some(f) => f,
+        None => {
+            return Err(match lexer::records(text).next() {
+                None => lexer::parse_error(path, 0, "no measurements in file"),
+                Some((line, name, _)) => {
+                    let mut known: Vec<&str> = isam_text::RECORDS.to_vec();
+                    known.extend_from_slice(G2O_NAMES);
+                    known.extend_from_slice(&["VERTEX2", "VERTEX3"]);
+                    lexer::unknown_record(path, line, name, &known)
+                }
+            })
+        }
+    };
+    let parsed = match format {
+        Format::Isam => isam_text::parse(path, text)?,
+        Format::G2o => g2o::parse(path, text)?,
+        Format::Toro => toro::parse(path, text)?,
+    };
+    dataset::assemble(path.to_path_buf(), parsed)
+}

@@ -1,0 +1,78 @@
+//! TORO format: `VERTEX2 id x y θ`, `EDGE2 i j dx dy dθ` + information in TORO's order
+//! (xx xy yy tt xt yt), `VERTEX3 id x y z roll pitch yaw`, `EDGE3 i j x y z roll pitch yaw` + 21
+//! information upper-triangle entries in the order x y z roll pitch yaw.
+//!
+//! 2D: noise = chol(Ω) on the error of [`crate::factors::BetweenPose2`]. 3D (rotation
+//! Rz(yaw)Ry(pitch)Rx(roll)): the file's square root S = chol(Ω) is treated as iSAM's
+//! square-root information and carried to our tangent at the measurement exactly as for iSAM's
+//! `EDGE3` ([`super::isam_text`]). Edges listed new→old are kept as given (the factor handles either
+//! direction); the replay sort orders them.
+
+use super::dataset::{DatasetMeasurement, Parsed};
+use super::isam_text::{pose3_noise, pose_pair};
+use super::lexer::{records, unknown_record, Arity, Record};
+use super::Format;
+use crate::error::Result;
+use crate::geometry::{Point3, Pose2, Pose3, Rot3};
+use crate::key::Key;
+use crate::noise::{unpack_upper, Gaussian};
+use crate::values::Variable;
+use nalgebra::DMatrix;
+use std::path::Path;
+
+/// The record names read.
+pub const RECORDS: &[&str] = &["VERTEX2", "EDGE2", "VERTEX3", "EDGE3"];
+
+/// Parse TORO text into entries in file order and vertices.
+pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
+    let mut parsed = Parsed::new(Format::Toro);
+    for (line, name, tokens) in records(text) {
+        let arity = match name {
+            "VERTEX2" => Arity::OneOf(&[4]),
+            "EDGE2" => Arity::OneOf(&[11]),
+            "VERTEX3" => Arity::OneOf(&[7]),
+            "EDGE3" => Arity::OneOf(&[29]),
+            _ => return Err(unknown_record(file, line, name, RECORDS)),
+        };
+        let r = Record::read(file, line, name, tokens, arity)?;
+        match name {
+            "VERTEX2" => {
+                parsed.set_dimension(&r, 2)?;
+                let v = r.nums(1, 3)?;
+                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::Pose2(Pose2::new(v[0], v[1], v[2])))?;
+            }
+            "VERTEX3" => {
+                parsed.set_dimension(&r, 3)?;
+                let v = r.nums(1, 6)?;
+                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::Pose3(ypr_pose(&v)))?;
+            }
+            "EDGE2" => {
+                parsed.set_dimension(&r, 2)?;
+                let (from, to) = pose_pair(&r)?;
+                let z = r.nums(2, 3)?;
+                let i = r.nums(5, 6)?; // xx xy yy tt xt yt
+                let omega = DMatrix::from_row_slice(3, 3, &[i[0], i[1], i[4], i[1], i[2], i[5], i[4], i[5], i[3]]);
+                let noise = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?;
+                parsed.push(line, DatasetMeasurement::BetweenPose2 { from, to, measured: Pose2::new(z[0], z[1], z[2]), noise });
+            }
+            "EDGE3" => {
+                parsed.set_dimension(&r, 3)?;
+                let (from, to) = pose_pair(&r)?;
+                let z = r.nums(2, 6)?;
+                let measured = ypr_pose(&z);
+                let upper = r.nums(8, 21)?;
+                let omega = unpack_upper(6, &upper, true).map_err(|e| r.wrap(e))?;
+                let s = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?.sqrt_information();
+                let noise = pose3_noise(&s, &measured).map_err(|e| r.wrap(e))?;
+                parsed.push(line, DatasetMeasurement::BetweenPose3 { from, to, measured, noise });
+            }
+            _ => {}
+        }
+    }
+    Ok(parsed)
+}
+
+/// A Pose3 from `x y z roll pitch yaw`.
+fn ypr_pose(v: &[f64]) -> Pose3 {
+    Pose3::new(Rot3::from_ypr(v[5], v[4], v[3]), Point3::new(v[0], v[1], v[2]))
+}

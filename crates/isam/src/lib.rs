@@ -1,0 +1,56 @@
+//! # isam: incremental smoothing and mapping
+//!
+//! An implementation of iSAM (M. Kaess, A. Ranganathan, F. Dellaert, "iSAM: Incremental Smoothing and
+//! Mapping", IEEE Trans. Robotics 2008). The SLAM problem is the nonlinear least-squares problem
+//! (paper eq. 5)
+//!
+//! ```text
+//! X*, L* = argmin Σ_i ||f_i(x_{i-1}, u_i) - x_i||²_Λi + Σ_k ||h_k(x_ik, l_jk) - z_k||²_Γk
+//! ```
+//!
+//! linearized into min ||Aθ - b||² (eq. 6) and solved through the square-root information matrix R
+//! of A = Q[R; 0] (eqs. 7-9). iSAM keeps R current by Givens rotations as measurements arrive
+//! (paper III) and periodically reorders and relinearizes (paper IV).
+//!
+//! Modules:
+//! - [`geometry`]: Rot2, Pose2, Point2, Rot3, Pose3, Point3 with analytic Jacobians.
+//! - [`noise`]: Gaussian noise as upper-triangular square-root information.
+//! - [`factors`]: the [`factors::Factor`] trait and the built-in measurement models.
+//! - [`values`]: variables and their values; [`key`]: variable keys.
+//! - [`sparse`]: block-row R and d, Givens updates, batch Cholesky, triangular solves.
+//! - [`ordering`]: block COLAMD.
+//! - [`solver`]: batch Gauss-Newton / Levenberg-Marquardt / dog leg, and the incremental [`Isam`].
+//! - [`io`]: iSAM text, g2o and TORO readers; g2o, TUM and KITTI writers.
+//!
+//! ```
+//! use isam::{factors::{BetweenPose2, Prior}, geometry::Pose2, noise::Gaussian, Isam, IsamParams, Key};
+//! let mut solver = Isam::new(IsamParams::default()).unwrap();
+//! let noise = Gaussian::from_sigmas(&[0.1, 0.1, 0.05]).unwrap();
+//! solver.add_variable(Key::pose(0), Pose2::new(0.0, 0.0, 0.0)).unwrap();
+//! solver.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), Gaussian::isotropic(3, 0.01).unwrap()).unwrap())).unwrap();
+//! solver.update().unwrap();
+//! solver.add_variable(Key::pose(1), Pose2::new(0.9, 0.1, 0.0)).unwrap();
+//! solver.add_factor(Box::new(BetweenPose2::new(Key::pose(0), Key::pose(1), Pose2::new(1.0, 0.0, 0.0), noise).unwrap())).unwrap();
+//! let stats = solver.update().unwrap();
+//! assert!(stats.givens_rotations > 0);
+//! let x1 = solver.estimate_of(Key::pose(1)).unwrap();
+//! assert!((x1.as_pose2().unwrap().x() - 1.0).abs() < 1e-9);
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod factors;
+pub mod geometry;
+pub mod io;
+pub mod key;
+pub mod noise;
+pub mod ordering;
+pub mod solver;
+pub mod sparse;
+pub mod values;
+
+pub use error::{Error, Result};
+pub use key::Key;
+pub use solver::{BatchParams, BatchResult, Isam, IsamParams, Method, UpdateStats};
+pub use values::{Values, Variable, VariableKind};

@@ -1,0 +1,296 @@
+//! Batch square-root SAM (paper II): order, linearize, factor, back-substitute, iterate.
+//!
+//! Each iteration linearizes every factor at the current values into A, b (paper eqs. 24-31), orders
+//! the variables by block COLAMD (once per call: the pattern does not change), factors AᵀA = RᵀR with
+//! Rᵀd = Aᵀb ([`crate::sparse::cholesky`]) and solves Rδ = d (eq. 9). Gauss-Newton takes δ;
+//! Levenberg-Marquardt damps AᵀA + λ·diag(AᵀA); Powell's dog leg blends δ with the steepest-descent
+//! (Cauchy) step α·g, g = Aᵀb, α = |g|²/|Ag|², inside a trust region.
+
+use super::params::{BatchParams, Method};
+use super::stats::BatchStats;
+use super::system::{placed_positions, FactorGraph};
+use crate::error::{Error, Result};
+use crate::factors::Linearization;
+use crate::ordering::{colamd, Ordering};
+use crate::sparse::cholesky::{factor, Damping, PlacedRows};
+use crate::sparse::SqrtInformation;
+use crate::values::{Values, Variable};
+use std::time::Instant;
+
+/// The outcome of a batch optimization.
+#[derive(Debug, Clone)]
+pub struct BatchResult {
+    /// The optimized values.
+    pub values: Values,
+    /// What the optimizer did.
+    pub stats: BatchStats,
+    /// R and d of the last linearization (at the values before the last step).
+    pub sqrt_information: SqrtInformation,
+    /// The elimination order of `sqrt_information`.
+    pub ordering: Ordering,
+}
+
+/// Optimize `graph` from `initial` (which must hold a value for every variable of the graph).
+pub fn optimize(graph: &FactorGraph, initial: &Values, params: &BatchParams) -> Result<BatchResult> {
+    params.validate()?;
+    let x = graph.values_from(initial)?;
+    let last = last_poses(graph, params.keep_last_poses);
+    let (x, stats, r, ordering) = optimize_indexed(graph, x, params, &last)?;
+    Ok(BatchResult { values: graph.values_to(&x), stats, sqrt_information: r, ordering })
+}
+
+/// The indices of the `count` most recently added pose variables, oldest first.
+pub(crate) fn last_poses(graph: &FactorGraph, count: usize) -> Vec<usize> {
+    let mut out: Vec<usize> = (0..graph.num_variables()).rev().filter(|&v| graph.key(v).is_pose()).take(count).collect();
+    out.reverse();
+    out
+}
+
+/// Block COLAMD ordering of the graph with `last` kept at the end.
+pub(crate) fn order(graph: &FactorGraph, last: &[usize]) -> Result<Ordering> {
+    colamd(graph.num_variables(), graph.patterns(), last)
+}
+
+/// Linearize every factor at `x`.
+pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<Linearization>> {
+    (0..graph.num_factors()).map(|f| graph.linearize(f, x)).collect()
+}
+
+/// Factor the linearized system under `ordering`, mapping a singular pivot to the variable.
+pub(crate) fn factor_system(
+    graph: &FactorGraph,
+    ordering: &Ordering,
+    positions: &[Vec<usize>],
+    lins: &[Linearization],
+    damping: Option<Damping>,
+) -> Result<SqrtInformation> {
+    let dims = graph.dims_by_position(&ordering.order);
+    let placed: Vec<PlacedRows<'_>> =
+        positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
+    factor(&dims, &placed, damping).map_err(|p| {
+        graph.under_constrained(
+            ordering.order[p.position],
+            format!("pivot {} of its block is {:e} in the Cholesky factorization", p.row, p.pivot),
+        )
+    })
+}
+
+/// Back-substitute Rδ = d; a singular pivot is an under-constrained error.
+pub(crate) fn solve(graph: &FactorGraph, ordering: &Ordering, r: &SqrtInformation) -> Result<Vec<f64>> {
+    let mut delta = vec![0.0; r.dim()];
+    r.back_substitute(&mut delta).map_err(|p| {
+        graph.under_constrained(ordering.order[p.position], format!("pivot {} of its block in R is {:e}", p.row, p.pivot))
+    })?;
+    if let Some(i) = delta.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Numerical(format!("the solution has a non-finite entry at scalar position {i}")));
+    }
+    Ok(delta)
+}
+
+/// x ⊕ δ with δ in position order.
+pub(crate) fn retract_all(graph: &FactorGraph, ordering: &Ordering, r: &SqrtInformation, x: &[Variable], delta: &[f64]) -> Vec<Variable> {
+    let _ = graph;
+    x.iter()
+        .enumerate()
+        .map(|(v, value)| {
+            let p = ordering.position[v];
+            let o = r.scalar_offset(p);
+            value.retract(&delta[o..o + value.dim()])
+        })
+        .collect()
+}
+
+/// A·v, per factor rows concatenated; v in position order.
+fn jacobian_times(lins: &[Linearization], positions: &[Vec<usize>], r: &SqrtInformation, v: &[f64]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for (lin, pos) in lins.iter().zip(positions) {
+        for i in 0..lin.rows {
+            let mut acc = 0.0;
+            for (block, &p) in lin.blocks.iter().zip(pos) {
+                let d = r.block_dim(p);
+                let o = r.scalar_offset(p);
+                for c in 0..d {
+                    acc += block[i * d + c] * v[o + c];
+                }
+            }
+            out.push(acc);
+        }
+    }
+    out
+}
+
+/// Aᵀb in position order.
+fn gradient(lins: &[Linearization], positions: &[Vec<usize>], r: &SqrtInformation) -> Vec<f64> {
+    let mut g = vec![0.0; r.dim()];
+    for (lin, pos) in lins.iter().zip(positions) {
+        for (block, &p) in lin.blocks.iter().zip(pos) {
+            let d = r.block_dim(p);
+            let o = r.scalar_offset(p);
+            for i in 0..lin.rows {
+                for c in 0..d {
+                    g[o + c] += block[i * d + c] * lin.rhs[i];
+                }
+            }
+        }
+    }
+    g
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
+fn check_chi2(chi2: f64, what: &str) -> Result<f64> {
+    if chi2.is_finite() {
+        Ok(chi2)
+    } else {
+        Err(Error::Numerical(format!("chi2 became non-finite ({chi2}) {what}")))
+    }
+}
+
+/// The optimization on index-ordered values. Returns values, stats, the last R and its ordering.
+pub(crate) fn optimize_indexed(
+    graph: &FactorGraph,
+    mut x: Vec<Variable>,
+    params: &BatchParams,
+    last: &[usize],
+) -> Result<(Vec<Variable>, BatchStats, SqrtInformation, Ordering)> {
+    let start = Instant::now();
+    let ordering = order(graph, last)?;
+    let positions = placed_positions(graph, &ordering.position);
+    let mut chi2 = check_chi2(graph.chi2(&x)?, "at the initial values")?;
+    let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
+    let mut lins = linearize_all(graph, &x)?;
+    let mut r = factor_system(graph, &ordering, &positions, &lins, None)?;
+    let converged_by = |old: f64, new: f64, step: f64| -> bool {
+        new <= params.absolute_tolerance
+            || (old - new).abs() <= params.relative_tolerance * old
+            || step <= params.step_tolerance
+    };
+    match params.method {
+        Method::GaussNewton => {
+            for _ in 0..params.max_iterations {
+                let delta = solve(graph, &ordering, &r)?;
+                x = retract_all(graph, &ordering, &r, &x, &delta);
+                let new = check_chi2(graph.chi2(&x)?, "after a Gauss-Newton step")?;
+                stats.iterations += 1;
+                stats.chi2_history.push(new);
+                let done = converged_by(chi2, new, max_abs(&delta));
+                chi2 = new;
+                if done {
+                    stats.converged = true;
+                    break;
+                }
+                lins = linearize_all(graph, &x)?;
+                r = factor_system(graph, &ordering, &positions, &lins, None)?;
+            }
+        }
+        Method::LevenbergMarquardt => {
+            let mut lambda = params.lambda_initial;
+            let mut attempts = 0usize;
+            'outer: while stats.iterations < params.max_iterations {
+                loop {
+                    attempts += 1;
+                    let damping = Damping { lambda, min_diagonal: 1e-6, max_diagonal: 1e32 };
+                    let step = factor_system(graph, &ordering, &positions, &lins, Some(damping))
+                        .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
+                    if let Ok((rd, delta)) = step {
+                        let candidate = retract_all(graph, &ordering, &rd, &x, &delta);
+                        let new = graph.chi2(&candidate)?;
+                        if new.is_finite() && new <= chi2 {
+                            x = candidate;
+                            stats.iterations += 1;
+                            stats.chi2_history.push(new);
+                            let done = converged_by(chi2, new, max_abs(&delta));
+                            chi2 = new;
+                            lambda = (lambda / params.lambda_factor).max(1e-15);
+                            lins = linearize_all(graph, &x)?;
+                            if done {
+                                stats.converged = true;
+                                break 'outer;
+                            }
+                            break;
+                        }
+                    }
+                    lambda *= params.lambda_factor;
+                    if lambda > params.lambda_max || attempts > 10 * params.max_iterations {
+                        stats.converged = true; // no further decrease possible
+                        break 'outer;
+                    }
+                }
+            }
+            r = factor_system(graph, &ordering, &positions, &lins, None)?;
+        }
+        Method::DogLeg => {
+            let mut radius = params.trust_region_initial;
+            let mut attempts = 0usize;
+            let mut g = gradient(&lins, &positions, &r);
+            let mut gn = solve(graph, &ordering, &r)?;
+            while stats.iterations < params.max_iterations {
+                attempts += 1;
+                let g_norm = norm(&g);
+                if g_norm == 0.0 {
+                    stats.converged = true;
+                    break;
+                }
+                let ag = jacobian_times(&lins, &positions, &r, &g);
+                let alpha = g_norm * g_norm / ag.iter().map(|v| v * v).sum::<f64>().max(f64::MIN_POSITIVE);
+                let gn_norm = norm(&gn);
+                let delta: Vec<f64> = if gn_norm <= radius {
+                    gn.clone()
+                } else if alpha * g_norm >= radius {
+                    g.iter().map(|v| v * radius / g_norm).collect()
+                } else {
+                    let sd: Vec<f64> = g.iter().map(|v| v * alpha).collect();
+                    let diff: Vec<f64> = gn.iter().zip(&sd).map(|(a, b)| a - b).collect();
+                    let (a, b, c) = (
+                        diff.iter().map(|v| v * v).sum::<f64>(),
+                        2.0 * sd.iter().zip(&diff).map(|(s, d)| s * d).sum::<f64>(),
+                        sd.iter().map(|v| v * v).sum::<f64>() - radius * radius,
+                    );
+                    let beta = (-b + (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
+                    sd.iter().zip(&diff).map(|(s, d)| s + beta * d).collect()
+                };
+                // predicted decrease |b|² - |b - Aδ|² = 2 bᵀAδ - |Aδ|²
+                let ad = jacobian_times(&lins, &positions, &r, &delta);
+                let b: Vec<f64> = lins.iter().flat_map(|l| l.rhs.iter().copied()).collect();
+                let predicted = 2.0 * b.iter().zip(&ad).map(|(x, y)| x * y).sum::<f64>() - ad.iter().map(|v| v * v).sum::<f64>();
+                let candidate = retract_all(graph, &ordering, &r, &x, &delta);
+                let new = graph.chi2(&candidate)?;
+                let rho = if predicted > 0.0 && new.is_finite() { (chi2 - new) / predicted } else { -1.0 };
+                let step_norm = norm(&delta);
+                if rho > 0.75 {
+                    radius = radius.max(3.0 * step_norm);
+                } else if rho < 0.25 {
+                    radius = 0.5 * step_norm.min(radius);
+                }
+                if rho > 0.0 && new <= chi2 {
+                    x = candidate;
+                    stats.iterations += 1;
+                    stats.chi2_history.push(new);
+                    let done = converged_by(chi2, new, max_abs(&delta));
+                    chi2 = new;
+                    lins = linearize_all(graph, &x)?;
+                    r = factor_system(graph, &ordering, &positions, &lins, None)?;
+                    if done {
+                        stats.converged = true;
+                        break;
+                    }
+                    g = gradient(&lins, &positions, &r);
+                    gn = solve(graph, &ordering, &r)?;
+                } else if radius < 1e-12 || attempts > 10 * params.max_iterations {
+                    stats.converged = true;
+                    break;
+                }
+            }
+        }
+    }
+    stats.final_chi2 = chi2;
+    stats.nnz_r = r.nnz();
+    stats.seconds = start.elapsed().as_secs_f64();
+    Ok((x, stats, r, ordering))
+}

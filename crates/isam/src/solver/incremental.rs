@@ -1,0 +1,310 @@
+//! iSAM: incremental smoothing and mapping (paper III and IV).
+//!
+//! The solver keeps the linearized system at a linearization point x⁰ as R and d in the current
+//! elimination order. Each [`Isam::update`] is one step:
+//! 1. new variables extend R by empty block rows/columns and d by zeros (paper III-B), at the end of
+//!    the ordering, with x⁰ = their initial value;
+//! 2. new factors are linearized at x⁰ and their whitened rows eliminated into R and d by Givens
+//!    rotations (eqs. 10-11);
+//! 3. every `solve_every` steps the full solution δ = R⁻¹d is recovered by back-substitution
+//!    (eq. 9), and the estimate is x⁰ ⊕ δ;
+//! 4. every `reorder_every` steps a batch step instead: x⁰ ← estimate, every factor relinearized, the
+//!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).
+//!
+//! The estimate is materialized lazily from x⁰ and δ: [`Isam::estimate_of`] costs one retraction.
+
+use super::batch::{factor_system, last_poses, linearize_all, order, solve};
+use super::params::IsamParams;
+use super::stats::UpdateStats;
+use super::system::{placed_positions, FactorGraph};
+use crate::error::{Error, Result};
+use crate::factors::Factor;
+use crate::key::Key;
+use crate::ordering::Ordering;
+use crate::sparse::givens::{NewRows, Workspace};
+use crate::sparse::SqrtInformation;
+use crate::values::{Values, Variable};
+use std::time::Instant;
+
+/// The incremental solver.
+#[derive(Debug)]
+pub struct Isam {
+    params: IsamParams,
+    graph: FactorGraph,
+    /// Linearization point x⁰ by variable index.
+    linpoint: Vec<Variable>,
+    /// δ of the last solve, by position (scalar); the estimate is x⁰ ⊕ δ.
+    delta: Vec<f64>,
+    r: SqrtInformation,
+    ordering: Ordering,
+    workspace: Workspace,
+    /// Variables and factors not yet in R.
+    pending_variables: usize,
+    pending_factors: usize,
+    step: usize,
+    /// Whether δ reflects every row in R.
+    solved: bool,
+    total_rotations: usize,
+    batch_steps: usize,
+}
+
+impl Isam {
+    /// A solver with the given parameters (validated).
+    pub fn new(params: IsamParams) -> Result<Isam> {
+        params.validate()?;
+        Ok(Isam {
+            params,
+            graph: FactorGraph::new(),
+            linpoint: Vec::new(),
+            delta: Vec::new(),
+            r: SqrtInformation::new(),
+            ordering: Ordering::natural(0),
+            workspace: Workspace::default(),
+            pending_variables: 0,
+            pending_factors: 0,
+            step: 0,
+            solved: true,
+            total_rotations: 0,
+            batch_steps: 0,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &IsamParams {
+        &self.params
+    }
+
+    /// Add a variable with its initial value; it enters R at the next [`Isam::update`].
+    pub fn add_variable(&mut self, key: Key, initial: impl Into<Variable>) -> Result<()> {
+        let value = initial.into();
+        if !value.is_finite() {
+            return Err(Error::Key { key: key.to_string(), message: format!("initial value is not finite: {value:?}") });
+        }
+        self.graph.add_variable(key, value.kind())?;
+        self.linpoint.push(value);
+        Ok(())
+    }
+
+    /// Add a factor over variables already added; it enters R at the next [`Isam::update`].
+    /// Its linearization is checked now, so a factor that cannot be evaluated is refused.
+    pub fn add_factor(&mut self, factor: Box<dyn Factor>) -> Result<()> {
+        {
+            let vars: Vec<&Variable> = factor
+                .keys()
+                .iter()
+                .map(|&k| {
+                    self.graph
+                        .index_of(k)
+                        .map(|i| &self.linpoint[i])
+                        .ok_or_else(|| Error::Key { key: k.to_string(), message: format!("is used by factor {} but was never added as a variable", factor.name()) })
+                })
+                .collect::<Result<_>>()?;
+            crate::factors::linearize(factor.as_ref(), &vars)?;
+        }
+        self.graph.add_factor(factor)?;
+        Ok(())
+    }
+
+    /// Process everything added since the last update as one step; returns its statistics.
+    pub fn update(&mut self) -> Result<UpdateStats> {
+        let t0 = Instant::now();
+        let mut stats = UpdateStats { step: self.step, ..Default::default() };
+        let n_vars = self.graph.num_variables();
+        let n_factors = self.graph.num_factors();
+        stats.new_variables = n_vars - self.pending_variables;
+        stats.new_factors = n_factors - self.pending_factors;
+        // 1. New variables at the end of the ordering.
+        for v in self.pending_variables..n_vars {
+            let p = self.r.push_variable(self.graph.kind(v).dim());
+            let q = self.ordering.push();
+            debug_assert_eq!(p, q);
+            let _ = v;
+        }
+        self.delta.resize(self.r.dim(), 0.0);
+        self.pending_variables = n_vars;
+        let batch = self.params.reorder_every > 0 && self.step > 0 && self.step % self.params.reorder_every == 0;
+        if batch {
+            self.pending_factors = n_factors;
+            self.batch_step_inner(&mut stats)?;
+        } else {
+            // 2. Givens updates for the new factors.
+            for f in self.pending_factors..n_factors {
+                let tl = Instant::now();
+                let lin = self.graph.linearize(f, &self.linpoint)?;
+                stats.seconds_linearize += tl.elapsed().as_secs_f64();
+                let tg = Instant::now();
+                let positions: Vec<usize> = self.graph.factor_variables(f).iter().map(|&v| self.ordering.position[v]).collect();
+                let rows = NewRows {
+                    rows: lin.rows,
+                    blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
+                    rhs: &lin.rhs,
+                };
+                stats.givens_rotations += self.r.add_rows(&rows, &mut self.workspace);
+                stats.seconds_givens += tg.elapsed().as_secs_f64();
+                self.solved = false;
+                self.pending_factors = f + 1;
+            }
+            // 3. Back-substitution.
+            if (self.step + 1) % self.params.solve_every == 0 {
+                let ts = Instant::now();
+                self.solve_now()?;
+                stats.solved = true;
+                stats.seconds_solve = ts.elapsed().as_secs_f64();
+            }
+        }
+        self.total_rotations += stats.givens_rotations;
+        stats.nnz_r = self.r.nnz();
+        self.step += 1;
+        stats.seconds_total = t0.elapsed().as_secs_f64();
+        Ok(stats)
+    }
+
+    /// A batch step now (relinearize, reorder, refactor, solve), outside the step schedule. Any
+    /// pending variables and factors are included.
+    pub fn batch_step(&mut self) -> Result<UpdateStats> {
+        let t0 = Instant::now();
+        let mut stats = UpdateStats { step: self.step, ..Default::default() };
+        let n_vars = self.graph.num_variables();
+        stats.new_variables = n_vars - self.pending_variables;
+        stats.new_factors = self.graph.num_factors() - self.pending_factors;
+        for _ in self.pending_variables..n_vars {
+            let v = self.r.len();
+            self.r.push_variable(self.graph.kind(v).dim());
+            self.ordering.push();
+        }
+        self.pending_variables = n_vars;
+        self.pending_factors = self.graph.num_factors();
+        self.batch_step_inner(&mut stats)?;
+        stats.nnz_r = self.r.nnz();
+        stats.seconds_total = t0.elapsed().as_secs_f64();
+        Ok(stats)
+    }
+
+    /// End of a run: the final batch step if `final_batch` is set, else a solve if one is due.
+    pub fn finish(&mut self) -> Result<Option<UpdateStats>> {
+        if self.params.final_batch {
+            return self.batch_step().map(Some);
+        }
+        if !self.solved {
+            self.solve_now()?;
+        }
+        Ok(None)
+    }
+
+    fn batch_step_inner(&mut self, stats: &mut UpdateStats) -> Result<()> {
+        stats.batch = true;
+        // x⁰ ← current estimate.
+        let tl = Instant::now();
+        let estimate = self.estimate_vec()?;
+        let lins = linearize_all(&self.graph, &estimate)?;
+        stats.seconds_linearize += tl.elapsed().as_secs_f64();
+        let to = Instant::now();
+        let last = last_poses(&self.graph, self.params.keep_last_poses);
+        let ordering = order(&self.graph, &last)?;
+        let positions = placed_positions(&self.graph, &ordering.position);
+        stats.seconds_ordering = to.elapsed().as_secs_f64();
+        let tf = Instant::now();
+        let r = factor_system(&self.graph, &ordering, &positions, &lins, None)?;
+        stats.seconds_factor = tf.elapsed().as_secs_f64();
+        let ts = Instant::now();
+        let delta = solve(&self.graph, &ordering, &r)?;
+        stats.seconds_solve = ts.elapsed().as_secs_f64();
+        // Commit only once everything succeeded: a failure leaves the previous state intact.
+        self.linpoint = estimate;
+        self.ordering = ordering;
+        self.r = r;
+        self.delta = delta;
+        self.solved = true;
+        stats.solved = true;
+        self.batch_steps += 1;
+        Ok(())
+    }
+
+    fn solve_now(&mut self) -> Result<()> {
+        let delta = solve(&self.graph, &self.ordering, &self.r)?;
+        self.delta = delta;
+        self.solved = true;
+        Ok(())
+    }
+
+    fn value_at(&self, v: usize) -> Variable {
+        let x0 = &self.linpoint[v];
+        let p = self.ordering.position.get(v).copied();
+        match p {
+            Some(p) if p < self.r.len() && self.r.scalar_offset(p) + x0.dim() <= self.delta.len() => {
+                let o = self.r.scalar_offset(p);
+                x0.retract(&self.delta[o..o + x0.dim()])
+            }
+            _ => x0.clone(),
+        }
+    }
+
+    fn estimate_vec(&self) -> Result<Vec<Variable>> {
+        Ok((0..self.graph.num_variables()).map(|v| self.value_at(v)).collect())
+    }
+
+    /// The current estimate of one variable (x⁰ ⊕ δ of the last solve; the initial value for
+    /// variables not yet solved for).
+    pub fn estimate_of(&self, key: Key) -> Result<Variable> {
+        let v = self.graph.index_of(key).ok_or_else(|| Error::Key { key: key.to_string(), message: "is not a variable".into() })?;
+        Ok(self.value_at(v))
+    }
+
+    /// The full current estimate.
+    pub fn estimate(&self) -> Values {
+        let values: Vec<Variable> = (0..self.graph.num_variables()).map(|v| self.value_at(v)).collect();
+        self.graph.values_to(&values)
+    }
+
+    /// The linearization point x⁰ of R and d.
+    pub fn linearization_point(&self) -> Values {
+        self.graph.values_to(&self.linpoint)
+    }
+
+    /// chi2 of all factors at the current estimate.
+    pub fn chi2(&self) -> Result<f64> {
+        let x = self.estimate_vec()?;
+        self.graph.chi2(&x)
+    }
+
+    /// The factor graph (variables and factors).
+    pub fn graph(&self) -> &FactorGraph {
+        &self.graph
+    }
+
+    /// R and d.
+    pub fn sqrt_information(&self) -> &SqrtInformation {
+        &self.r
+    }
+
+    /// The current elimination ordering (variable index ↔ position).
+    pub fn ordering(&self) -> &Ordering {
+        &self.ordering
+    }
+
+    /// Steps processed.
+    pub fn steps(&self) -> usize {
+        self.step
+    }
+
+    /// Batch steps performed.
+    pub fn batch_steps(&self) -> usize {
+        self.batch_steps
+    }
+
+    /// Givens rotations applied over the whole run.
+    pub fn total_givens_rotations(&self) -> usize {
+        self.total_rotations
+    }
+
+    /// The linearization of every factor in R at x⁰, in the current ordering: (positions, rows).
+    /// This is the A, b that R and d factor (the test oracle: RᵀR = AᵀA, Rᵀd = Aᵀb).
+    pub fn linear_system(&self) -> Result<Vec<(Vec<usize>, crate::factors::Linearization)>> {
+        (0..self.pending_factors)
+            .map(|f| {
+                let pos = self.graph.factor_variables(f).iter().map(|&v| self.ordering.position[v]).collect();
+                Ok((pos, self.graph.linearize(f, &self.linpoint)?))
+            })
+            .collect()
+    }
+}

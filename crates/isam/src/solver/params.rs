@@ -1,0 +1,134 @@
+//! Solver parameters: one documented struct per solver, each with `validate()`.
+
+use crate::error::{Error, Result};
+
+/// The nonlinear optimization method of batch solves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Method {
+    /// Gauss-Newton: the full step δ = R⁻¹d every iteration (paper II-B).
+    GaussNewton,
+    /// Levenberg-Marquardt: (AᵀA + λ diag(AᵀA)) δ = Aᵀb, λ adapted to the cost decrease.
+    LevenbergMarquardt,
+    /// Powell's dog leg: a trust-region blend of the Gauss-Newton and steepest-descent steps.
+    DogLeg,
+}
+
+impl std::str::FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Method> {
+        match s.to_ascii_lowercase().as_str() {
+            "gn" | "gauss-newton" | "gaussnewton" => Ok(Method::GaussNewton),
+            "lm" | "levenberg-marquardt" | "levenbergmarquardt" => Ok(Method::LevenbergMarquardt),
+            "dogleg" | "dog-leg" | "dl" => Ok(Method::DogLeg),
+            _ => Err(Error::InvalidParameter { name: "method", message: format!("unknown method '{s}', expected gn, lm or dogleg") }),
+        }
+    }
+}
+
+/// Parameters of batch optimization ([`crate::solver::optimize`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BatchParams {
+    /// Optimization method. Default Gauss-Newton.
+    pub method: Method,
+    /// Maximum number of iterations (linearizations). Default 100.
+    pub max_iterations: usize,
+    /// Stop when the relative decrease of chi2 in an iteration is below this. Default 1e-6.
+    pub relative_tolerance: f64,
+    /// Stop when chi2 is below this. Default 1e-12.
+    pub absolute_tolerance: f64,
+    /// Stop when the largest step component is below this. Default 1e-9.
+    pub step_tolerance: f64,
+    /// Initial λ of Levenberg-Marquardt. Default 1e-5.
+    pub lambda_initial: f64,
+    /// Factor by which λ grows after a rejected step and shrinks after an accepted one. Default 10.
+    pub lambda_factor: f64,
+    /// λ above which Levenberg-Marquardt gives up. Default 1e10.
+    pub lambda_max: f64,
+    /// Initial trust-region radius of dog leg. Default 1.
+    pub trust_region_initial: f64,
+    /// Keep this many of the most recent poses at the end of the ordering (constrained COLAMD).
+    /// Default 1.
+    pub keep_last_poses: usize,
+}
+
+impl Default for BatchParams {
+    fn default() -> Self {
+        BatchParams {
+            method: Method::GaussNewton,
+            max_iterations: 100,
+            relative_tolerance: 1e-6,
+            absolute_tolerance: 1e-12,
+            step_tolerance: 1e-9,
+            lambda_initial: 1e-5,
+            lambda_factor: 10.0,
+            lambda_max: 1e10,
+            trust_region_initial: 1.0,
+            keep_last_poses: 1,
+        }
+    }
+}
+
+fn positive(name: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter { name, message: format!("must be a positive finite number, got {v}") })
+    }
+}
+
+fn non_negative(name: &'static str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter { name, message: format!("must be a non-negative finite number, got {v}") })
+    }
+}
+
+impl BatchParams {
+    /// Check every field's range.
+    pub fn validate(&self) -> Result<()> {
+        if self.max_iterations == 0 {
+            return Err(Error::InvalidParameter { name: "max_iterations", message: "must be at least 1".into() });
+        }
+        non_negative("relative_tolerance", self.relative_tolerance)?;
+        non_negative("absolute_tolerance", self.absolute_tolerance)?;
+        non_negative("step_tolerance", self.step_tolerance)?;
+        positive("lambda_initial", self.lambda_initial)?;
+        positive("lambda_max", self.lambda_max)?;
+        positive("trust_region_initial", self.trust_region_initial)?;
+        if !(self.lambda_factor > 1.0 && self.lambda_factor.is_finite()) {
+            return Err(Error::InvalidParameter { name: "lambda_factor", message: format!("must be > 1, got {}", self.lambda_factor) });
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of the incremental solver [`crate::Isam`] (iSAM 1.7's defaults).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct IsamParams {
+    /// Back-substitute for the full solution every this many steps. Default 1 (every step).
+    pub solve_every: usize,
+    /// Every this many steps a batch step: relinearize all factors at the current estimate, reorder
+    /// by block COLAMD, refactor (paper IV). 0 = never. Default 100.
+    pub reorder_every: usize,
+    /// Finish a run ([`crate::Isam::finish`]) with one more batch step, as iSAM 1.7 does. Default true.
+    pub final_batch: bool,
+    /// Keep this many of the most recent poses last in batch orderings. Default 1.
+    pub keep_last_poses: usize,
+}
+
+impl Default for IsamParams {
+    fn default() -> Self {
+        IsamParams { solve_every: 1, reorder_every: 100, final_batch: true, keep_last_poses: 1 }
+    }
+}
+
+impl IsamParams {
+    /// Check every field's range.
+    pub fn validate(&self) -> Result<()> {
+        if self.solve_every == 0 {
+            return Err(Error::InvalidParameter { name: "solve_every", message: "must be at least 1".into() });
+        }
+        Ok(())
+    }
+}

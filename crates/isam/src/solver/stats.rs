@@ -1,0 +1,51 @@
+//! Statistics returned by the solvers (the library never prints; callers format these).
+
+/// What one incremental update did.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UpdateStats {
+    /// Step number (0-based).
+    pub step: usize,
+    /// Whether this step was a batch step (relinearize, reorder, refactor).
+    pub batch: bool,
+    /// Whether the full solution was recovered by back-substitution.
+    pub solved: bool,
+    /// Givens rotations applied (0 in batch steps).
+    pub givens_rotations: usize,
+    /// Structural nonzeros of R after the step.
+    pub nnz_r: usize,
+    /// Variables added.
+    pub new_variables: usize,
+    /// Factors added.
+    pub new_factors: usize,
+    /// Seconds linearizing.
+    pub seconds_linearize: f64,
+    /// Seconds in Givens updates.
+    pub seconds_givens: f64,
+    /// Seconds ordering (batch steps).
+    pub seconds_ordering: f64,
+    /// Seconds factorizing (batch steps).
+    pub seconds_factor: f64,
+    /// Seconds in back-substitution.
+    pub seconds_solve: f64,
+    /// Total seconds of the update.
+    pub seconds_total: f64,
+}
+
+/// What a batch optimization did.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BatchStats {
+    /// Iterations (linearizations) performed.
+    pub iterations: usize,
+    /// chi2 at the initial values.
+    pub initial_chi2: f64,
+    /// chi2 at the result.
+    pub final_chi2: f64,
+    /// chi2 after each iteration.
+    pub chi2_history: Vec<f64>,
+    /// Whether a convergence criterion was met (rather than the iteration limit).
+    pub converged: bool,
+    /// Structural nonzeros of the last R.
+    pub nnz_r: usize,
+    /// Seconds in total.
+    pub seconds: f64,
+}

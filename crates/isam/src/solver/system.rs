@@ -1,0 +1,167 @@
+//! The nonlinear system: variables (dense indices) and factors with their variable indices.
+//!
+//! Both solvers keep values as `Vec<Variable>` indexed by variable index (insertion order); the
+//! elimination [`crate::ordering::Ordering`] maps indices to positions in R.
+
+use crate::error::{Error, Result};
+use crate::factors::{chi2, linearize, Factor, Linearization};
+use crate::key::Key;
+use crate::values::{Values, Variable, VariableKind};
+use std::collections::HashMap;
+
+/// Variables and factors of a least-squares problem (paper eq. 5).
+#[derive(Debug, Default)]
+pub struct FactorGraph {
+    keys: Vec<Key>,
+    index: HashMap<Key, usize>,
+    kinds: Vec<VariableKind>,
+    factors: Vec<Box<dyn Factor>>,
+    factor_variables: Vec<Vec<usize>>,
+}
+
+impl FactorGraph {
+    /// An empty graph.
+    pub fn new() -> FactorGraph {
+        FactorGraph::default()
+    }
+    /// Register a variable of `kind`; returns its index (an error if the key exists).
+    pub fn add_variable(&mut self, key: Key, kind: VariableKind) -> Result<usize> {
+        if self.index.contains_key(&key) {
+            return Err(Error::Key { key: key.to_string(), message: "is already a variable".into() });
+        }
+        let i = self.keys.len();
+        self.index.insert(key, i);
+        self.keys.push(key);
+        self.kinds.push(kind);
+        Ok(i)
+    }
+    /// Add a factor over registered variables; returns its index.
+    pub fn add_factor(&mut self, factor: Box<dyn Factor>) -> Result<usize> {
+        let mut vars = Vec::with_capacity(factor.keys().len());
+        for &k in factor.keys() {
+            let v = *self.index.get(&k).ok_or_else(|| Error::Key {
+                key: k.to_string(),
+                message: format!("is used by factor {} but was never added as a variable", factor.name()),
+            })?;
+            if vars.contains(&v) {
+                return Err(Error::InvalidInput(format!("factor {} lists variable {k} twice", factor.name())));
+            }
+            vars.push(v);
+        }
+        if factor.dim() == 0 {
+            return Err(Error::InvalidInput(format!("factor {} has no rows", factor.name())));
+        }
+        self.factors.push(factor);
+        self.factor_variables.push(vars);
+        Ok(self.factors.len() - 1)
+    }
+    /// Number of variables.
+    pub fn num_variables(&self) -> usize {
+        self.keys.len()
+    }
+    /// Number of factors.
+    pub fn num_factors(&self) -> usize {
+        self.factors.len()
+    }
+    /// The key of variable `index`.
+    pub fn key(&self, index: usize) -> Key {
+        self.keys[index]
+    }
+    /// All keys by index.
+    pub fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    /// The index of `key`.
+    pub fn index_of(&self, key: Key) -> Option<usize> {
+        self.index.get(&key).copied()
+    }
+    /// The kind of variable `index`.
+    pub fn kind(&self, index: usize) -> VariableKind {
+        self.kinds[index]
+    }
+    /// Factor `f`.
+    pub fn factor(&self, f: usize) -> &dyn Factor {
+        self.factors[f].as_ref()
+    }
+    /// Variable indices of factor `f`.
+    pub fn factor_variables(&self, f: usize) -> &[usize] {
+        &self.factor_variables[f]
+    }
+    /// Scalar dimension n.
+    pub fn dim(&self) -> usize {
+        self.kinds.iter().map(|k| k.dim()).sum()
+    }
+    /// Scalar measurement rows m.
+    pub fn measurement_rows(&self) -> usize {
+        self.factors.iter().map(|f| f.dim()).sum()
+    }
+    /// Linearize factor `f` at `values` (indexed by variable).
+    pub fn linearize(&self, f: usize, values: &[Variable]) -> Result<Linearization> {
+        let vars: Vec<&Variable> = self.factor_variables[f].iter().map(|&v| &values[v]).collect();
+        linearize(self.factors[f].as_ref(), &vars)
+    }
+    /// chi2 = Σ ||S e||² over all factors at `values`.
+    pub fn chi2(&self, values: &[Variable]) -> Result<f64> {
+        let mut total = 0.0;
+        for f in 0..self.factors.len() {
+            let vars: Vec<&Variable> = self.factor_variables[f].iter().map(|&v| &values[v]).collect();
+            total += chi2(self.factors[f].as_ref(), &vars)?;
+        }
+        Ok(total)
+    }
+    /// Values indexed by variable, from a [`Values`] map; an error names a missing or mistyped key.
+    pub fn values_from(&self, values: &Values) -> Result<Vec<Variable>> {
+        self.keys
+            .iter()
+            .zip(&self.kinds)
+            .map(|(&k, &kind)| {
+                let v = values.at(k)?;
+                if v.kind() != kind {
+                    return Err(Error::Key { key: k.to_string(), message: format!("is a {}, value given is a {}", kind.name(), v.kind().name()) });
+                }
+                Ok(v.clone())
+            })
+            .collect()
+    }
+    /// A [`Values`] map from values indexed by variable.
+    pub fn values_to(&self, values: &[Variable]) -> Values {
+        let mut out = Values::new();
+        for (k, v) in self.keys.iter().zip(values) {
+            // keys are unique and values finite by construction
+            let _ = out.insert(*k, v.clone());
+        }
+        out
+    }
+    /// Dimensions by position for an ordering.
+    pub fn dims_by_position(&self, order: &[usize]) -> Vec<usize> {
+        order.iter().map(|&v| self.kinds[v].dim()).collect()
+    }
+    /// The under-constrained error for a singular pivot at variable `index`, naming it and its
+    /// neighbours in the graph.
+    pub fn under_constrained(&self, index: usize, detail: String) -> Error {
+        let mut variables = vec![self.keys[index].to_string()];
+        let mut connected = 0usize;
+        for (f, vars) in self.factor_variables.iter().enumerate() {
+            if vars.contains(&index) {
+                connected += self.factors[f].dim();
+            }
+        }
+        let detail = format!(
+            "{detail}; {} has dimension {} and {connected} measurement rows touch it — add a prior or more measurements",
+            self.keys[index],
+            self.kinds[index].dim()
+        );
+        variables.dedup();
+        Error::UnderConstrained { variables, detail }
+    }
+    /// Factor patterns as variable-index slices.
+    pub fn patterns(&self) -> impl Iterator<Item = &[usize]> + Clone {
+        self.factor_variables.iter().map(|v| v.as_slice())
+    }
+}
+
+/// Positions of each factor's variables under an ordering.
+pub(crate) fn placed_positions(graph: &FactorGraph, position: &[usize]) -> Vec<Vec<usize>> {
+    (0..graph.num_factors()).map(|f| graph.factor_variables(f).iter().map(|&v| position[v]).collect()).collect()
+}
+

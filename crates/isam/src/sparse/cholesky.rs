@@ -1,0 +1,216 @@
+//! Batch factorization: R from the normal equations AᵀA = RᵀR by block Cholesky (paper II-B; used by
+//! the batch steps of paper IV-A after reordering).
+//!
+//! The measured alternative, QR of A by Givens rotations into an empty R (`add_rows` on every factor
+//! in the new ordering), gives the same R up to row signs; Cholesky is several times faster on the
+//! bundled datasets (see `benches/` and the crate docs), so batch steps use it.
+//!
+//! Symbolic phase: the block pattern of row K is {K} ∪ {J > K : (AᵀA)_KJ ≠ 0} ∪ the patterns of the
+//! rows whose parent in the elimination tree is K. Numeric phase (right-looking): for K in order,
+//! R_KK = chol(H_KK), [R_KJ | d_K] = R_KK⁻ᵀ [H_KJ | g_K], then H_IJ -= R_KIᵀ R_KJ and g_I -= R_KIᵀ d_K
+//! for all pairs I ≤ J of the row's off-diagonal blocks. With g = Aᵀb this yields Rᵀd = Aᵀb.
+
+use super::solve::{SingularPivot, PIVOT_TOLERANCE};
+use super::{BlockRow, SqrtInformation};
+use crate::factors::Linearization;
+
+/// One linearized factor placed in the ordering: the position of each of its blocks.
+#[derive(Clone, Copy, Debug)]
+pub struct PlacedRows<'a> {
+    /// Position of each Jacobian block of `linearization`.
+    pub positions: &'a [usize],
+    /// Whitened Jacobian blocks and rhs.
+    pub linearization: &'a Linearization,
+}
+
+/// Levenberg-Marquardt damping added to the normal equations: H_ii += λ · clamp(H_ii, min, max).
+#[derive(Clone, Copy, Debug)]
+pub struct Damping {
+    /// λ.
+    pub lambda: f64,
+    /// Lower clamp of the diagonal scaling.
+    pub min_diagonal: f64,
+    /// Upper clamp of the diagonal scaling.
+    pub max_diagonal: f64,
+}
+
+/// Symbolic block patterns of R's rows for the given factor patterns (positions per factor).
+pub fn symbolic<'a>(num_positions: usize, patterns: impl Iterator<Item = &'a [usize]>) -> Vec<Vec<usize>> {
+    let mut adj: Vec<Vec<usize>> = (0..num_positions).map(|k| vec![k]).collect();
+    for pos in patterns {
+        for &a in pos {
+            for &b in pos {
+                if b > a {
+                    adj[a].push(b);
+                }
+            }
+        }
+    }
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); num_positions];
+    let mut patterns: Vec<Vec<usize>> = Vec::with_capacity(num_positions);
+    for k in 0..num_positions {
+        let mut p = std::mem::take(&mut adj[k]);
+        for &c in &children[k] {
+            let pc: &Vec<usize> = &patterns[c];
+            p.extend(pc.iter().copied().filter(|&j| j > k));
+        }
+        p.sort_unstable();
+        p.dedup();
+        if p.len() > 1 {
+            children[p[1]].push(k);
+        }
+        patterns.push(p);
+    }
+    patterns
+}
+
+/// Factor AᵀA (+ damping) into R with Rᵀd = Aᵀb. `dims[k]` is the dimension at position k.
+pub fn factor(
+    dims: &[usize],
+    factors: &[PlacedRows<'_>],
+    damping: Option<Damping>,
+) -> Result<SqrtInformation, SingularPivot> {
+    let n_pos = dims.len();
+    let patterns = symbolic(n_pos, factors.iter().map(|f| f.positions));
+    let mut rows: Vec<BlockRow> = patterns
+        .into_iter()
+        .enumerate()
+        .map(|(k, cols)| {
+            let mut offsets = Vec::with_capacity(cols.len() + 1);
+            offsets.push(0);
+            for &c in &cols {
+                let last = *offsets.last().unwrap();
+                offsets.push(last + dims[c]);
+            }
+            let w = *offsets.last().unwrap();
+            BlockRow { cols, offsets, values: vec![0.0; dims[k] * w], rhs: vec![0.0; dims[k]] }
+        })
+        .collect();
+    // Scatter H = AᵀA (upper blocks) and g = Aᵀb.
+    let mut b_squared = 0.0;
+    for f in factors {
+        let lin = f.linearization;
+        let m = lin.rows;
+        b_squared += lin.rhs.iter().map(|v| v * v).sum::<f64>();
+        for (ia, &pa) in f.positions.iter().enumerate() {
+            let ja = &lin.blocks[ia];
+            let da = dims[pa];
+            let row = &mut rows[pa];
+            let w = row.width();
+            for (ib, &pb) in f.positions.iter().enumerate() {
+                if pb < pa {
+                    continue;
+                }
+                let jb = &lin.blocks[ib];
+                let db = dims[pb];
+                let bi = row.find(pb).expect("symbolic pattern holds every factor pair");
+                let off = row.offsets[bi];
+                for i in 0..da {
+                    for j in 0..db {
+                        let mut acc = 0.0;
+                        for r in 0..m {
+                            acc += ja[r * da + i] * jb[r * db + j];
+                        }
+                        row.values[i * w + off + j] += acc;
+                    }
+                }
+            }
+            for i in 0..da {
+                let mut acc = 0.0;
+                for r in 0..m {
+                    acc += ja[r * da + i] * lin.rhs[r];
+                }
+                row.rhs[i] += acc;
+            }
+        }
+    }
+    if let Some(damp) = damping {
+        for row in rows.iter_mut() {
+            let w = row.width();
+            for i in 0..row.dim() {
+                let h = row.values[i * w + i];
+                row.values[i * w + i] += damp.lambda * h.clamp(damp.min_diagonal, damp.max_diagonal);
+            }
+        }
+    }
+    // Numeric factorization, right-looking.
+    let mut d_squared = 0.0;
+    for k in 0..n_pos {
+        let (head, tail) = rows.split_at_mut(k + 1);
+        let row = &mut head[k];
+        let d = row.dim();
+        let w = row.width();
+        // Cholesky of the diagonal block, upper: UᵀU = H_KK, and U⁻ᵀ applied to the rest of the panel.
+        for i in 0..d {
+            let mut piv = row.values[i * w + i];
+            for k2 in 0..i {
+                let u = row.values[k2 * w + i];
+                piv -= u * u;
+            }
+            let scale = row.values[i * w + i].abs().max(f64::MIN_POSITIVE);
+            if !(piv > PIVOT_TOLERANCE * scale) {
+                return Err(SingularPivot { position: k, row: i, pivot: piv });
+            }
+            let u_ii = piv.sqrt();
+            row.values[i * w + i] = u_ii;
+            for j in (i + 1)..w {
+                let mut s = row.values[i * w + j];
+                for k2 in 0..i {
+                    s -= row.values[k2 * w + i] * row.values[k2 * w + j];
+                }
+                row.values[i * w + j] = s / u_ii;
+            }
+            let mut s = row.rhs[i];
+            for k2 in 0..i {
+                s -= row.values[k2 * w + i] * row.rhs[k2];
+            }
+            row.rhs[i] = s / u_ii;
+        }
+        for i in 0..d {
+            for j in 0..i {
+                row.values[i * w + j] = 0.0;
+            }
+            d_squared += row.rhs[i] * row.rhs[i];
+        }
+        // Schur complement update of the rows to the right.
+        let nb = row.cols.len();
+        for a in 1..nb {
+            let pa = row.cols[a];
+            let target = &mut tail[pa - k - 1];
+            let tw = target.width();
+            let (oa0, oa1) = (row.offsets[a], row.offsets[a + 1]);
+            let da = oa1 - oa0;
+            let mut t = 0; // walk target's blocks
+            for b in a..nb {
+                let pb = row.cols[b];
+                while target.cols[t] != pb {
+                    t += 1;
+                }
+                let (ob0, ob1) = (row.offsets[b], row.offsets[b + 1]);
+                let db = ob1 - ob0;
+                let toff = target.offsets[t];
+                for i in 0..da {
+                    for j in 0..db {
+                        let mut acc = 0.0;
+                        for r in 0..d {
+                            acc += row.values[r * w + oa0 + i] * row.values[r * w + ob0 + j];
+                        }
+                        target.values[i * tw + toff + j] -= acc;
+                    }
+                }
+            }
+            for i in 0..da {
+                let mut acc = 0.0;
+                for r in 0..d {
+                    acc += row.values[r * w + oa0 + i] * row.rhs[r];
+                }
+                target.rhs[i] -= acc;
+            }
+        }
+    }
+    let mut r = SqrtInformation::from_rows(rows);
+    if damping.is_none() {
+        r.add_residual((b_squared - d_squared).max(0.0));
+    }
+    Ok(r)
+}

@@ -1,0 +1,148 @@
+//! The square-root information matrix R and right-hand side d, stored by block rows (paper II-C, III).
+//!
+//! After QR factorization of the whitened measurement Jacobian, A = Q [R; 0] (eq. 7) and
+//! ||Aθ - b||² = ||Rθ - d||² + ||e||² (eq. 8), so the least-squares solution solves Rθ = d (eq. 9).
+//!
+//! Storage: one [`BlockRow`] per variable, in the current elimination order ("position"). A block row
+//! is a dense row-major panel of `d x width` scalars: the variable's upper-triangular diagonal block
+//! followed by the dense blocks to its right, in ascending position, so that each scalar row of R is
+//! one contiguous slice (the Givens rotations of [`givens`] and the back-substitution of [`solve`]
+//! stream over it). Everything here is in positions; the solver maps positions to variables.
+//!
+//! - [`givens`]: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B).
+//! - [`cholesky`]: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A).
+//! - [`solve`]: back-substitution Rθ = d and forward substitution Rᵀy = b.
+//! - [`reconstruct`]: dense R, RᵀR and Rᵀd, the test oracle.
+
+pub mod cholesky;
+pub mod givens;
+pub mod reconstruct;
+pub mod solve;
+
+/// One block row of R: the variable at position `cols[0]` and its blocks to the right.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BlockRow {
+    /// Positions of the blocks in this row, ascending; `cols[0]` is the row's own position.
+    pub cols: Vec<usize>,
+    /// Scalar column offset of each block inside the panel; `offsets[k+1] - offsets[k]` is the
+    /// dimension of block `k`, and the last entry is the panel width.
+    pub offsets: Vec<usize>,
+    /// Row-major panel, `dim x width`; the first `dim x dim` block is upper triangular.
+    pub values: Vec<f64>,
+    /// The rows' part of d.
+    pub rhs: Vec<f64>,
+}
+
+impl BlockRow {
+    /// An empty row (all zeros) for a new variable at `position` of dimension `dim` (paper III-B).
+    pub fn empty(position: usize, dim: usize) -> BlockRow {
+        BlockRow { cols: vec![position], offsets: vec![0, dim], values: vec![0.0; dim * dim], rhs: vec![0.0; dim] }
+    }
+    /// The row's dimension (its variable's).
+    pub fn dim(&self) -> usize {
+        self.rhs.len()
+    }
+    /// Panel width in scalars.
+    pub fn width(&self) -> usize {
+        *self.offsets.last().unwrap_or(&0)
+    }
+    /// Scalar row `i` of the panel.
+    pub fn row(&self, i: usize) -> &[f64] {
+        let w = self.width();
+        &self.values[i * w..(i + 1) * w]
+    }
+    /// Index of the block at `position` in `cols`, if present.
+    pub fn find(&self, position: usize) -> Option<usize> {
+        self.cols.binary_search(&position).ok()
+    }
+    /// Structural nonzeros of this row in R's upper triangle.
+    pub fn nnz(&self) -> usize {
+        let d = self.dim();
+        d * (d + 1) / 2 + d * (self.width() - d)
+    }
+}
+
+/// R and d in block-row form, over variables at positions `0..len()`.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SqrtInformation {
+    rows: Vec<BlockRow>,
+    /// Scalar offset of each position, and the total dimension at the end.
+    scalar_offsets: Vec<usize>,
+    /// Accumulated squared residual ||e||² of rows eliminated completely (eq. 8).
+    residual_squared: f64,
+}
+
+impl SqrtInformation {
+    /// An empty factor.
+    pub fn new() -> SqrtInformation {
+        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0 }
+    }
+    /// Empty rows for variables of the given dimensions, in position order.
+    pub fn with_dims(dims: &[usize]) -> SqrtInformation {
+        let mut r = SqrtInformation::new();
+        for &d in dims {
+            r.push_variable(d);
+        }
+        r
+    }
+    /// Build from complete block rows (position `k` must be `rows[k]`).
+    pub fn from_rows(rows: Vec<BlockRow>) -> SqrtInformation {
+        let mut scalar_offsets = Vec::with_capacity(rows.len() + 1);
+        scalar_offsets.push(0);
+        for row in &rows {
+            let last = *scalar_offsets.last().unwrap();
+            scalar_offsets.push(last + row.dim());
+        }
+        SqrtInformation { rows, scalar_offsets, residual_squared: 0.0 }
+    }
+    /// Extend R by an empty block row and column, d by zeros (paper III-B); returns the position.
+    pub fn push_variable(&mut self, dim: usize) -> usize {
+        let position = self.rows.len();
+        self.rows.push(BlockRow::empty(position, dim));
+        let last = *self.scalar_offsets.last().unwrap();
+        self.scalar_offsets.push(last + dim);
+        position
+    }
+    /// Number of block rows (variables).
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+    /// Whether there are no variables.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+    /// Total scalar dimension n.
+    pub fn dim(&self) -> usize {
+        *self.scalar_offsets.last().unwrap()
+    }
+    /// Dimension of the block at `position`.
+    pub fn block_dim(&self, position: usize) -> usize {
+        self.rows[position].dim()
+    }
+    /// Scalar offset of the block at `position`.
+    pub fn scalar_offset(&self, position: usize) -> usize {
+        self.scalar_offsets[position]
+    }
+    /// The block row at `position`.
+    pub fn row(&self, position: usize) -> &BlockRow {
+        &self.rows[position]
+    }
+    /// All block rows.
+    pub fn rows(&self) -> &[BlockRow] {
+        &self.rows
+    }
+    /// Structural nonzeros of R's upper triangle (scalar).
+    pub fn nnz(&self) -> usize {
+        self.rows.iter().map(|r| r.nnz()).sum()
+    }
+    /// ||e||² of eq. 8 accumulated over the rows eliminated since the last refactorization.
+    pub fn residual_squared(&self) -> f64 {
+        self.residual_squared
+    }
+    pub(crate) fn rows_mut(&mut self) -> &mut [BlockRow] {
+        &mut self.rows
+    }
+    pub(crate) fn add_residual(&mut self, r2: f64) {
+        self.residual_squared += r2;
+    }
+}
