@@ -1,1 +1,190 @@
-fn main() {}
+//! `isam`: run SLAM datasets through the isam library, incrementally (iSAM, the default) or in batch,
+//! and report what happened: a human summary on stdout, `--stats` JSON, `--per-step` CSV, the
+//! optimized graph as g2o, the trajectory as TUM/KITTI, and plots.
+
+mod plot;
+mod report;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use isam::io::{self, Format};
+use isam::runner::{run_batch, run_incremental};
+use isam::{BatchParams, IsamParams, Method};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(name = "isam", version, about = "Incremental smoothing and mapping (Kaess et al., T-RO 2008)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a dataset (iSAM text, g2o or TORO): incrementally by default, or in batch with --batch.
+    Run(RunArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum FormatArg {
+    Isam,
+    G2o,
+    Toro,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum MethodArg {
+    Gn,
+    Lm,
+    Dogleg,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum TrajectoryFormat {
+    Tum,
+    Kitti,
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// The dataset file.
+    file: PathBuf,
+    /// Batch optimization instead of incremental iSAM.
+    #[arg(long)]
+    batch: bool,
+    /// Batch method.
+    #[arg(long, value_enum, default_value = "gn")]
+    method: MethodArg,
+    /// Force the input format (default: detected from the content).
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
+    /// Maximum batch iterations.
+    #[arg(long, default_value_t = BatchParams::default().max_iterations)]
+    max_iterations: usize,
+    /// Incremental: back-substitute for the full solution every N steps.
+    #[arg(long, default_value_t = IsamParams::default().solve_every)]
+    solve_every: usize,
+    /// Incremental: batch step (relinearize, reorder, refactor) every N steps; 0 = never.
+    #[arg(long, default_value_t = IsamParams::default().reorder_every)]
+    reorder_every: usize,
+    /// Incremental: skip the final batch step.
+    #[arg(long)]
+    no_final_batch: bool,
+    /// Write run statistics as one JSON object.
+    #[arg(long, value_name = "FILE")]
+    stats: Option<PathBuf>,
+    /// Incremental: write per-step statistics as CSV (step,seconds,batch,givens,nnz_r).
+    #[arg(long, value_name = "FILE")]
+    per_step: Option<PathBuf>,
+    /// Write the optimized graph as g2o.
+    #[arg(long, value_name = "FILE")]
+    output: Option<PathBuf>,
+    /// Write the trajectory for evaluation (TUM by default; KITTI with --trajectory-format kitti).
+    #[arg(long, value_name = "FILE")]
+    trajectory: Option<PathBuf>,
+    /// Trajectory file format.
+    #[arg(long, value_enum, default_value = "tum")]
+    trajectory_format: TrajectoryFormat,
+    /// Draw the final map (trajectory, landmarks) and, for incremental runs, the time per step
+    /// (PNG, or SVG by extension).
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+    /// No summary on stdout.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(args) => run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn progress_bar(total: usize) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr_with_hz(10));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  {msg}  ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+fn run(args: RunArgs) -> Result<(), String> {
+    let format = args.format.map(|f| match f {
+        FormatArg::Isam => Format::Isam,
+        FormatArg::G2o => Format::G2o,
+        FormatArg::Toro => Format::Toro,
+    });
+    let t_read = std::time::Instant::now();
+    let dataset = io::read(&args.file, format).map_err(|e| e.to_string())?;
+    let read_seconds = t_read.elapsed().as_secs_f64();
+    if args.batch {
+        let params = BatchParams {
+            method: match args.method {
+                MethodArg::Gn => Method::GaussNewton,
+                MethodArg::Lm => Method::LevenbergMarquardt,
+                MethodArg::Dogleg => Method::DogLeg,
+            },
+            max_iterations: args.max_iterations,
+            ..BatchParams::default()
+        };
+        let mut run = run_batch(&dataset, &params).map_err(|e| e.to_string())?;
+        run.stats.read_seconds = read_seconds;
+        if !args.quiet {
+            report::print_batch(&run);
+        }
+        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), &dataset, &run.values, &run.stats)?;
+        if args.per_step.is_some() {
+            return Err("--per-step needs an incremental run (drop --batch)".into());
+        }
+        if let Some(path) = &args.plot {
+            plot::draw(path, &run.values, None).map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+    } else {
+        let params = IsamParams {
+            solve_every: args.solve_every,
+            reorder_every: args.reorder_every,
+            final_batch: !args.no_final_batch,
+            ..IsamParams::default()
+        };
+        params.validate().map_err(|e| e.to_string())?;
+        let bar = progress_bar(dataset.steps().len());
+        let mut run = run_incremental(&dataset, &params, |s, _total| {
+            bar.inc(1);
+            if s.step % 50 == 0 {
+                bar.set_message(format!("nnz(R) {}", s.nnz_r));
+            }
+        })
+        .map_err(|e| {
+            bar.abandon();
+            e.to_string()
+        })?;
+        bar.finish_and_clear();
+        run.stats.read_seconds = read_seconds;
+        let values = run.solver.estimate();
+        if !args.quiet {
+            report::print_incremental(&run);
+        }
+        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), &dataset, &values, &run.stats)?;
+        if let Some(path) = &args.per_step {
+            report::write_per_step(path, &run.per_step)?;
+        }
+        if let Some(path) = &args.plot {
+            plot::draw(path, &values, Some(&run.per_step)).map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+    }
+    Ok(())
+}

@@ -48,6 +48,7 @@ pub mod noise;
 pub mod ordering;
 pub mod solver;
 pub mod sparse;
+pub mod runner;
 pub mod values;
 
 pub use error::{Error, Result};

@@ -423,3 +423,37 @@ fn initialize_rules() {
     assert_eq!(l.line_kind(), "PosePoint2");
     assert_eq!(l.keys(), vec![Key::pose(0), Key::landmark(0)]);
 }
+
+/// iSAM EDGE3: our chi2 with the carried noise agrees with iSAM's (Euler-angle error, file
+/// sqrt-information in iSAM's error order) to second order near the measurement.
+#[test]
+fn isam_edge3_chi2_matches_isam_near_measurement() {
+    let s_upper: [f64; 21] = [
+        10.0, 0.5, 0.2, 0.1, 0.3, 0.4, 9.0, 0.6, 0.2, 0.1, 0.3, 8.0, 0.4, 0.5, 0.6, 20.0, 1.0, 2.0, 15.0, 1.5, 25.0,
+    ];
+    let nums: Vec<String> = s_upper.iter().map(|v| v.to_string()).collect();
+    let text = format!("EDGE3 0 1 0.8 -0.3 0.2 0.4 -0.6 0.9 {}\n", nums.join(" "));
+    let d = io::read_str(&text, "", None).unwrap();
+    let DatasetMeasurement::BetweenPose3 { measured: z, .. } = d.entries[1].measurement.clone() else { panic!() };
+    let s = isam::noise::unpack_upper(6, &s_upper, false).unwrap();
+    let mut m = s.clone();
+    let rot = [[s[(5, 5)], s[(4, 5)], s[(3, 5)]], [0.0, s[(4, 4)], s[(3, 4)]], [0.0, 0.0, s[(3, 3)]]];
+    for i in 0..3 {
+        for j in 0..3 {
+            m[(3 + i, 3 + j)] = rot[i][j];
+        }
+    }
+    let f = d.entries[1].measurement.to_factor().unwrap();
+    let a = Pose3::new(Rot3::from_ypr(0.2, 0.1, -0.3), nalgebra::Vector3::new(1.0, 2.0, 3.0));
+    for (k, delta) in [[1e-3, -2e-3, 1e-3, 2e-3, -1e-3, 1.5e-3], [-2e-3, 1e-3, 0.0, -1e-3, 2e-3, 1e-3]].iter().enumerate() {
+        let b = a.compose(&z).retract(delta);
+        let rel = a.between(&b);
+        let (y, p, r) = rel.rotation.ypr();
+        let (yz, pz, rz) = z.rotation.ypr();
+        let t = rel.translation - z.translation;
+        let e = nalgebra::DVector::from_vec(vec![t.x, t.y, t.z, y - yz, p - pz, r - rz]);
+        let want = (&m * e).norm_squared();
+        let got = chi2(f.as_ref(), &[&Variable::Pose3(a), &Variable::Pose3(b)]).unwrap();
+        assert!((got - want).abs() < 3e-3 * want, "case {k}: ours {got} vs iSAM {want}");
+    }
+}

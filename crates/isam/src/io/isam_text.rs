@@ -9,7 +9,7 @@
 //! - `EDGE3 i j x y z roll pitch yaw` + 21 (or + 0: S = I): rotation Rz(yaw)Ry(pitch)Rx(roll), S in
 //!   the order x y z roll pitch yaw. If i > j the measurement is inverted and the ids swapped (S is
 //!   not transformed, as iSAM does). S is carried to our tangent (v, ω) at the measurement, see
-//!   [`pose3_noise`].
+//!   `pose3_noise` below.
 //!
 //! Square-root information diagonals must be positive. There are no vertices: initial values come
 //! from dead reckoning and a gauge prior at the origin is added on the first pose (iSAM 1.7).

@@ -171,7 +171,7 @@ pub(crate) fn check_sqrt_diagonal(record: &Record<'_>, dim: usize, upper: &[f64]
     let mut k = 0;
     for i in 0..dim {
         let v = upper[k];
-        if !(v > 0.0) {
+        if v.is_nan() || v <= 0.0 {
             return Err(record.error(format!(
                 "{}: square-root information diagonal entry {} (field {}) is {v}; it must be positive",
                 record.name,

@@ -1,0 +1,108 @@
+//! `--plot`: the final map (trajectory as a line, landmarks as crosses; 3D datasets projected on x-y)
+//! and, for incremental runs, the time per step with batch steps marked. PNG or SVG by extension.
+
+use isam::solver::UpdateStats;
+use isam::{Values, Variable};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Draw the map and (if given) the per-step timing side by side.
+pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>) -> DrawResult {
+    let size = if steps.is_some() { (1600, 800) } else { (900, 800) };
+    let svg = path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("svg")).unwrap_or(false);
+    if svg {
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        draw_on(&root, values, steps)?;
+        root.present()?;
+    } else {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        draw_on(&root, values, steps)?;
+        root.present()?;
+    }
+    Ok(())
+}
+
+fn draw_on<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, values: &Values, steps: Option<&[UpdateStats]>) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let (map_area, time_area) = match steps {
+        Some(_) => {
+            let (a, b) = root.split_horizontally(800);
+            (a, Some(b))
+        }
+        None => (root.clone(), None),
+    };
+    let mut poses: Vec<(u64, (f64, f64))> = Vec::new();
+    let mut landmarks: Vec<(f64, f64)> = Vec::new();
+    for (key, value) in values.iter() {
+        let xy = match value {
+            Variable::Pose2(p) => (p.x(), p.y()),
+            Variable::Pose3(p) => (p.translation.x, p.translation.y),
+            Variable::Point2(p) => (p.x, p.y),
+            Variable::Point3(p) => (p.x, p.y),
+        };
+        if key.is_pose() {
+            poses.push((key.index(), xy));
+        } else {
+            landmarks.push(xy);
+        }
+    }
+    poses.sort_by_key(|p| p.0);
+    let all: Vec<(f64, f64)> = poses.iter().map(|p| p.1).chain(landmarks.iter().copied()).collect();
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in &all {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if all.is_empty() {
+        (x0, x1, y0, y1) = (-1.0, 1.0, -1.0, 1.0);
+    }
+    // equal aspect
+    let span = (x1 - x0).max(y1 - y0).max(1e-9) * 1.05;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut chart = ChartBuilder::on(&map_area)
+        .caption("map", ("sans-serif", 24))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)?;
+    chart.configure_mesh().disable_mesh().draw()?;
+    chart
+        .draw_series(LineSeries::new(poses.iter().map(|p| p.1), &BLUE))?
+        .label(format!("trajectory ({} poses)", poses.len()))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    if !landmarks.is_empty() {
+        chart
+            .draw_series(landmarks.iter().map(|&p| Cross::new(p, 3, RED.stroke_width(1))))?
+            .label(format!("landmarks ({})", landmarks.len()))
+            .legend(|(x, y)| Cross::new((x + 10, y), 3, RED));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    if let (Some(area), Some(steps)) = (time_area, steps) {
+        let tmax = steps.iter().map(|s| s.seconds_total).fold(1e-9, f64::max) * 1.1;
+        let mut chart = ChartBuilder::on(&area)
+            .caption("time per step", ("sans-serif", 24))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0usize..steps.len().max(1), (1e-7f64..tmax).log_scale())?;
+        chart.configure_mesh().x_desc("step").y_desc("seconds").draw()?;
+        chart
+            .draw_series(steps.iter().filter(|s| !s.batch).map(|s| Circle::new((s.step, s.seconds_total.max(1e-7)), 1, BLUE.filled())))?
+            .label("incremental step")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, BLUE.filled()));
+        chart
+            .draw_series(steps.iter().filter(|s| s.batch).map(|s| Circle::new((s.step, s.seconds_total.max(1e-7)), 3, RED.filled())))?
+            .label("batch step (reorder + relinearize)")
+            .legend(|(x, y)| Circle::new((x + 10, y), 3, RED.filled()));
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    Ok(())
+}

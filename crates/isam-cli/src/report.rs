@@ -1,0 +1,90 @@
+//! Human summaries on stdout and the machine-readable outputs (`--stats`, `--per-step`, `--output`,
+//! `--trajectory`).
+
+use isam::io::{self, Dataset};
+use isam::runner::{BatchRun, IncrementalRun, RunStats};
+use isam::solver::UpdateStats;
+use isam::Values;
+use std::io::Write;
+use std::path::PathBuf;
+
+fn header(s: &RunStats) {
+    println!(
+        "{}: {} poses, {} landmarks, {} factors (n = {}, m = {})",
+        s.dataset, s.poses, s.landmarks, s.factors, s.variables, s.measurement_rows
+    );
+}
+
+/// Summary of a batch run.
+pub fn print_batch(run: &BatchRun) {
+    let s = &run.stats;
+    header(s);
+    println!(
+        "batch {}: {} iterations{}, chi2 {:.6} -> {:.6}, normalized chi2 {:.6}",
+        s.method,
+        s.iterations,
+        if s.converged { "" } else { " (iteration limit)" },
+        s.initial_chi2,
+        s.chi2,
+        s.normalized_chi2
+    );
+    println!("nnz(R) {}, {:.3} s (read {:.3} s)", s.nnz_r, s.total_seconds, s.read_seconds);
+}
+
+/// Summary of an incremental run.
+pub fn print_incremental(run: &IncrementalRun) {
+    let s = &run.stats;
+    header(s);
+    println!(
+        "iSAM: {} steps, {} batch steps, {} Givens rotations, chi2 {:.6}, normalized chi2 {:.6}",
+        s.steps, s.batch_steps, s.givens_rotations, s.chi2, s.normalized_chi2
+    );
+    let p = &s.phase_seconds;
+    println!(
+        "nnz(R) {}, {:.3} s total, slowest step {:.4} s (linearize {:.3}, givens {:.3}, ordering {:.3}, factor {:.3}, solve {:.3})",
+        s.nnz_r, s.total_seconds, s.max_step_seconds, p.linearize, p.givens, p.ordering, p.factor, p.solve
+    );
+}
+
+fn create(path: &PathBuf) -> Result<std::io::BufWriter<std::fs::File>, String> {
+    std::fs::File::create(path).map(std::io::BufWriter::new).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Write `--stats`, `--output`, `--trajectory` when asked.
+pub fn write_outputs(
+    stats_path: &Option<PathBuf>,
+    output: &Option<PathBuf>,
+    trajectory: &Option<PathBuf>,
+    kitti: bool,
+    dataset: &Dataset,
+    values: &Values,
+    stats: &RunStats,
+) -> Result<(), String> {
+    if let Some(path) = stats_path {
+        let mut f = create(path)?;
+        serde_json::to_writer_pretty(&mut f, stats).map_err(|e| format!("{}: {e}", path.display()))?;
+        writeln!(f).and_then(|_| f.flush()).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    if let Some(path) = output {
+        io::write_g2o(path, &dataset.entries, values).map_err(|e| e.to_string())?;
+    }
+    if let Some(path) = trajectory {
+        if kitti {
+            io::write_kitti(path, values).map_err(|e| e.to_string())?;
+        } else {
+            io::write_tum(path, values).map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(())
+}
+
+/// `--per-step`: `step,seconds,batch,givens,nnz_r`, one row per step.
+pub fn write_per_step(path: &PathBuf, steps: &[UpdateStats]) -> Result<(), String> {
+    let mut f = create(path)?;
+    let io_err = |e: std::io::Error| format!("{}: {e}", path.display());
+    writeln!(f, "step,seconds,batch,givens,nnz_r").map_err(io_err)?;
+    for s in steps {
+        writeln!(f, "{},{:.9},{},{},{}", s.step, s.seconds_total, u8::from(s.batch), s.givens_rotations, s.nnz_r).map_err(io_err)?;
+    }
+    f.flush().map_err(io_err)
+}

@@ -1,0 +1,247 @@
+//! Running a whole dataset: incrementally as iSAM 1.7's `isam` program does (a step per new pose,
+//! new poses initialized by composing the measurement onto the current estimate of the older pose,
+//! new landmarks from their first measurement), or in batch from the dataset's initial values.
+//!
+//! The results carry the statistics the CLI writes with `--stats` ([`RunStats`]). Nothing is printed:
+//! progress reaches the caller through a callback.
+
+use crate::error::{Error, Result};
+use crate::io::Dataset;
+use crate::solver::{optimize, BatchParams, BatchStats, FactorGraph, Isam, IsamParams, UpdateStats};
+use crate::values::Values;
+use std::time::Instant;
+
+/// Statistics of a run, the keys of the CLI's `--stats` JSON.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunStats {
+    /// Dataset name (file stem).
+    pub dataset: String,
+    /// "incremental" or "batch".
+    pub mode: String,
+    /// Optimization method of batch runs ("gn", "lm", "dogleg"); "isam" for incremental runs.
+    pub method: String,
+    /// Number of poses.
+    pub poses: usize,
+    /// Number of landmarks.
+    pub landmarks: usize,
+    /// Number of factors, priors included.
+    pub factors: usize,
+    /// Scalar dimension n of the variables.
+    pub variables: usize,
+    /// Scalar measurement rows m, priors included.
+    pub measurement_rows: usize,
+    /// chi2 = Σ ||S e||² at the result.
+    pub chi2: f64,
+    /// chi2 / (m - n).
+    pub normalized_chi2: f64,
+    /// chi2 at the initial values (batch) .
+    pub initial_chi2: f64,
+    /// Structural nonzeros of R's upper triangle at the end.
+    pub nnz_r: usize,
+    /// Batch: optimizer iterations. Incremental: batch steps (each one Gauss-Newton iteration).
+    pub iterations: usize,
+    /// Whether the batch optimizer met a convergence criterion.
+    pub converged: bool,
+    /// Wall-clock seconds of the solve (reading the file excluded).
+    pub total_seconds: f64,
+    /// Incremental steps (0 for batch).
+    pub steps: usize,
+    /// Batch steps of an incremental run, the final one included.
+    pub batch_steps: usize,
+    /// Givens rotations over the run.
+    pub givens_rotations: usize,
+    /// The slowest step's seconds.
+    pub max_step_seconds: f64,
+    /// Seconds reading and parsing the file.
+    pub read_seconds: f64,
+    /// Seconds by phase over the run: linearize, givens, ordering, factor, solve.
+    pub phase_seconds: PhaseSeconds,
+}
+
+/// Seconds spent in each phase over a run.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PhaseSeconds {
+    /// Linearizing factors.
+    pub linearize: f64,
+    /// Givens updates.
+    pub givens: f64,
+    /// COLAMD ordering.
+    pub ordering: f64,
+    /// Batch factorization.
+    pub factor: f64,
+    /// Back-substitution.
+    pub solve: f64,
+}
+
+impl PhaseSeconds {
+    fn add(&mut self, s: &UpdateStats) {
+        self.linearize += s.seconds_linearize;
+        self.givens += s.seconds_givens;
+        self.ordering += s.seconds_ordering;
+        self.factor += s.seconds_factor;
+        self.solve += s.seconds_solve;
+    }
+}
+
+/// The result of an incremental run.
+#[derive(Debug)]
+pub struct IncrementalRun {
+    /// The solver at the end (R, ordering, estimate, covariances...).
+    pub solver: Isam,
+    /// Per-step statistics, the final batch step last (if any).
+    pub per_step: Vec<UpdateStats>,
+    /// Summary statistics.
+    pub stats: RunStats,
+}
+
+/// The result of a batch run.
+#[derive(Debug)]
+pub struct BatchRun {
+    /// The optimized values.
+    pub values: Values,
+    /// The optimizer's statistics.
+    pub batch: BatchStats,
+    /// Summary statistics.
+    pub stats: RunStats,
+}
+
+fn base_stats(dataset: &Dataset, graph: &FactorGraph) -> RunStats {
+    RunStats {
+        dataset: dataset.name(),
+        poses: dataset.num_poses(),
+        landmarks: dataset.num_landmarks(),
+        factors: graph.num_factors(),
+        variables: graph.dim(),
+        measurement_rows: graph.measurement_rows(),
+        ..Default::default()
+    }
+}
+
+fn normalized(chi2: f64, m: usize, n: usize) -> f64 {
+    if m > n {
+        chi2 / (m - n) as f64
+    } else {
+        f64::NAN
+    }
+}
+
+fn with_line(dataset: &Dataset, line: usize, e: Error) -> Error {
+    match e {
+        Error::Parse { .. } => e,
+        other if line > 0 => Error::Parse { file: dataset.path.clone(), line, message: other.to_string() },
+        other => other,
+    }
+}
+
+/// Build the whole factor graph of a dataset (variables registered with their kinds).
+pub fn build_graph(dataset: &Dataset, initial: &Values) -> Result<FactorGraph> {
+    let mut graph = FactorGraph::new();
+    for entry in &dataset.entries {
+        for key in entry.measurement.keys() {
+            if graph.index_of(key).is_none() {
+                let kind = initial.at(key)?.kind();
+                graph.add_variable(key, kind)?;
+            }
+        }
+        let factor = entry.measurement.to_factor().map_err(|e| with_line(dataset, entry.line, e))?;
+        graph.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
+    }
+    Ok(graph)
+}
+
+/// Batch optimization of a dataset from its initial values ([`Dataset::initial_values`]).
+pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
+    params.validate()?;
+    let start = Instant::now();
+    let initial = dataset.initial_values()?;
+    let graph = build_graph(dataset, &initial)?;
+    let result = optimize(&graph, &initial, params)?;
+    let mut stats = base_stats(dataset, &graph);
+    stats.mode = "batch".into();
+    stats.method = match params.method {
+        crate::solver::Method::GaussNewton => "gn",
+        crate::solver::Method::LevenbergMarquardt => "lm",
+        crate::solver::Method::DogLeg => "dogleg",
+    }
+    .into();
+    stats.chi2 = result.stats.final_chi2;
+    stats.initial_chi2 = result.stats.initial_chi2;
+    stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.variables);
+    stats.nnz_r = result.stats.nnz_r;
+    stats.iterations = result.stats.iterations;
+    stats.converged = result.stats.converged;
+    stats.total_seconds = start.elapsed().as_secs_f64();
+    Ok(BatchRun { values: result.values, batch: result.stats, stats })
+}
+
+/// Incremental iSAM over a dataset, one step per new pose; `progress(step_stats, total_steps)` is
+/// called after every step.
+pub fn run_incremental(
+    dataset: &Dataset,
+    params: &IsamParams,
+    mut progress: impl FnMut(&UpdateStats, usize),
+) -> Result<IncrementalRun> {
+    params.validate()?;
+    let start = Instant::now();
+    let mut solver = Isam::new(params.clone())?;
+    let steps = dataset.steps();
+    let total = steps.len();
+    let mut per_step = Vec::with_capacity(total + 1);
+    let mut phases = PhaseSeconds::default();
+    let mut max_step = 0.0f64;
+    for range in steps {
+        let t0 = Instant::now();
+        for entry in &dataset.entries[range] {
+            let m = &entry.measurement;
+            for key in m.keys() {
+                if solver.graph().index_of(key).is_some() {
+                    continue;
+                }
+                let lookup = |k: crate::key::Key| solver.estimate_of(k).ok();
+                let value = match m.initialize(&lookup) {
+                    Some((k, v)) if k == key => Some(v),
+                    _ => dataset.vertices.get(key).cloned(),
+                };
+                let value = value.ok_or_else(|| {
+                    with_line(
+                        dataset,
+                        entry.line,
+                        Error::Key { key: key.to_string(), message: "cannot be initialized: no vertex value and the measurement does not determine it".into() },
+                    )
+                })?;
+                solver.add_variable(key, value).map_err(|e| with_line(dataset, entry.line, e))?;
+            }
+            let factor = m.to_factor().map_err(|e| with_line(dataset, entry.line, e))?;
+            solver.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
+        }
+        let mut s = solver.update()?;
+        s.seconds_total = t0.elapsed().as_secs_f64();
+        max_step = max_step.max(s.seconds_total);
+        phases.add(&s);
+        progress(&s, total);
+        per_step.push(s);
+    }
+    if let Some(mut s) = solver.finish()? {
+        s.step = per_step.len();
+        max_step = max_step.max(s.seconds_total);
+        phases.add(&s);
+        per_step.push(s);
+    }
+    let total_seconds = start.elapsed().as_secs_f64();
+    let graph = solver.graph();
+    let mut stats = base_stats(dataset, graph);
+    stats.mode = "incremental".into();
+    stats.method = "isam".into();
+    stats.chi2 = solver.chi2()?;
+    stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.variables);
+    stats.nnz_r = solver.sqrt_information().nnz();
+    stats.iterations = solver.batch_steps();
+    stats.converged = true;
+    stats.total_seconds = total_seconds;
+    stats.steps = total;
+    stats.batch_steps = solver.batch_steps();
+    stats.givens_rotations = solver.total_givens_rotations();
+    stats.max_step_seconds = max_step;
+    stats.phase_seconds = phases;
+    Ok(IncrementalRun { solver, per_step, stats })
+}

@@ -1,0 +1,528 @@
+//! Shared test oracle for the solver tests (included with `mod solver_oracle;` by the other
+//! `solver_*.rs` files; as a test target of its own it only runs the self-checks at the bottom).
+//!
+//! The oracle rebuilds the linear system A, b densely and checks the invariants of the paper
+//! (eq. 7-9): RᵀR = AᵀA, Rᵀd = Aᵀb, and R⁻¹d equals the dense least-squares solution.
+
+#![allow(dead_code)]
+
+use isam::factors::{linearize, Linearization};
+use isam::sparse::SqrtInformation;
+use isam::{Isam, Values, Variable};
+use nalgebra::{DMatrix, DVector};
+
+/// A deterministic RNG (SplitMix64) with Gaussian samples, so that proptest only draws seeds.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    /// Uniform integer in [0, n).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.uniform() < p
+    }
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+    pub fn normals(&mut self, n: usize) -> Vec<f64> {
+        (0..n).map(|_| self.normal()).collect()
+    }
+}
+
+/// Dense A (m x n, columns by position scalar offsets) and b from the solver's `linear_system()`.
+pub fn dense_system(isam: &Isam) -> (DMatrix<f64>, DVector<f64>) {
+    let r = isam.sqrt_information();
+    let sys = isam.linear_system().expect("linear_system");
+    dense_from_linearizations(r, sys.iter().map(|(p, l)| (p.as_slice(), l)))
+}
+
+/// Dense A, b from (positions, linearization) pairs; positions index `r`'s block layout.
+pub fn dense_from_linearizations<'a>(
+    r: &SqrtInformation,
+    sys: impl Iterator<Item = (&'a [usize], &'a Linearization)> + Clone,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let n = r.dim();
+    let m: usize = sys.clone().map(|(_, l)| l.rows).sum();
+    let mut a = DMatrix::zeros(m, n);
+    let mut b = DVector::zeros(m);
+    let mut row = 0;
+    for (positions, lin) in sys {
+        assert_eq!(positions.len(), lin.blocks.len());
+        for (&p, block) in positions.iter().zip(&lin.blocks) {
+            let d = r.block_dim(p);
+            let o = r.scalar_offset(p);
+            assert_eq!(block.len(), lin.rows * d, "block size");
+            for i in 0..lin.rows {
+                for c in 0..d {
+                    a[(row + i, o + c)] += block[i * d + c];
+                }
+            }
+        }
+        for i in 0..lin.rows {
+            b[row + i] = lin.rhs[i];
+        }
+        row += lin.rows;
+    }
+    (a, b)
+}
+
+/// AᵀA and Aᵀb, exploiting the sparsity of A's rows.
+pub fn normal_equations(a: &DMatrix<f64>, b: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
+    let n = a.ncols();
+    let mut ata = DMatrix::zeros(n, n);
+    let mut atb = DVector::zeros(n);
+    let mut nz = Vec::new();
+    for i in 0..a.nrows() {
+        nz.clear();
+        for j in 0..n {
+            if a[(i, j)] != 0.0 {
+                nz.push(j);
+            }
+        }
+        for &j in &nz {
+            let aij = a[(i, j)];
+            atb[j] += aij * b[i];
+            for &k in &nz {
+                ata[(j, k)] += aij * a[(i, k)];
+            }
+        }
+    }
+    (ata, atb)
+}
+
+/// The same on R, d: RᵀR and Rᵀd.
+pub fn r_normal_equations(r: &DMatrix<f64>, d: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
+    normal_equations(r, d)
+}
+
+/// AᵀA, Aᵀb built independently of `linear_system()`: every factor of the graph linearized here at
+/// `linearization_point()` with `isam::factors::linearize`, placed by `ordering().position`.
+pub fn independent_normal_equations(isam: &Isam) -> (DMatrix<f64>, DVector<f64>) {
+    let graph = isam.graph();
+    let x0 = isam.linearization_point();
+    let r = isam.sqrt_information();
+    let mut lins = Vec::new();
+    // Factors already in R are all factors of the graph once update() has run.
+    for f in 0..graph.num_factors() {
+        let factor = graph.factor(f);
+        let vars: Vec<&Variable> = factor.keys().iter().map(|&k| x0.at(k).unwrap()).collect();
+        let lin = linearize(factor, &vars).unwrap();
+        let positions: Vec<usize> = factor
+            .keys()
+            .iter()
+            .map(|&k| isam.ordering().position[graph.index_of(k).unwrap()])
+            .collect();
+        lins.push((positions, lin));
+    }
+    let (a, b) = dense_from_linearizations(r, lins.iter().map(|(p, l)| (p.as_slice(), l)));
+    normal_equations(&a, &b)
+}
+
+/// ||RᵀR − AᵀA||_F / ||AᵀA||_F and ||Rᵀd − Aᵀb|| / (||Aᵀb|| + ||A||_F ||b||).
+pub fn factor_errors(r: &SqrtInformation, ata: &DMatrix<f64>, atb: &DVector<f64>, a_fro: f64, b_norm: f64) -> (f64, f64) {
+    let (rtr, rtd) = r_normal_equations(&r.to_dense(), &r.rhs_dense());
+    let e1 = (&rtr - ata).norm() / ata.norm().max(f64::MIN_POSITIVE);
+    let e2 = (&rtd - atb).norm() / (atb.norm() + a_fro * b_norm).max(f64::MIN_POSITIVE);
+    (e1, e2)
+}
+
+/// Check RᵀR = AᵀA and Rᵀd = Aᵀb to `tol` (relative); Err describes the violation.
+pub fn check_factor(r: &SqrtInformation, a: &DMatrix<f64>, b: &DVector<f64>, tol: f64) -> Result<(), String> {
+    if r.dim() != a.ncols() {
+        return Err(format!("R has dimension {} but A has {} columns", r.dim(), a.ncols()));
+    }
+    let rd = r.to_dense();
+    for i in 0..rd.nrows() {
+        for j in 0..i {
+            if rd[(i, j)] != 0.0 {
+                return Err(format!("R is not upper triangular at ({i},{j})"));
+            }
+        }
+    }
+    if rd.iter().chain(r.rhs_dense().iter()).any(|v| !v.is_finite()) {
+        return Err("R or d has non-finite entries".into());
+    }
+    let (ata, atb) = normal_equations(a, b);
+    let (e1, e2) = factor_errors(r, &ata, &atb, a.norm(), b.norm());
+    if !(e1 <= tol) {
+        return Err(format!("||RᵀR − AᵀA|| / ||AᵀA|| = {e1:e} > {tol:e}"));
+    }
+    if !(e2 <= tol) {
+        return Err(format!("||Rᵀd − Aᵀb|| relative = {e2:e} > {tol:e}"));
+    }
+    Ok(())
+}
+
+/// Dense least-squares solution (AᵀA x = Aᵀb by Cholesky), in position order.
+pub fn dense_solution(ata: &DMatrix<f64>, atb: &DVector<f64>) -> Option<DVector<f64>> {
+    let chol = nalgebra::Cholesky::new(ata.clone())?;
+    Some(chol.solve(atb))
+}
+
+/// The solver's δ recovered from its estimate: local(x⁰, estimate) per variable, in position order.
+pub fn estimate_delta(isam: &Isam) -> DVector<f64> {
+    let graph = isam.graph();
+    let x0 = isam.linearization_point();
+    let est = isam.estimate();
+    let r = isam.sqrt_information();
+    let mut out = DVector::zeros(r.dim());
+    for v in 0..graph.num_variables() {
+        let k = graph.key(v);
+        let p = isam.ordering().position[v];
+        let o = r.scalar_offset(p);
+        let local = x0.at(k).unwrap().local(est.at(k).unwrap()).unwrap();
+        for (c, x) in local.iter().enumerate() {
+            out[o + c] = *x;
+        }
+    }
+    out
+}
+
+/// x⁰ ⊕ δ for δ in position order.
+pub fn retract_dense(isam: &Isam, delta: &DVector<f64>) -> Values {
+    let graph = isam.graph();
+    let x0 = isam.linearization_point();
+    let r = isam.sqrt_information();
+    let mut out = Values::new();
+    for v in 0..graph.num_variables() {
+        let k = graph.key(v);
+        let value = x0.at(k).unwrap();
+        let o = r.scalar_offset(isam.ordering().position[v]);
+        out.insert(k, value.retract(delta.as_slice()[o..o + value.dim()].as_ref())).unwrap();
+    }
+    out
+}
+
+/// max over variables of |local(a_k, b_k)|∞.
+pub fn values_distance(a: &Values, b: &Values) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let mut worst = 0.0f64;
+    for (k, va) in a.iter() {
+        let vb = b.at(k).unwrap();
+        for x in va.local(vb).unwrap() {
+            worst = worst.max(x.abs());
+        }
+    }
+    worst
+}
+
+/// All invariants after one update. `solved`: compare the estimate with the dense solution too.
+/// `independent`: also rebuild AᵀA from the factors directly.
+pub fn check_all(isam: &Isam, solved: bool, independent: bool, tol_factor: f64, tol_solution: f64) -> Result<(), String> {
+    let (a, b) = dense_system(isam);
+    check_factor(isam.sqrt_information(), &a, &b, tol_factor)?;
+    let (ata, atb) = normal_equations(&a, &b);
+    if independent {
+        let (ata2, atb2) = independent_normal_equations(isam);
+        let e = (&ata2 - &ata).norm() / ata.norm().max(f64::MIN_POSITIVE);
+        let e2 = (&atb2 - &atb).norm() / (atb.norm() + a.norm() * b.norm()).max(f64::MIN_POSITIVE);
+        if !(e <= 1e-13 && e2 <= 1e-13) {
+            return Err(format!("linear_system() differs from the factors linearized at linearization_point(): {e:e} {e2:e}"));
+        }
+        let (e1, e2) = factor_errors(isam.sqrt_information(), &ata2, &atb2, a.norm(), b.norm());
+        if !(e1 <= tol_factor && e2 <= tol_factor) {
+            return Err(format!("RᵀR / Rᵀd vs independently built AᵀA / Aᵀb: {e1:e} {e2:e}"));
+        }
+    }
+    if solved {
+        let x = dense_solution(&ata, &atb).ok_or("AᵀA is not positive definite")?;
+        let got = estimate_delta(isam);
+        let err = (&got - &x).amax();
+        let scale = x.amax();
+        if !(err <= tol_solution * (scale + 1e-3)) {
+            return Err(format!(
+                "estimate differs from x⁰ ⊕ dense solution: max |δ_isam − δ_dense| = {err:e} (|δ| = {scale:e})"
+            ));
+        }
+        let dense_est = retract_dense(isam, &x);
+        let dist = values_distance(&dense_est, &isam.estimate());
+        if !(dist <= tol_solution * (scale + 1e-3)) {
+            return Err(format!("estimate vs x⁰ ⊕ dense solution: {dist:e}"));
+        }
+        if isam.estimate().iter().any(|(_, v)| !v.is_finite()) {
+            return Err("non-finite estimate".into());
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Random SLAM problems.
+
+use isam::factors::{Bearing2, BetweenPose2, BetweenPose3, Factor, PosePoint2, PosePoint3, Prior, RangeBearing2};
+use isam::geometry::{LieGroup, Point2, Point3, Pose2, Pose3};
+use isam::noise::Gaussian;
+use isam::solver::FactorGraph;
+use isam::Key;
+
+/// A measurement, so that factors can be built twice (incremental and batch).
+#[derive(Clone, Debug)]
+pub enum Meas {
+    Prior(Key, Variable, Gaussian),
+    Between2(Key, Key, Pose2, Gaussian),
+    Between3(Key, Key, Pose3, Gaussian),
+    PosePoint2(Key, Key, Point2, Gaussian),
+    RangeBearing2(Key, Key, f64, f64, Gaussian),
+    Bearing2(Key, Key, f64, Gaussian),
+    PosePoint3(Key, Key, Point3, Gaussian),
+}
+
+impl Meas {
+    pub fn factor(&self) -> Box<dyn Factor> {
+        match self.clone() {
+            Meas::Prior(k, v, n) => Box::new(Prior::new(k, v, n).unwrap()),
+            Meas::Between2(a, b, z, n) => Box::new(BetweenPose2::new(a, b, z, n).unwrap()),
+            Meas::Between3(a, b, z, n) => Box::new(BetweenPose3::new(a, b, z, n).unwrap()),
+            Meas::PosePoint2(a, l, z, n) => Box::new(PosePoint2::new(a, l, z, n).unwrap()),
+            Meas::RangeBearing2(a, l, br, r, n) => Box::new(RangeBearing2::new(a, l, br, r, n).unwrap()),
+            Meas::Bearing2(a, l, br, n) => Box::new(Bearing2::new(a, l, br, n).unwrap()),
+            Meas::PosePoint3(a, l, z, n) => Box::new(PosePoint3::new(a, l, z, n).unwrap()),
+        }
+    }
+}
+
+/// One incremental step: new variables (initial values) and new measurements.
+#[derive(Clone, Debug, Default)]
+pub struct Step {
+    pub variables: Vec<(Key, Variable)>,
+    pub measurements: Vec<Meas>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Problem {
+    pub steps: Vec<Step>,
+    pub truth: Values,
+}
+
+impl Problem {
+    pub fn graph_and_initial(&self) -> (FactorGraph, Values) {
+        let mut g = FactorGraph::new();
+        let mut init = Values::new();
+        for s in &self.steps {
+            for (k, v) in &s.variables {
+                g.add_variable(*k, v.kind()).unwrap();
+                init.insert(*k, v.clone()).unwrap();
+            }
+            for m in &s.measurements {
+                g.add_factor(m.factor()).unwrap();
+            }
+        }
+        (g, init)
+    }
+    pub fn num_measurements(&self) -> usize {
+        self.steps.iter().map(|s| s.measurements.len()).sum()
+    }
+}
+
+/// A random well-conditioned noise model of dimension `n` with scale `sigma`: half of the time a
+/// full covariance (random SPD via `Gaussian::from_covariance`), else diagonal. Returns the model
+/// and a Cholesky factor L of its covariance (to sample noise as L·n).
+pub fn random_noise(rng: &mut Rng, n: usize, sigma: f64) -> (Gaussian, DMatrix<f64>) {
+    let cov = if rng.chance(0.5) {
+        let m = DMatrix::from_fn(n, n, |_, _| rng.normal() * 0.5);
+        let diag = DMatrix::from_diagonal(&DVector::from_fn(n, |_, _| rng.range(0.5, 1.5)));
+        (&m * m.transpose() + diag) * (sigma * sigma)
+    } else {
+        DMatrix::from_diagonal(&DVector::from_fn(n, |_, _| (sigma * rng.range(0.5, 2.0)).powi(2)))
+    };
+    let g = Gaussian::from_covariance(&cov).unwrap();
+    let l = nalgebra::Cholesky::new(cov).unwrap().l();
+    (g, l)
+}
+
+fn sample(rng: &mut Rng, l: &DMatrix<f64>) -> Vec<f64> {
+    let z = DVector::from_vec(rng.normals(l.nrows()));
+    (l * z).as_slice().to_vec()
+}
+
+/// Options of the random problem generator.
+#[derive(Clone, Debug)]
+pub struct GenOptions {
+    pub poses: usize,
+    pub three_d: bool,
+    /// Measurement noise scale (sigma of odometry translation etc.).
+    pub noise: f64,
+    /// Scale of the initial-value perturbation from ground truth.
+    pub init_perturbation: f64,
+    pub loop_probability: f64,
+    pub new_landmark_probability: f64,
+}
+
+impl Default for GenOptions {
+    fn default() -> Self {
+        GenOptions { poses: 20, three_d: false, noise: 0.05, init_perturbation: 0.05, loop_probability: 0.2, new_landmark_probability: 0.5 }
+    }
+}
+
+/// A random SLAM problem: pose chain with odometry, loop closures, landmarks seen from nearby poses.
+pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
+    let mut rng = Rng::new(seed);
+    let mut p = Problem::default();
+    let s = opts.noise;
+    let ip = opts.init_perturbation;
+    if !opts.three_d {
+        let mut poses: Vec<Pose2> = Vec::new();
+        let mut landmarks: Vec<Point2> = Vec::new();
+        for i in 0..opts.poses {
+            let mut step = Step::default();
+            let key = Key::pose(i as u64);
+            let truth = if i == 0 {
+                Pose2::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-3.0, 3.0))
+            } else {
+                poses[i - 1].compose(&Pose2::new(rng.range(0.7, 1.3), rng.range(-0.2, 0.2), rng.range(-0.5, 0.5)))
+            };
+            poses.push(truth);
+            p.truth.insert(key, truth).unwrap();
+            let init = truth.retract(&[rng.normal() * ip, rng.normal() * ip, rng.normal() * ip * 0.5]);
+            step.variables.push((key, Variable::Pose2(init)));
+            if i == 0 {
+                let (n, l) = random_noise(&mut rng, 3, 0.01);
+                let z = truth.retract(&sample(&mut rng, &l));
+                step.measurements.push(Meas::Prior(key, Variable::Pose2(z), n));
+            } else {
+                let mut between = |rng: &mut Rng, j: usize, step: &mut Step| {
+                    let (n, l) = random_noise(rng, 3, s);
+                    let z = poses[j].between(&truth).retract(&sample(rng, &l));
+                    step.measurements.push(Meas::Between2(Key::pose(j as u64), key, z, n));
+                };
+                between(&mut rng, i - 1, &mut step);
+                if i > 3 && rng.chance(opts.loop_probability) {
+                    let j = rng.below(i - 2);
+                    between(&mut rng, j, &mut step);
+                }
+            }
+            // Observe existing nearby landmarks; maybe create a new one.
+            let mut observe = |rng: &mut Rng, l: usize, lm: &Point2, step: &mut Step| {
+                let lk = Key::landmark(l as u64);
+                let q = truth.transform_to(lm);
+                if rng.chance(0.5) || q.norm() < 0.5 {
+                    let (n, lc) = random_noise(rng, 2, s);
+                    let e = sample(rng, &lc);
+                    step.measurements.push(Meas::PosePoint2(key, lk, Point2::new(q.x + e[0], q.y + e[1]), n));
+                } else {
+                    let (n, lc) = random_noise(rng, 2, s * 0.5);
+                    let e = sample(rng, &lc);
+                    let (bearing, range) = (q.y.atan2(q.x), q.norm());
+                    step.measurements.push(Meas::RangeBearing2(key, lk, bearing + e[0], range + e[1], n));
+                }
+            };
+            for (l, lm) in landmarks.clone().iter().enumerate() {
+                if (lm - truth.translation).norm() < 3.5 && rng.chance(0.7) {
+                    observe(&mut rng, l, lm, &mut step);
+                }
+            }
+            if rng.chance(opts.new_landmark_probability) {
+                let l = landmarks.len();
+                let lm = truth.transform_from(&Point2::new(rng.range(0.8, 3.0), rng.range(-2.0, 2.0)));
+                landmarks.push(lm);
+                let lk = Key::landmark(l as u64);
+                p.truth.insert(lk, lm).unwrap();
+                let init = Point2::new(lm.x + rng.normal() * ip, lm.y + rng.normal() * ip);
+                step.variables.push((lk, Variable::Point2(init)));
+                observe(&mut rng, l, &lm, &mut step);
+            }
+            p.steps.push(step);
+        }
+    } else {
+        let mut poses: Vec<Pose3> = Vec::new();
+        let mut landmarks: Vec<Point3> = Vec::new();
+        for i in 0..opts.poses {
+            let mut step = Step::default();
+            let key = Key::pose(i as u64);
+            let truth = if i == 0 {
+                Pose3::IDENTITY.retract(&[rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)])
+            } else {
+                let d = Pose3::IDENTITY.retract(&[rng.range(0.7, 1.3), rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1), rng.range(-0.4, 0.4)]);
+                poses[i - 1].compose(&d)
+            };
+            poses.push(truth);
+            p.truth.insert(key, truth).unwrap();
+            let pert: Vec<f64> = (0..6).map(|c| rng.normal() * ip * if c < 3 { 1.0 } else { 0.5 }).collect();
+            step.variables.push((key, Variable::Pose3(truth.retract(&pert))));
+            if i == 0 {
+                let (n, l) = random_noise(&mut rng, 6, 0.01);
+                let z = truth.retract(&sample(&mut rng, &l));
+                step.measurements.push(Meas::Prior(key, Variable::Pose3(z), n));
+            } else {
+                let mut between = |rng: &mut Rng, j: usize, step: &mut Step| {
+                    let (n, l) = random_noise(rng, 6, s);
+                    let z = poses[j].between(&truth).retract(&sample(rng, &l));
+                    step.measurements.push(Meas::Between3(Key::pose(j as u64), key, z, n));
+                };
+                between(&mut rng, i - 1, &mut step);
+                if i > 3 && rng.chance(opts.loop_probability) {
+                    let j = rng.below(i - 2);
+                    between(&mut rng, j, &mut step);
+                }
+            }
+            let observe = |rng: &mut Rng, l: usize, lm: &Point3, step: &mut Step| {
+                let q = truth.transform_to(lm);
+                let (n, lc) = random_noise(rng, 3, s);
+                let e = sample(rng, &lc);
+                step.measurements.push(Meas::PosePoint3(key, Key::landmark(l as u64), Point3::new(q.x + e[0], q.y + e[1], q.z + e[2]), n));
+            };
+            for (l, lm) in landmarks.clone().iter().enumerate() {
+                if (lm - truth.translation).norm() < 3.5 && rng.chance(0.7) {
+                    observe(&mut rng, l, lm, &mut step);
+                }
+            }
+            if rng.chance(opts.new_landmark_probability) {
+                let l = landmarks.len();
+                let lm = truth.transform_from(&Point3::new(rng.range(0.8, 3.0), rng.range(-2.0, 2.0), rng.range(-1.0, 1.0)));
+                landmarks.push(lm);
+                let lk = Key::landmark(l as u64);
+                p.truth.insert(lk, lm).unwrap();
+                let init = Point3::new(lm.x + rng.normal() * ip, lm.y + rng.normal() * ip, lm.z + rng.normal() * ip);
+                step.variables.push((lk, Variable::Point3(init)));
+                observe(&mut rng, l, &lm, &mut step);
+            }
+            p.steps.push(step);
+        }
+    }
+    p
+}
+
+/// Feed one step of a problem to the solver (variables, then factors) and update.
+pub fn feed(isam: &mut Isam, step: &Step) -> isam::Result<isam::UpdateStats> {
+    for (k, v) in &step.variables {
+        isam.add_variable(*k, v.clone())?;
+    }
+    for m in &step.measurements {
+        isam.add_factor(m.factor())?;
+    }
+    isam.update()
+}
+
+#[test]
+fn oracle_rng_and_generator_are_deterministic() {
+    let a = random_problem(7, &GenOptions::default());
+    let b = random_problem(7, &GenOptions::default());
+    assert_eq!(a.num_measurements(), b.num_measurements());
+    assert_eq!(values_distance(&a.truth, &b.truth), 0.0);
+    let mut r = Rng::new(1);
+    let v: Vec<f64> = r.normals(10000);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+    assert!(mean.abs() < 0.05 && (var - 1.0).abs() < 0.05, "{mean} {var}");
+}
