@@ -87,6 +87,95 @@ pub fn dense_from_linearizations<'a>(
     (a, b)
 }
 
+/// AᵀA, Aᵀb, ||A||_F, ||b|| straight from (positions, linearization) pairs (block-sparse).
+pub fn normal_equations_from<'a>(
+    r: &SqrtInformation,
+    sys: impl Iterator<Item = (&'a [usize], &'a Linearization)>,
+) -> NormalEquations {
+    let n = r.dim();
+    let mut ata = DMatrix::zeros(n, n);
+    let mut atb = DVector::zeros(n);
+    let (mut a2, mut b2) = (0.0, 0.0);
+    for (positions, lin) in sys {
+        let m = lin.rows;
+        b2 += lin.rhs.iter().map(|x| x * x).sum::<f64>();
+        for (bk, &pk) in lin.blocks.iter().zip(positions) {
+            let (dk, ok) = (r.block_dim(pk), r.scalar_offset(pk));
+            assert_eq!(bk.len(), m * dk, "block size");
+            a2 += bk.iter().map(|x| x * x).sum::<f64>();
+            for i in 0..m {
+                for c in 0..dk {
+                    atb[ok + c] += bk[i * dk + c] * lin.rhs[i];
+                }
+            }
+            for (bl, &pl) in lin.blocks.iter().zip(positions) {
+                let (dl, ol) = (r.block_dim(pl), r.scalar_offset(pl));
+                for i in 0..m {
+                    for c in 0..dk {
+                        let x = bk[i * dk + c];
+                        if x == 0.0 {
+                            continue;
+                        }
+                        for e in 0..dl {
+                            ata[(ok + c, ol + e)] += x * bl[i * dl + e];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    NormalEquations { ata, atb, a_fro: a2.sqrt(), b_norm: b2.sqrt() }
+}
+
+/// AᵀA, Aᵀb with ||A||_F and ||b|| (for the error scales).
+#[derive(Clone, Debug)]
+pub struct NormalEquations {
+    pub ata: DMatrix<f64>,
+    pub atb: DVector<f64>,
+    pub a_fro: f64,
+    pub b_norm: f64,
+}
+
+/// The normal equations of the solver's `linear_system()`.
+pub fn system_normal_equations(isam: &Isam) -> NormalEquations {
+    let sys = isam.linear_system().expect("linear_system");
+    normal_equations_from(isam.sqrt_information(), sys.iter().map(|(p, l)| (p.as_slice(), l)))
+}
+
+/// RᵀR and Rᵀd from R's block rows (the strictly lower part of diagonal blocks is ignored, as in
+/// `to_dense`).
+pub fn r_normal_equations_sparse(r: &SqrtInformation) -> (DMatrix<f64>, DVector<f64>) {
+    let n = r.dim();
+    let mut rtr = DMatrix::zeros(n, n);
+    let mut rtd = DVector::zeros(n);
+    let mut idx: Vec<(usize, f64)> = Vec::new();
+    for row in r.rows() {
+        for i in 0..row.dim() {
+            idx.clear();
+            let vals = row.row(i);
+            for (b, &p) in row.cols.iter().enumerate() {
+                let ps = r.scalar_offset(p);
+                for c in 0..(row.offsets[b + 1] - row.offsets[b]) {
+                    if b == 0 && c < i {
+                        continue;
+                    }
+                    let v = vals[row.offsets[b] + c];
+                    if v != 0.0 {
+                        idx.push((ps + c, v));
+                    }
+                }
+            }
+            for &(j, v) in &idx {
+                rtd[j] += v * row.rhs[i];
+                for &(k, w) in &idx {
+                    rtr[(j, k)] += v * w;
+                }
+            }
+        }
+    }
+    (rtr, rtd)
+}
+
 /// AᵀA and Aᵀb, exploiting the sparsity of A's rows.
 pub fn normal_equations(a: &DMatrix<f64>, b: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
     let n = a.ncols();
@@ -118,7 +207,7 @@ pub fn r_normal_equations(r: &DMatrix<f64>, d: &DVector<f64>) -> (DMatrix<f64>, 
 
 /// AᵀA, Aᵀb built independently of `linear_system()`: every factor of the graph linearized here at
 /// `linearization_point()` with `isam::factors::linearize`, placed by `ordering().position`.
-pub fn independent_normal_equations(isam: &Isam) -> (DMatrix<f64>, DVector<f64>) {
+pub fn independent_normal_equations(isam: &Isam) -> NormalEquations {
     let graph = isam.graph();
     let x0 = isam.linearization_point();
     let r = isam.sqrt_information();
@@ -135,36 +224,37 @@ pub fn independent_normal_equations(isam: &Isam) -> (DMatrix<f64>, DVector<f64>)
             .collect();
         lins.push((positions, lin));
     }
-    let (a, b) = dense_from_linearizations(r, lins.iter().map(|(p, l)| (p.as_slice(), l)));
-    normal_equations(&a, &b)
+    normal_equations_from(r, lins.iter().map(|(p, l)| (p.as_slice(), l)))
 }
 
 /// ||RᵀR − AᵀA||_F / ||AᵀA||_F and ||Rᵀd − Aᵀb|| / (||Aᵀb|| + ||A||_F ||b||).
 pub fn factor_errors(r: &SqrtInformation, ata: &DMatrix<f64>, atb: &DVector<f64>, a_fro: f64, b_norm: f64) -> (f64, f64) {
-    let (rtr, rtd) = r_normal_equations(&r.to_dense(), &r.rhs_dense());
+    let (rtr, rtd) = r_normal_equations_sparse(r);
     let e1 = (&rtr - ata).norm() / ata.norm().max(f64::MIN_POSITIVE);
     let e2 = (&rtd - atb).norm() / (atb.norm() + a_fro * b_norm).max(f64::MIN_POSITIVE);
     (e1, e2)
 }
 
-/// Check RᵀR = AᵀA and Rᵀd = Aᵀb to `tol` (relative); Err describes the violation.
+/// Check RᵀR = AᵀA and Rᵀd = Aᵀb to `tol` (relative) for a dense A, b.
 pub fn check_factor(r: &SqrtInformation, a: &DMatrix<f64>, b: &DVector<f64>, tol: f64) -> Result<(), String> {
-    if r.dim() != a.ncols() {
-        return Err(format!("R has dimension {} but A has {} columns", r.dim(), a.ncols()));
+    let (ata, atb) = normal_equations(a, b);
+    check_factor_ne(r, &NormalEquations { ata, atb, a_fro: a.norm(), b_norm: b.norm() }, tol)
+}
+
+/// Check RᵀR = AᵀA and Rᵀd = Aᵀb to `tol` (relative); Err describes the violation.
+pub fn check_factor_ne(r: &SqrtInformation, ne: &NormalEquations, tol: f64) -> Result<(), String> {
+    if r.dim() != ne.ata.ncols() {
+        return Err(format!("R has dimension {} but A has {} columns", r.dim(), ne.ata.ncols()));
     }
-    let rd = r.to_dense();
-    for i in 0..rd.nrows() {
-        for j in 0..i {
-            if rd[(i, j)] != 0.0 {
-                return Err(format!("R is not upper triangular at ({i},{j})"));
-            }
+    for (k, row) in r.rows().iter().enumerate() {
+        if row.cols.first() != Some(&k) || row.cols.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(format!("block row {k} has columns {:?}: not upper triangular / not ascending", row.cols));
+        }
+        if row.values.iter().chain(&row.rhs).any(|v| !v.is_finite()) {
+            return Err(format!("block row {k} of R or d has non-finite entries"));
         }
     }
-    if rd.iter().chain(r.rhs_dense().iter()).any(|v| !v.is_finite()) {
-        return Err("R or d has non-finite entries".into());
-    }
-    let (ata, atb) = normal_equations(a, b);
-    let (e1, e2) = factor_errors(r, &ata, &atb, a.norm(), b.norm());
+    let (e1, e2) = factor_errors(r, &ne.ata, &ne.atb, ne.a_fro, ne.b_norm);
     if !(e1 <= tol) {
         return Err(format!("||RᵀR − AᵀA|| / ||AᵀA|| = {e1:e} > {tol:e}"));
     }
@@ -230,23 +320,46 @@ pub fn values_distance(a: &Values, b: &Values) -> f64 {
 /// All invariants after one update. `solved`: compare the estimate with the dense solution too.
 /// `independent`: also rebuild AᵀA from the factors directly.
 pub fn check_all(isam: &Isam, solved: bool, independent: bool, tol_factor: f64, tol_solution: f64) -> Result<(), String> {
-    let (a, b) = dense_system(isam);
-    check_factor(isam.sqrt_information(), &a, &b, tol_factor)?;
-    let (ata, atb) = normal_equations(&a, &b);
+    check_all_with(isam, solved, independent, true, tol_factor, tol_solution)
+}
+
+/// As [`check_all`]; with `dense_solve` false a solved step is checked by the residual of the
+/// normal equations, ||AᵀA δ − Aᵀb|| <= tol (||AᵀA|| ||δ|| + ||Aᵀb||), instead of a dense solve.
+pub fn check_all_with(
+    isam: &Isam,
+    solved: bool,
+    independent: bool,
+    dense_solve: bool,
+    tol_factor: f64,
+    tol_solution: f64,
+) -> Result<(), String> {
+    let ne = system_normal_equations(isam);
+    check_factor_ne(isam.sqrt_information(), &ne, tol_factor)?;
+    let (ata, atb) = (&ne.ata, &ne.atb);
     if independent {
-        let (ata2, atb2) = independent_normal_equations(isam);
-        let e = (&ata2 - &ata).norm() / ata.norm().max(f64::MIN_POSITIVE);
-        let e2 = (&atb2 - &atb).norm() / (atb.norm() + a.norm() * b.norm()).max(f64::MIN_POSITIVE);
+        let ne2 = independent_normal_equations(isam);
+        let e = (&ne2.ata - ata).norm() / ata.norm().max(f64::MIN_POSITIVE);
+        let e2 = (&ne2.atb - atb).norm() / (atb.norm() + ne.a_fro * ne.b_norm).max(f64::MIN_POSITIVE);
         if !(e <= 1e-13 && e2 <= 1e-13) {
             return Err(format!("linear_system() differs from the factors linearized at linearization_point(): {e:e} {e2:e}"));
         }
-        let (e1, e2) = factor_errors(isam.sqrt_information(), &ata2, &atb2, a.norm(), b.norm());
-        if !(e1 <= tol_factor && e2 <= tol_factor) {
-            return Err(format!("RᵀR / Rᵀd vs independently built AᵀA / Aᵀb: {e1:e} {e2:e}"));
+        check_factor_ne(isam.sqrt_information(), &ne2, tol_factor)
+            .map_err(|e| format!("vs AᵀA built independently from the factors: {e}"))?;
+    }
+    if solved && !dense_solve {
+        let got = estimate_delta(isam);
+        let res = (ata * &got - atb).norm();
+        // δ is recovered through x⁰ ⊕ δ, so it is only known to about ε·|x⁰| absolutely.
+        let xscale = isam.linearization_point().iter().flat_map(|(_, v)| v.coordinates()).fold(1.0f64, |m, c| m.max(c.abs()));
+        let floor = 1e-13 * xscale * (got.len() as f64).sqrt();
+        let bound = tol_factor * (ata.norm() * got.norm() + atb.norm()) + ata.norm() * floor;
+        if !(res <= bound) {
+            return Err(format!("normal-equation residual of the estimate {res:e} > {bound:e}"));
         }
+        return Ok(());
     }
     if solved {
-        let x = dense_solution(&ata, &atb).ok_or("AᵀA is not positive definite")?;
+        let x = dense_solution(ata, atb).ok_or("AᵀA is not positive definite")?;
         let got = estimate_delta(isam);
         let err = (&got - &x).amax();
         let scale = x.amax();
@@ -367,11 +480,14 @@ pub struct GenOptions {
     pub init_perturbation: f64,
     pub loop_probability: f64,
     pub new_landmark_probability: f64,
+    /// Initialize poses by composing the odometry onto the previous initial pose and landmarks from
+    /// their first measurement (as a SLAM front end does), instead of perturbing the ground truth.
+    pub dead_reckoning: bool,
 }
 
 impl Default for GenOptions {
     fn default() -> Self {
-        GenOptions { poses: 20, three_d: false, noise: 0.05, init_perturbation: 0.05, loop_probability: 0.2, new_landmark_probability: 0.5 }
+        GenOptions { poses: 20, three_d: false, noise: 0.05, init_perturbation: 0.05, loop_probability: 0.2, new_landmark_probability: 0.5, dead_reckoning: false }
     }
 }
 
@@ -383,6 +499,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
     let ip = opts.init_perturbation;
     if !opts.three_d {
         let mut poses: Vec<Pose2> = Vec::new();
+        let mut inits: Vec<Pose2> = Vec::new();
         let mut landmarks: Vec<Point2> = Vec::new();
         for i in 0..opts.poses {
             let mut step = Step::default();
@@ -394,37 +511,45 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             };
             poses.push(truth);
             p.truth.insert(key, truth).unwrap();
-            let init = truth.retract(&[rng.normal() * ip, rng.normal() * ip, rng.normal() * ip * 0.5]);
-            step.variables.push((key, Variable::Pose2(init)));
+            let mut init = truth.retract(&[rng.normal() * ip, rng.normal() * ip, rng.normal() * ip * 0.5]);
             if i == 0 {
-                let (n, l) = random_noise(&mut rng, 3, 0.01);
+                let (n, l) = random_noise(&mut rng, 3, s.min(0.01));
                 let z = truth.retract(&sample(&mut rng, &l));
                 step.measurements.push(Meas::Prior(key, Variable::Pose2(z), n));
             } else {
-                let mut between = |rng: &mut Rng, j: usize, step: &mut Step| {
+                let between = |rng: &mut Rng, j: usize, step: &mut Step| {
                     let (n, l) = random_noise(rng, 3, s);
                     let z = poses[j].between(&truth).retract(&sample(rng, &l));
                     step.measurements.push(Meas::Between2(Key::pose(j as u64), key, z, n));
+                    z
                 };
-                between(&mut rng, i - 1, &mut step);
+                let z = between(&mut rng, i - 1, &mut step);
+                if opts.dead_reckoning {
+                    init = inits[i - 1].compose(&z);
+                }
                 if i > 3 && rng.chance(opts.loop_probability) {
                     let j = rng.below(i - 2);
                     between(&mut rng, j, &mut step);
                 }
             }
+            inits.push(init);
+            step.variables.insert(0, (key, Variable::Pose2(init)));
             // Observe existing nearby landmarks; maybe create a new one.
-            let mut observe = |rng: &mut Rng, l: usize, lm: &Point2, step: &mut Step| {
+            let observe = |rng: &mut Rng, l: usize, lm: &Point2, step: &mut Step| -> Point2 {
                 let lk = Key::landmark(l as u64);
                 let q = truth.transform_to(lm);
                 if rng.chance(0.5) || q.norm() < 0.5 {
                     let (n, lc) = random_noise(rng, 2, s);
                     let e = sample(rng, &lc);
-                    step.measurements.push(Meas::PosePoint2(key, lk, Point2::new(q.x + e[0], q.y + e[1]), n));
+                    let z = Point2::new(q.x + e[0], q.y + e[1]);
+                    step.measurements.push(Meas::PosePoint2(key, lk, z, n));
+                    z
                 } else {
                     let (n, lc) = random_noise(rng, 2, s * 0.5);
                     let e = sample(rng, &lc);
-                    let (bearing, range) = (q.y.atan2(q.x), q.norm());
-                    step.measurements.push(Meas::RangeBearing2(key, lk, bearing + e[0], range + e[1], n));
+                    let (bearing, range) = (q.y.atan2(q.x) + e[0], q.norm() + e[1]);
+                    step.measurements.push(Meas::RangeBearing2(key, lk, bearing, range, n));
+                    Point2::new(range * bearing.cos(), range * bearing.sin())
                 }
             };
             for (l, lm) in landmarks.clone().iter().enumerate() {
@@ -438,14 +563,18 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 landmarks.push(lm);
                 let lk = Key::landmark(l as u64);
                 p.truth.insert(lk, lm).unwrap();
-                let init = Point2::new(lm.x + rng.normal() * ip, lm.y + rng.normal() * ip);
+                let mut init = Point2::new(lm.x + rng.normal() * ip, lm.y + rng.normal() * ip);
+                let z = observe(&mut rng, l, &lm, &mut step);
+                if opts.dead_reckoning {
+                    init = inits[i].transform_from(&z);
+                }
                 step.variables.push((lk, Variable::Point2(init)));
-                observe(&mut rng, l, &lm, &mut step);
             }
             p.steps.push(step);
         }
     } else {
         let mut poses: Vec<Pose3> = Vec::new();
+        let mut inits: Vec<Pose3> = Vec::new();
         let mut landmarks: Vec<Point3> = Vec::new();
         for i in 0..opts.poses {
             let mut step = Step::default();
@@ -459,28 +588,36 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             poses.push(truth);
             p.truth.insert(key, truth).unwrap();
             let pert: Vec<f64> = (0..6).map(|c| rng.normal() * ip * if c < 3 { 1.0 } else { 0.5 }).collect();
-            step.variables.push((key, Variable::Pose3(truth.retract(&pert))));
+            let mut init = truth.retract(&pert);
             if i == 0 {
-                let (n, l) = random_noise(&mut rng, 6, 0.01);
+                let (n, l) = random_noise(&mut rng, 6, s.min(0.01));
                 let z = truth.retract(&sample(&mut rng, &l));
                 step.measurements.push(Meas::Prior(key, Variable::Pose3(z), n));
             } else {
-                let mut between = |rng: &mut Rng, j: usize, step: &mut Step| {
+                let between = |rng: &mut Rng, j: usize, step: &mut Step| {
                     let (n, l) = random_noise(rng, 6, s);
                     let z = poses[j].between(&truth).retract(&sample(rng, &l));
                     step.measurements.push(Meas::Between3(Key::pose(j as u64), key, z, n));
+                    z
                 };
-                between(&mut rng, i - 1, &mut step);
+                let z = between(&mut rng, i - 1, &mut step);
+                if opts.dead_reckoning {
+                    init = inits[i - 1].compose(&z);
+                }
                 if i > 3 && rng.chance(opts.loop_probability) {
                     let j = rng.below(i - 2);
                     between(&mut rng, j, &mut step);
                 }
             }
-            let observe = |rng: &mut Rng, l: usize, lm: &Point3, step: &mut Step| {
+            inits.push(init);
+            step.variables.insert(0, (key, Variable::Pose3(init)));
+            let observe = |rng: &mut Rng, l: usize, lm: &Point3, step: &mut Step| -> Point3 {
                 let q = truth.transform_to(lm);
                 let (n, lc) = random_noise(rng, 3, s);
                 let e = sample(rng, &lc);
-                step.measurements.push(Meas::PosePoint3(key, Key::landmark(l as u64), Point3::new(q.x + e[0], q.y + e[1], q.z + e[2]), n));
+                let z = Point3::new(q.x + e[0], q.y + e[1], q.z + e[2]);
+                step.measurements.push(Meas::PosePoint3(key, Key::landmark(l as u64), z, n));
+                z
             };
             for (l, lm) in landmarks.clone().iter().enumerate() {
                 if (lm - truth.translation).norm() < 3.5 && rng.chance(0.7) {
@@ -493,9 +630,12 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 landmarks.push(lm);
                 let lk = Key::landmark(l as u64);
                 p.truth.insert(lk, lm).unwrap();
-                let init = Point3::new(lm.x + rng.normal() * ip, lm.y + rng.normal() * ip, lm.z + rng.normal() * ip);
+                let mut init = Point3::new(lm.x + rng.normal() * ip, lm.y + rng.normal() * ip, lm.z + rng.normal() * ip);
+                let z = observe(&mut rng, l, &lm, &mut step);
+                if opts.dead_reckoning {
+                    init = inits[i].transform_from(&z);
+                }
                 step.variables.push((lk, Variable::Point3(init)));
-                observe(&mut rng, l, &lm, &mut step);
             }
             p.steps.push(step);
         }

@@ -7,6 +7,7 @@
 //! block row of R they meet (fill-in, paper IV-A). When they are exhausted, what is left in their
 //! right-hand side is the residual e of eq. 8.
 
+use super::solve::copy_small;
 use super::{BlockRow, SqrtInformation};
 
 /// (cos φ, sin φ) that zero β against α, by the rule of the paper (after eq. 10):
@@ -151,8 +152,7 @@ impl SqrtInformation {
                     }
                     let (src, dst, d) = (row.offsets[bi], ws.union_offsets[u], row.offsets[bi + 1] - row.offsets[bi]);
                     for i in 0..dk {
-                        ws.work[i * wcols + dst..i * wcols + dst + d]
-                            .copy_from_slice(&row.values[i * w + src..i * w + src + d]);
+                        copy_small(&mut ws.work[i * wcols + dst..i * wcols + dst + d], &row.values[i * w + src..i * w + src + d]);
                     }
                 }
                 for i in 0..dk {
@@ -172,7 +172,7 @@ impl SqrtInformation {
                     for i in 0..r {
                         let to = (dk + i) * wcols + dst;
                         let from = i * width + src;
-                        ws.work[to..to + d].copy_from_slice(&ws.pending_values[from..from + d]);
+                        copy_small(&mut ws.work[to..to + d], &ws.pending_values[from..from + d]);
                     }
                 }
                 for i in 0..r {

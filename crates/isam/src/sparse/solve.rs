@@ -42,29 +42,51 @@ impl SqrtInformation {
     pub fn back_substitute(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
         let n = self.dim();
         debug_assert_eq!(theta.len(), n);
+        let mut gathered: Vec<f64> = Vec::new();
         for k in (0..self.len()).rev() {
             let row = self.row(k);
             let d = row.dim();
             let w = row.width();
             let base = self.scalar_offset(k);
+            // Gather the solved θ of the blocks to the right into one contiguous vector, so that each
+            // scalar row is a single dense dot product.
+            gathered.clear();
+            gathered.resize(w - d, 0.0);
+            for (b, &p) in row.cols.iter().enumerate().skip(1) {
+                let o = self.scalar_offset(p);
+                let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
+                copy_small(&mut gathered[g0..g1], &theta[o..o + (g1 - g0)]);
+            }
+            // Off-diagonal products of all d rows in one pass over the gathered θ.
+            let mut off = [0.0f64; 8];
+            match d {
+                1 => off[0] = dot(&row.values[d..w], &gathered),
+                2 => multi_dot::<2>(&row.values, w, d, &gathered, &mut off),
+                3 => multi_dot::<3>(&row.values, w, d, &gathered, &mut off),
+                6 => multi_dot::<6>(&row.values, w, d, &gathered, &mut off),
+                _ => {
+                    for (i, o) in off.iter_mut().enumerate().take(d.min(8)) {
+                        *o = dot(&row.values[i * w + d..(i + 1) * w], &gathered);
+                    }
+                    for i in 8..d {
+                        let _ = i; // dimensions above 8 use the plain loop below
+                    }
+                }
+            }
             for i in (0..d).rev() {
                 let r = &row.values[i * w..(i + 1) * w];
-                let mut acc = row.rhs[i];
-                // diagonal block, right of the diagonal
-                for j in (i + 1)..d {
-                    acc -= r[j] * theta[base + j];
-                }
-                // off-diagonal blocks
-                for (b, &p) in row.cols.iter().enumerate().skip(1) {
-                    let (o0, o1) = (row.offsets[b], row.offsets[b + 1]);
-                    let t = &theta[self.scalar_offset(p)..self.scalar_offset(p) + (o1 - o0)];
-                    acc -= dot(&r[o0..o1], t);
-                }
                 let pivot = r[i];
                 if pivot == 0.0 || !pivot.is_finite() {
                     return Err(SingularPivot { position: k, row: i, pivot });
                 }
-                theta[base + i] = acc / pivot;
+                // The reciprocal does not depend on the solution, so it is off the critical path.
+                let inverse_pivot = 1.0 / pivot;
+                let off_i = if i < 8 { off[i] } else { dot(&r[d..], &gathered) };
+                let mut acc = row.rhs[i] - off_i;
+                for j in (i + 1)..d {
+                    acc -= r[j] * theta[base + j];
+                }
+                theta[base + i] = acc * inverse_pivot;
             }
         }
         Ok(())
@@ -133,7 +155,65 @@ impl SqrtInformation {
     }
 }
 
+/// out[i] = panel row i (columns d..w) · g, for D rows at once with two accumulators per row.
+#[inline(always)]
+fn multi_dot<const D: usize>(values: &[f64], w: usize, d: usize, g: &[f64], out: &mut [f64; 8]) {
+    let wo = w - d;
+    let rows: [&[f64]; D] = std::array::from_fn(|i| &values[i * w + d..i * w + d + wo]);
+    let g = &g[..wo];
+    let mut acc = [[0.0f64; 2]; D];
+    let pairs = wo / 2;
+    for c in 0..pairs {
+        let j = 2 * c;
+        // SAFETY: j + 1 < 2 * pairs <= wo, and every row and g have length wo.
+        unsafe {
+            let (g0, g1) = (*g.get_unchecked(j), *g.get_unchecked(j + 1));
+            for i in 0..D {
+                let r = rows.get_unchecked(i);
+                acc[i][0] += *r.get_unchecked(j) * g0;
+                acc[i][1] += *r.get_unchecked(j + 1) * g1;
+            }
+        }
+    }
+    for i in 0..D {
+        let mut t = acc[i][0] + acc[i][1];
+        if wo % 2 == 1 {
+            t += rows[i][wo - 1] * g[wo - 1];
+        }
+        out[i] = t;
+    }
+}
+
+/// Copy a short slice element by element (blocks are 1 to 6 scalars; memcpy calls cost more).
+#[inline(always)]
+pub(crate) fn copy_small(dst: &mut [f64], src: &[f64]) {
+    if dst.len() <= 8 {
+        for (d, s) in dst.iter_mut().zip(src) {
+            *d = *s;
+        }
+    } else {
+        dst.copy_from_slice(src);
+    }
+}
+
+/// Dot product with four independent accumulators (vectorizes; the hot loop of back-substitution).
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
