@@ -9,7 +9,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A dataset record could not be read.
-    #[error("{}:{line}: {message}", file.display())]
+    #[error("{}: line {line}: {message}", file.display())]
     Parse {
         /// The file being read (or `<input>` for in-memory text).
         file: PathBuf,

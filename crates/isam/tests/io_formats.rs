@@ -110,41 +110,41 @@ const ODO: &str = "ODOMETRY 0 1 1 0 0 10 0 0 10 0 10\n";
 
 #[test]
 fn malformed_inputs() {
-    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 0 1 0\n")), &["<input>:2:", "EDGE2 expects 11 numbers after the name, got 7"]);
-    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 zero 0 1 0 0 1 0 1\n")), &[":2:", "field 4 'zero' is not a number"]);
-    assert_has(&err(&format!("{ODO}{ODO}EDGE2 1 2 1 0 NaN 1 0 0 1 0 1\n")), &[":3:", "field 5 is not finite"]);
-    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 inf 1 0 0 1 0 1\n")), &[":2:", "not finite"]);
-    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 0 1 0 0 0 0 1\n")), &[":2:", "diagonal", "positive"]);
-    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 0 -1 0 0 1 0 1\n")), &[":2:", "diagonal"]);
-    assert_has(&err(&format!("{ODO}FOO 1 2\n")), &[":2:", "unknown record 'FOO'; expected one of", "ODOMETRY"]);
-    assert_has(&err("FOO 1 2\n"), &[":1:", "unknown record 'FOO'"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 0 1 0\n")), &["<input>: line 2:", "EDGE2 expects 11 numbers after the name, got 7"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 zero 0 1 0 0 1 0 1\n")), &["line 2:", "field 4 'zero' is not a number"]);
+    assert_has(&err(&format!("{ODO}{ODO}EDGE2 1 2 1 0 NaN 1 0 0 1 0 1\n")), &["line 3:", "field 5 is not finite"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 inf 1 0 0 1 0 1\n")), &["line 2:", "not finite"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 0 1 0 0 0 0 1\n")), &["line 2:", "diagonal", "positive"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 2 1 0 0 -1 0 0 1 0 1\n")), &["line 2:", "diagonal"]);
+    assert_has(&err(&format!("{ODO}FOO 1 2\n")), &["line 2:", "unknown record 'FOO'; expected one of", "ODOMETRY"]);
+    assert_has(&err("FOO 1 2\n"), &["line 1:", "unknown record 'FOO'"]);
     assert_has(&err(""), &["no measurements in file"]);
     assert_has(&err("# nothing\n\n"), &["no measurements in file"]);
     assert_has(&err("VERTEX_SE2 0 0 0 0\n"), &["no measurements in file"]);
-    assert_has(&err(&format!("{ODO}EDGE2 -1 2 1 0 0 1 0 0 1 0 1\n")), &[":2:", "field 1 '-1' is not a valid id"]);
-    assert_has(&err(&format!("{ODO}EDGE2 1 2.5 1 0 0 1 0 0 1 0 1\n")), &[":2:", "field 2 '2.5' is not a valid id"]);
-    assert_has(&err(&format!("{ODO}EDGE2 1 1 1 0 0 1 0 0 1 0 1\n")), &[":2:", "to itself"]);
+    assert_has(&err(&format!("{ODO}EDGE2 -1 2 1 0 0 1 0 0 1 0 1\n")), &["line 2:", "field 1 '-1' is not a valid id"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 2.5 1 0 0 1 0 0 1 0 1\n")), &["line 2:", "field 2 '2.5' is not a valid id"]);
+    assert_has(&err(&format!("{ODO}EDGE2 1 1 1 0 0 1 0 0 1 0 1\n")), &["line 2:", "to itself"]);
     assert_has(
         &err(&format!("{ODO}EDGE3 1 2 0 0 0 0 0 0\n")),
-        &[":2:", "EDGE3 is a 3D record", "cannot be mixed"],
+        &["line 2:", "EDGE3 is a 3D record", "cannot be mixed"],
     );
     // A line with a million numbers is rejected without storing them.
     let long = format!("{ODO}EDGE2 1 2{}\n", " 1".repeat(1_000_000));
-    assert_has(&err(&long), &[":2:", "EDGE2 expects 11 numbers after the name, got more than 11"]);
+    assert_has(&err(&long), &["line 2:", "EDGE2 expects 11 numbers after the name, got more than 11"]);
     // Replay failures.
     assert_has(
         &err(&format!("{ODO}EDGE2 5 6 1 0 0 1 0 0 1 0 1\n")),
-        &[":2:", "edge between two poses never seen before (5, 6)", "VERTEX lines"],
+        &["line 2:", "edge between two poses never seen before (5, 6)", "VERTEX lines"],
     );
-    assert_has(&err(&format!("{ODO}LANDMARK 7 3 1 0 1 0 1\n")), &[":2:", "landmark measurement from pose 7"]);
+    assert_has(&err(&format!("{ODO}LANDMARK 7 3 1 0 1 0 1\n")), &["line 2:", "landmark measurement from pose 7"]);
     // g2o: information not positive definite, zero quaternion, FIX of an unknown vertex.
     let g = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n";
-    assert_has(&err(&format!("{g}EDGE_SE2 0 1 1 0 0 1 2 0 1 0 1\n")), &[":3:", "not positive definite"]);
-    assert_has(&err(&format!("{g}EDGE_SE2 0 1 1 0 0 0 0 0 0 0 0\n")), &[":3:", "EDGE_SE2"]);
-    assert_has(&err(&format!("{g}FIX 7\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n")), &[":3:", "FIX", "vertex 7"]);
+    assert_has(&err(&format!("{g}EDGE_SE2 0 1 1 0 0 1 2 0 1 0 1\n")), &["line 3:", "not positive definite"]);
+    assert_has(&err(&format!("{g}EDGE_SE2 0 1 1 0 0 0 0 0 0 0 0\n")), &["line 3:", "EDGE_SE2"]);
+    assert_has(&err(&format!("{g}FIX 7\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n")), &["line 3:", "FIX", "vertex 7"]);
     let q = "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 0\n";
-    assert_has(&err(q), &[":1:", "zero norm"]);
-    assert_has(&err(&format!("{g}VERTEX_SE2 1 1 0 0\n")), &[":3:", "vertex 1 is given twice"]);
+    assert_has(&err(q), &["line 1:", "zero norm"]);
+    assert_has(&err(&format!("{g}VERTEX_SE2 1 1 0 0\n")), &["line 3:", "vertex 1 is given twice"]);
     // Non-UTF-8 file.
     let dir = std::env::temp_dir().join(format!("isam_io_test_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -153,7 +153,7 @@ fn malformed_inputs() {
     bytes.extend_from_slice(b"EDGE2 1 2 \xff\xfe\n");
     std::fs::write(&bad, bytes).unwrap();
     let e = io::read(&bad, None).unwrap_err().to_string();
-    assert_has(&e, &["bad.txt:2:", "UTF-8"]);
+    assert_has(&e, &["bad.txt: line 2:", "UTF-8"]);
     let e = io::read(&dir.join("missing.txt"), None).unwrap_err();
     assert!(matches!(e, isam::Error::Io { .. }), "{e}");
 }

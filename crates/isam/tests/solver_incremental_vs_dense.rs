@@ -194,8 +194,8 @@ fn run_dataset_prefix(name: &str, lines: usize) {
         }
         let stats = isam.update().unwrap_or_else(|e| panic!("{name} step {i}: {e}"));
         let independent = i % 10 == 0 || i + 1 == steps.len();
-        // A dense solve on every 100th step (O(n³)); the normal-equation residual otherwise.
-        let dense_solve = i % 100 == 0 || i + 1 == steps.len();
+        // A dense solve on every 25th step (O(n³)); the normal-equation residual otherwise.
+        let dense_solve = i % 25 == 0 || i + 1 == steps.len();
         if let Err(e) = check_all_with(&isam, stats.solved, independent, dense_solve, TOL_FACTOR, TOL_SOLUTION) {
             panic!("{name} step {i} (batch {}): {e}", stats.batch);
         }
