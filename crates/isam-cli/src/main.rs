@@ -91,6 +91,10 @@ struct RunArgs {
     /// (PNG, or SVG by extension).
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Ground-truth trajectory (a file with vertices, or an odometry chain like the bundled
+    /// `*_groundtruth.txt`): report the absolute trajectory error.
+    #[arg(long, value_name = "FILE")]
+    ground_truth: Option<PathBuf>,
     /// No summary on stdout.
     #[arg(long, short)]
     quiet: bool,
@@ -143,6 +147,7 @@ fn run(args: RunArgs) -> Result<(), String> {
         };
         let mut run = run_batch(&dataset, &params).map_err(|e| e.to_string())?;
         run.stats.read_seconds = read_seconds;
+        run.stats.trajectory_error = trajectory_error(&args.ground_truth, &run.values)?;
         if !args.quiet {
             report::print_batch(&run);
         }
@@ -175,6 +180,7 @@ fn run(args: RunArgs) -> Result<(), String> {
         bar.finish_and_clear();
         run.stats.read_seconds = read_seconds;
         let values = run.solver.estimate();
+        run.stats.trajectory_error = trajectory_error(&args.ground_truth, &values)?;
         if !args.quiet {
             report::print_incremental(&run);
         }
@@ -187,4 +193,10 @@ fn run(args: RunArgs) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+fn trajectory_error(path: &Option<PathBuf>, values: &isam::Values) -> Result<Option<isam::evaluation::TrajectoryError>, String> {
+    let Some(path) = path else { return Ok(None) };
+    let truth = isam::runner::ground_truth(path).map_err(|e| e.to_string())?;
+    isam::evaluation::trajectory_error(values, &truth, isam::evaluation::Alignment::None).map(Some).map_err(|e| e.to_string())
 }

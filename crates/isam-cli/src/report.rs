@@ -8,6 +8,15 @@ use isam::Values;
 use std::io::Write;
 use std::path::PathBuf;
 
+fn accuracy(s: &RunStats) {
+    if let Some(t) = &s.trajectory_error {
+        println!(
+            "against ground truth ({} poses): translation RMSE {:.6}, max {:.6}; rotation RMSE {:.6} rad",
+            t.poses, t.translation_rmse, t.translation_max, t.rotation_rmse
+        );
+    }
+}
+
 fn header(s: &RunStats) {
     println!(
         "{}: {} poses, {} landmarks, {} factors (n = {}, m = {})",
@@ -29,6 +38,7 @@ pub fn print_batch(run: &BatchRun) {
         s.normalized_chi2
     );
     println!("nnz(R) {}, {:.3} s (read {:.3} s)", s.nnz_r, s.total_seconds, s.read_seconds);
+    accuracy(s);
 }
 
 /// Summary of an incremental run.
@@ -44,6 +54,7 @@ pub fn print_incremental(run: &IncrementalRun) {
         "nnz(R) {}, {:.3} s total, slowest step {:.4} s (linearize {:.3}, givens {:.3}, ordering {:.3}, factor {:.3}, solve {:.3})",
         s.nnz_r, s.total_seconds, s.max_step_seconds, p.linearize, p.givens, p.ordering, p.factor, p.solve
     );
+    accuracy(s);
 }
 
 fn create(path: &PathBuf) -> Result<std::io::BufWriter<std::fs::File>, String> {

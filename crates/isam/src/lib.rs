@@ -40,6 +40,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod evaluation;
 pub mod factors;
 pub mod geometry;
 pub mod io;

@@ -56,6 +56,9 @@ pub struct RunStats {
     pub read_seconds: f64,
     /// Seconds by phase over the run: linearize, givens, ordering, factor, solve.
     pub phase_seconds: PhaseSeconds,
+    /// Error of the trajectory against ground truth, when one was given.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub trajectory_error: Option<crate::evaluation::TrajectoryError>,
 }
 
 /// Seconds spent in each phase over a run.
@@ -244,4 +247,14 @@ pub fn run_incremental(
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
     Ok(IncrementalRun { solver, per_step, stats })
+}
+
+/// Ground-truth poses from a file: its vertices if it has them, else its measurements composed from
+/// the first pose (the bundled `*_groundtruth.txt` files are noise-free odometry chains).
+pub fn ground_truth(path: &std::path::Path) -> Result<Values> {
+    let dataset = crate::io::read(path, None)?;
+    if !dataset.vertices.is_empty() {
+        return Ok(dataset.vertices.clone());
+    }
+    dataset.initial_values()
 }

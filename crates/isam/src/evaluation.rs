@@ -1,0 +1,72 @@
+//! Accuracy against ground truth: absolute trajectory error (ATE) of the poses.
+//!
+//! ATE RMSE = sqrt(mean_i ||t_i - t_i^gt||²) over the poses present in both, after no alignment (both
+//! trajectories are anchored by the same gauge: the first pose at its prior) or, with
+//! [`Alignment::FirstPose`], after expressing both in the frame of their first common pose.
+
+use crate::error::{Error, Result};
+use crate::values::{Values, Variable};
+
+/// How the two trajectories are brought into one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Alignment {
+    /// Compare coordinates as they are.
+    None,
+    /// Express both in the frame of their first common pose.
+    FirstPose,
+}
+
+/// Translation and rotation errors of a trajectory against ground truth.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrajectoryError {
+    /// Poses compared.
+    pub poses: usize,
+    /// Root mean square translation error.
+    pub translation_rmse: f64,
+    /// Largest translation error.
+    pub translation_max: f64,
+    /// Root mean square rotation error (rad, geodesic).
+    pub rotation_rmse: f64,
+}
+
+fn planar(v: &Variable) -> Option<crate::geometry::Pose3> {
+    use crate::geometry::{Point3, Pose3, Rot3};
+    match v {
+        Variable::Pose2(p) => Some(Pose3::new(Rot3::from_ypr(p.theta(), 0.0, 0.0), Point3::new(p.x(), p.y(), 0.0))),
+        Variable::Pose3(p) => Some(p.clone()),
+        _ => None,
+    }
+}
+
+/// Compare the poses of `estimate` with those of `ground_truth` (matched by key).
+pub fn trajectory_error(estimate: &Values, ground_truth: &Values, alignment: Alignment) -> Result<TrajectoryError> {
+    use crate::geometry::LieGroup;
+    let mut pairs = Vec::new();
+    for (key, value) in estimate.iter() {
+        if !key.is_pose() {
+            continue;
+        }
+        if let (Some(a), Some(b)) = (planar(value), ground_truth.get(key).and_then(planar)) {
+            pairs.push((key, a, b));
+        }
+    }
+    pairs.sort_by_key(|p| p.0);
+    if pairs.is_empty() {
+        return Err(Error::InvalidInput("no pose of the estimate has a ground-truth value".into()));
+    }
+    let (a0, b0) = (pairs[0].1.clone(), pairs[0].2.clone());
+    let (mut sum_t, mut max_t, mut sum_r) = (0.0, 0.0f64, 0.0);
+    for (_, a, b) in &pairs {
+        let (a, b) = match alignment {
+            Alignment::None => (a.clone(), b.clone()),
+            Alignment::FirstPose => (a0.between(a), b0.between(b)),
+        };
+        let dt = (a.translation - b.translation).norm();
+        let dr = a.rotation.between(&b.rotation).log().norm();
+        sum_t += dt * dt;
+        max_t = max_t.max(dt);
+        sum_r += dr * dr;
+    }
+    let n = pairs.len() as f64;
+    Ok(TrajectoryError { poses: pairs.len(), translation_rmse: (sum_t / n).sqrt(), translation_max: max_t, rotation_rmse: (sum_r / n).sqrt() })
+}
