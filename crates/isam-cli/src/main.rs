@@ -42,6 +42,12 @@ enum MethodArg {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
+enum FactorizationArg {
+    Cholesky,
+    Qr,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
 enum TrajectoryFormat {
     Tum,
     Kitti,
@@ -60,6 +66,9 @@ struct RunArgs {
     /// Force the input format (default: detected from the content).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
+    /// Batch: factorization of the Gauss-Newton / dog-leg steps.
+    #[arg(long, value_enum, default_value = "cholesky")]
+    factorization: FactorizationArg,
     /// Maximum batch iterations.
     #[arg(long, default_value_t = BatchParams::default().max_iterations)]
     max_iterations: usize,
@@ -143,6 +152,10 @@ fn run(args: RunArgs) -> Result<(), String> {
                 MethodArg::Dogleg => Method::DogLeg,
             },
             max_iterations: args.max_iterations,
+            factorization: match args.factorization {
+                FactorizationArg::Cholesky => isam::Factorization::Cholesky,
+                FactorizationArg::Qr => isam::Factorization::Qr,
+            },
             ..BatchParams::default()
         };
         let mut run = run_batch(&dataset, &params).map_err(|e| e.to_string())?;

@@ -40,7 +40,6 @@ fn planar(v: &Variable) -> Option<crate::geometry::Pose3> {
 
 /// Compare the poses of `estimate` with those of `ground_truth` (matched by key).
 pub fn trajectory_error(estimate: &Values, ground_truth: &Values, alignment: Alignment) -> Result<TrajectoryError> {
-    use crate::geometry::LieGroup;
     let mut pairs = Vec::new();
     for (key, value) in estimate.iter() {
         if !key.is_pose() {

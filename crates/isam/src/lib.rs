@@ -51,8 +51,9 @@ pub mod solver;
 pub mod sparse;
 pub mod runner;
 pub mod values;
+pub mod covariance;
 
 pub use error::{Error, Result};
 pub use key::Key;
-pub use solver::{BatchParams, BatchResult, Isam, IsamParams, Method, UpdateStats};
+pub use solver::{BatchParams, BatchResult, Factorization, Isam, IsamParams, Method, UpdateStats};
 pub use values::{Values, Variable, VariableKind};

@@ -55,8 +55,14 @@ fn gauge_free_chain_is_under_constrained_then_recovers_with_a_prior() {
         let stats = isam.update().unwrap_or_else(|e| panic!("reorder_every {reorder_every}: after adding the prior: {e}"));
         assert!(stats.solved);
         check_all(&isam, true, true, 1e-9, 1e-8).unwrap();
+        // One Gauss-Newton step from the (rotated) initial values, then relinearize to convergence.
         let x3 = isam.estimate_of(Key::pose(3)).unwrap();
-        assert!((x3.as_pose2().unwrap().x() - 3.0).abs() < 1e-6, "{x3:?}");
+        assert!((x3.as_pose2().unwrap().x() - 3.0).abs() < 1e-2, "{x3:?}");
+        for _ in 0..4 {
+            isam.batch_step().unwrap();
+        }
+        let x3 = isam.estimate_of(Key::pose(3)).unwrap();
+        assert!((x3.as_pose2().unwrap().x() - 3.0).abs() < 1e-9, "{x3:?}");
         assert_finite(&isam);
     }
 }
@@ -116,4 +122,87 @@ fn bearing_only_landmark_from_two_poses_is_constrained() {
     isam.update().unwrap();
     check_all(&isam, true, true, 1e-9, 1e-8).unwrap();
     assert_finite(&isam);
+}
+
+/// Feed a random problem without its prior; `one_update`: everything in one update, else one
+/// update per step. Returns the solver and the outcome of each update ('u' under-constrained,
+/// 'O' Ok, 'E' another error).
+fn feed_gauge_free(seed: u64, one_update: bool, reorder_every: usize) -> (Isam, String, solver_oracle::Meas) {
+    use solver_oracle::{random_problem, GenOptions, Meas};
+    let three_d = seed % 2 == 1;
+    let problem = random_problem(seed, &GenOptions { poses: 15, three_d, ..GenOptions::default() });
+    let prior = problem.steps[0].measurements[0].clone();
+    assert!(matches!(prior, Meas::Prior(..)));
+    let mut isam = Isam::new(IsamParams { reorder_every, ..IsamParams::default() }).unwrap();
+    let mut outcomes = String::new();
+    let mut record = |r: isam::Result<isam::UpdateStats>, isam: &Isam| {
+        outcomes.push(match r {
+            Ok(_) => 'O',
+            Err(Error::UnderConstrained { variables, .. }) => {
+                assert!(!variables.is_empty());
+                'u'
+            }
+            Err(_) => 'E',
+        });
+        assert_finite(isam);
+    };
+    for step in &problem.steps {
+        for (k, v) in &step.variables {
+            isam.add_variable(*k, v.clone()).unwrap();
+        }
+        for m in &step.measurements {
+            if !matches!(m, Meas::Prior(..)) {
+                isam.add_factor(m.factor()).unwrap();
+            }
+        }
+        if !one_update {
+            let r = isam.update();
+            record(r, &isam);
+        }
+    }
+    if one_update {
+        let r = isam.update();
+        record(r, &isam);
+    }
+    (isam, outcomes, prior)
+}
+
+/// Random 2D / 3D problems with the prior removed, fed in one update and step by step: every update
+/// is under-constrained (the gauge is free; the pivots of R are rounding noise, not exact zeros), never
+/// an Ok with a finite garbage solution.
+///
+/// Currently FAILS (bug in src, see the report): the Givens path accepts pivots of ~1e-14 (against
+/// pivots of ~60 elsewhere) and returns Ok with |δ| ~ 1e14.
+#[test]
+fn random_gauge_free_problems_are_under_constrained() {
+    let mut bad = Vec::new();
+    for seed in 0..12u64 {
+        for one_update in [true, false] {
+            for reorder_every in [0, 3] {
+                let (_, outcomes, _) = feed_gauge_free(seed, one_update, reorder_every);
+                if outcomes.chars().any(|c| c != 'u') {
+                    bad.push(format!("seed {seed} one_update {one_update} reorder_every {reorder_every}: {outcomes}"));
+                }
+            }
+        }
+    }
+    assert!(bad.is_empty(), "gauge-free updates not reported as UnderConstrained ('O' = Ok):\n{}", bad.join("\n"));
+}
+
+/// Whatever the gauge-free updates returned, adding the prior afterwards gives a correct R and
+/// estimate (on the Givens path the rows were all eliminated; nothing is lost by the error).
+#[test]
+fn gauge_free_problems_recover_after_adding_the_prior() {
+    for seed in 0..12u64 {
+        for one_update in [true, false] {
+            let (mut isam, outcomes, prior) = feed_gauge_free(seed, one_update, 0);
+            assert!(!outcomes.contains('E'), "seed {seed}: {outcomes}");
+            isam.add_factor(prior.factor()).unwrap();
+            let ctx = format!("seed {seed} one_update {one_update}");
+            let stats = isam.update().unwrap_or_else(|e| panic!("{ctx}: after adding the prior: {e}"));
+            assert!(stats.solved, "{ctx}");
+            check_all(&isam, true, true, 1e-9, 1e-8).unwrap_or_else(|e| panic!("{ctx}: {e}"));
+            assert_finite(&isam);
+        }
+    }
 }

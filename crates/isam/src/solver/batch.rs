@@ -6,7 +6,7 @@
 //! Levenberg-Marquardt damps AᵀA + λ·diag(AᵀA); Powell's dog leg blends δ with the steepest-descent
 //! (Cauchy) step α·g, g = Aᵀb, α = |g|²/|Ag|², inside a trust region.
 
-use super::params::{BatchParams, Method};
+use super::params::{BatchParams, Factorization, Method};
 use super::stats::BatchStats;
 use super::system::{placed_positions, FactorGraph};
 use crate::error::{Error, Result};
@@ -73,6 +73,25 @@ pub(crate) fn factor_system(
             format!("pivot {} of its block is {:e} in the Cholesky factorization", p.row, p.pivot),
         )
     })
+}
+
+/// Factor by the chosen method (QR never sees damping).
+fn factor_with(
+    graph: &FactorGraph,
+    ordering: &Ordering,
+    positions: &[Vec<usize>],
+    lins: &[Linearization],
+    method: Factorization,
+) -> Result<SqrtInformation> {
+    match method {
+        Factorization::Cholesky => factor_system(graph, ordering, positions, lins, None),
+        Factorization::Qr => {
+            let dims = graph.dims_by_position(&ordering.order);
+            let placed: Vec<PlacedRows<'_>> =
+                positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
+            Ok(crate::sparse::qr::factor(&dims, &placed))
+        }
+    }
 }
 
 /// Back-substitute Rδ = d; a singular pivot is an under-constrained error.
@@ -165,7 +184,7 @@ pub(crate) fn optimize_indexed(
     let mut chi2 = check_chi2(graph.chi2(&x)?, "at the initial values")?;
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
     let mut lins = linearize_all(graph, &x)?;
-    let mut r = factor_system(graph, &ordering, &positions, &lins, None)?;
+    let mut r = factor_with(graph, &ordering, &positions, &lins, params.factorization)?;
     let converged_by = |old: f64, new: f64, step: f64| -> bool {
         new <= params.absolute_tolerance
             || (old - new).abs() <= params.relative_tolerance * old
@@ -186,7 +205,7 @@ pub(crate) fn optimize_indexed(
                     break;
                 }
                 lins = linearize_all(graph, &x)?;
-                r = factor_system(graph, &ordering, &positions, &lins, None)?;
+                r = factor_with(graph, &ordering, &positions, &lins, params.factorization)?;
             }
         }
         Method::LevenbergMarquardt => {
@@ -275,7 +294,7 @@ pub(crate) fn optimize_indexed(
                     let done = converged_by(chi2, new, max_abs(&delta));
                     chi2 = new;
                     lins = linearize_all(graph, &x)?;
-                    r = factor_system(graph, &ordering, &positions, &lins, None)?;
+                    r = factor_with(graph, &ordering, &positions, &lins, params.factorization)?;
                     if done {
                         stats.converged = true;
                         break;

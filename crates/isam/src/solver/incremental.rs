@@ -46,7 +46,13 @@ pub struct Isam {
     solved: bool,
     total_rotations: usize,
     batch_steps: usize,
+    /// Squared column norms of A, (AᵀA)_ii, by scalar position: the scale against which a pivot of R
+    /// counts as zero (|r_ii| ≤ tol·‖A_i‖ means the column is a combination of the others).
+    column_norms_squared: Vec<f64>,
 }
+
+/// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
+const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-7;
 
 impl Isam {
     /// A solver with the given parameters (validated).
@@ -66,6 +72,7 @@ impl Isam {
             solved: true,
             total_rotations: 0,
             batch_steps: 0,
+            column_norms_squared: Vec::new(),
         })
     }
 
@@ -121,11 +128,12 @@ impl Isam {
             let _ = v;
         }
         self.delta.resize(self.r.dim(), 0.0);
+        self.column_norms_squared.resize(self.r.dim(), 0.0);
         self.pending_variables = n_vars;
         let batch = self.params.reorder_every > 0 && self.step > 0 && self.step % self.params.reorder_every == 0;
         if batch {
-            self.pending_factors = n_factors;
             self.batch_step_inner(&mut stats)?;
+            self.pending_factors = n_factors;
         } else {
             // 2. Givens updates for the new factors.
             for f in self.pending_factors..n_factors {
@@ -139,6 +147,12 @@ impl Isam {
                     blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
                     rhs: &lin.rhs,
                 };
+                for (&p, block) in positions.iter().zip(&lin.blocks) {
+                    let (o, d) = (self.r.scalar_offset(p), self.r.block_dim(p));
+                    for (i, v) in block.iter().enumerate() {
+                        self.column_norms_squared[o + i % d] += v * v;
+                    }
+                }
                 stats.givens_rotations += self.r.add_rows(&rows, &mut self.workspace);
                 stats.seconds_givens += tg.elapsed().as_secs_f64();
                 self.solved = false;
@@ -173,8 +187,8 @@ impl Isam {
             self.ordering.push();
         }
         self.pending_variables = n_vars;
-        self.pending_factors = self.graph.num_factors();
         self.batch_step_inner(&mut stats)?;
+        self.pending_factors = self.graph.num_factors();
         stats.nnz_r = self.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
@@ -209,7 +223,17 @@ impl Isam {
         let ts = Instant::now();
         let delta = solve(&self.graph, &ordering, &r)?;
         stats.seconds_solve = ts.elapsed().as_secs_f64();
+        let mut column_norms_squared = vec![0.0; r.dim()];
+        for (pos, lin) in positions.iter().zip(&lins) {
+            for (&p, block) in pos.iter().zip(&lin.blocks) {
+                let (o, d) = (r.scalar_offset(p), r.block_dim(p));
+                for (i, v) in block.iter().enumerate() {
+                    column_norms_squared[o + i % d] += v * v;
+                }
+            }
+        }
         // Commit only once everything succeeded: a failure leaves the previous state intact.
+        self.column_norms_squared = column_norms_squared;
         self.linpoint = estimate;
         self.ordering = ordering;
         self.r = r;
@@ -221,10 +245,52 @@ impl Isam {
     }
 
     fn solve_now(&mut self) -> Result<()> {
+        self.check_pivots()?;
         let delta = solve(&self.graph, &self.ordering, &self.r)?;
         self.delta = delta;
         self.solved = true;
         Ok(())
+    }
+
+    /// Under-constrained variables: pivots of R negligible against their column of A. Rounding leaves
+    /// such pivots tiny but nonzero after Givens rotations, so an exact-zero test is not enough.
+    fn check_pivots(&self) -> Result<()> {
+        let mut bad = Vec::new();
+        let mut worst = (0.0f64, 0usize);
+        for k in 0..self.r.len() {
+            let row = self.r.row(k);
+            let o = self.r.scalar_offset(k);
+            for i in 0..row.dim() {
+                let scale = self.column_norms_squared[o + i].sqrt();
+                let pivot = row.diag(i, i).abs();
+                if !(pivot > RELATIVE_PIVOT_TOLERANCE * scale) || scale == 0.0 {
+                    let v = self.ordering.order[k];
+                    if bad.last() != Some(&v) {
+                        bad.push(v);
+                    }
+                    let ratio = if scale > 0.0 { pivot / scale } else { 0.0 };
+                    if bad.len() == 1 {
+                        worst = (ratio, i);
+                    }
+                }
+            }
+        }
+        if bad.is_empty() {
+            return Ok(());
+        }
+        let mut keys: Vec<crate::key::Key> = bad.iter().map(|&v| self.graph.key(v)).collect();
+        keys.sort();
+        let shown: Vec<String> = keys.iter().take(20).map(|k| k.to_string()).collect();
+        let more = if keys.len() > 20 { format!(" and {} more", keys.len() - 20) } else { String::new() };
+        Err(Error::UnderConstrained {
+            variables: shown,
+            detail: format!(
+                "{} variable(s){more} have a pivot of R negligible against their measurements (|r_ii|/||A_i|| = {:.1e} in coordinate {}): a gauge freedom (no prior?), a landmark seen too few times, or a disconnected part",
+                keys.len(),
+                worst.0,
+                worst.1
+            ),
+        })
     }
 
     fn value_at(&self, v: usize) -> Variable {

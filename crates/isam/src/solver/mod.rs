@@ -9,6 +9,6 @@ mod system;
 
 pub use batch::{optimize, BatchResult};
 pub use incremental::Isam;
-pub use params::{BatchParams, IsamParams, Method};
+pub use params::{BatchParams, Factorization, IsamParams, Method};
 pub use stats::{BatchStats, UpdateStats};
 pub use system::FactorGraph;

@@ -25,6 +25,15 @@ impl std::str::FromStr for Method {
     }
 }
 
+/// How batch steps compute R from the linearized system (paper II-B/C).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Factorization {
+    /// Block Cholesky of AᵀA = RᵀR (the default: the faster one on every bundled dataset).
+    Cholesky,
+    /// QR of A by Givens rotations into an empty R (no squared condition number, slower).
+    Qr,
+}
+
 /// Parameters of batch optimization ([`crate::solver::optimize`]).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BatchParams {
@@ -49,6 +58,9 @@ pub struct BatchParams {
     /// Keep this many of the most recent poses at the end of the ordering (constrained COLAMD).
     /// Default 1.
     pub keep_last_poses: usize,
+    /// Factorization of Gauss-Newton and dog-leg steps. Default Cholesky (Levenberg-Marquardt always
+    /// uses Cholesky, which takes the damping directly).
+    pub factorization: Factorization,
 }
 
 impl Default for BatchParams {
@@ -64,6 +76,7 @@ impl Default for BatchParams {
             lambda_max: 1e10,
             trust_region_initial: 1.0,
             keep_last_poses: 1,
+            factorization: Factorization::Cholesky,
         }
     }
 }

@@ -16,6 +16,7 @@
 
 pub mod cholesky;
 pub mod givens;
+pub mod qr;
 pub mod reconstruct;
 pub mod solve;
 

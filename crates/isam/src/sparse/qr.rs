@@ -1,0 +1,27 @@
+//! Batch factorization by QR of A with Givens rotations (paper II-C, eqs. 7-9): every factor's rows
+//! are eliminated into an empty R in the new ordering, rows sorted by their first position so that
+//! each row meets as little fill as possible. The alternative to [`super::cholesky`]; it never forms
+//! AᵀA (no squared condition number) but costs more on the bundled datasets (see the crate docs).
+
+use super::cholesky::PlacedRows;
+use super::givens::{NewRows, Workspace};
+use super::SqrtInformation;
+
+/// R and d of A = Q[R; 0], Q^T b = [d; e], by Givens rotations into an empty factor.
+pub fn factor(dims: &[usize], factors: &[PlacedRows<'_>]) -> SqrtInformation {
+    let mut r = SqrtInformation::with_dims(dims);
+    let mut order: Vec<usize> = (0..factors.len()).collect();
+    order.sort_by_key(|&f| factors[f].positions.iter().copied().min().unwrap_or(usize::MAX));
+    let mut ws = Workspace::default();
+    for f in order {
+        let placed = &factors[f];
+        let lin = placed.linearization;
+        let rows = NewRows {
+            rows: lin.rows,
+            blocks: placed.positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
+            rhs: &lin.rhs,
+        };
+        r.add_rows(&rows, &mut ws);
+    }
+    r
+}
