@@ -2,6 +2,7 @@
 //! and report what happened: a human summary on stdout, `--stats` JSON, `--per-step` CSV, the
 //! optimized graph as g2o, the trajectory as TUM/KITTI, and plots.
 
+mod covariance;
 mod plot;
 mod report;
 
@@ -45,6 +46,13 @@ enum MethodArg {
 enum FactorizationArg {
     Cholesky,
     Qr,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
+enum CovarianceArg {
+    Last,
+    All,
+    None,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -104,6 +112,13 @@ struct RunArgs {
     /// `*_groundtruth.txt`): report the absolute trajectory error.
     #[arg(long, value_name = "FILE")]
     ground_truth: Option<PathBuf>,
+    /// Marginal covariances to compute: of the most recent pose, of every variable, or none.
+    #[arg(long, value_enum, default_value = "none")]
+    covariances: CovarianceArg,
+    /// Write the marginal covariances: one line per variable, its id then its d x d covariance
+    /// row-major (tangent order; Pose2: x y theta).
+    #[arg(long, value_name = "FILE")]
+    covariance_out: Option<PathBuf>,
     /// No summary on stdout.
     #[arg(long, short)]
     quiet: bool,
@@ -168,8 +183,10 @@ fn run(args: RunArgs) -> Result<(), String> {
         if args.per_step.is_some() {
             return Err("--per-step needs an incremental run (drop --batch)".into());
         }
+        let covariances = covariance::compute(args.covariances, &run.sqrt_information, &run.ordering, &run.keys)?;
+        covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {
-            plot::draw(path, &run.values, None).map_err(|e| format!("{}: {e}", path.display()))?;
+            plot::draw(path, &run.values, None, &covariances).map_err(|e| format!("{}: {e}", path.display()))?;
         }
     } else {
         let params = IsamParams {
@@ -201,8 +218,11 @@ fn run(args: RunArgs) -> Result<(), String> {
         if let Some(path) = &args.per_step {
             report::write_per_step(path, &run.per_step)?;
         }
+        let keys = run.solver.graph().keys().to_vec();
+        let covariances = covariance::compute(args.covariances, run.solver.sqrt_information(), run.solver.ordering(), &keys)?;
+        covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {
-            plot::draw(path, &values, Some(&run.per_step)).map_err(|e| format!("{}: {e}", path.display()))?;
+            plot::draw(path, &values, Some(&run.per_step), &covariances).map_err(|e| format!("{}: {e}", path.display()))?;
         }
     }
     Ok(())

@@ -2,7 +2,8 @@
 //! and, for incremental runs, the time per step with batch steps marked. PNG or SVG by extension.
 
 use isam::solver::UpdateStats;
-use isam::{Values, Variable};
+use isam::{Key, Values, Variable};
+use nalgebra::DMatrix;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -10,22 +11,27 @@ use std::path::Path;
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
 /// Draw the map and (if given) the per-step timing side by side.
-pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>) -> DrawResult {
+pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> DrawResult {
     let size = if steps.is_some() { (1600, 800) } else { (900, 800) };
     let svg = path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("svg")).unwrap_or(false);
     if svg {
         let root = SVGBackend::new(path, size).into_drawing_area();
-        draw_on(&root, values, steps)?;
+        draw_on(&root, values, steps, covariances)?;
         root.present()?;
     } else {
         let root = BitMapBackend::new(path, size).into_drawing_area();
-        draw_on(&root, values, steps)?;
+        draw_on(&root, values, steps, covariances)?;
         root.present()?;
     }
     Ok(())
 }
 
-fn draw_on<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, values: &Values, steps: Option<&[UpdateStats]>) -> DrawResult
+fn draw_on<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    values: &Values,
+    steps: Option<&[UpdateStats]>,
+    covariances: &[(Key, DMatrix<f64>)],
+) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
@@ -84,6 +90,24 @@ where
             .label(format!("landmarks ({})", landmarks.len()))
             .legend(|(x, y)| Cross::new((x + 10, y), 3, RED));
     }
+    // 3-sigma ellipses of the x-y marginals (world frame: the tangent block is in the body frame).
+    let stride = (covariances.len() / 300).max(1);
+    let mut drawn = 0usize;
+    for (i, (key, cov)) in covariances.iter().enumerate() {
+        if key.is_pose() && i % stride != 0 && i + 1 != covariances.len() {
+            continue;
+        }
+        if let Some(points) = ellipse(values.get(*key), cov) {
+            chart.draw_series(std::iter::once(PathElement::new(points, GREEN.mix(0.8))))?;
+            drawn += 1;
+        }
+    }
+    if drawn > 0 {
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+            .label("3-sigma marginal covariance")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+    }
     chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     if let (Some(area), Some(steps)) = (time_area, steps) {
         let tmax = steps.iter().map(|s| s.seconds_total).fold(1e-9, f64::max) * 1.1;
@@ -93,7 +117,7 @@ where
             .x_label_area_size(30)
             .y_label_area_size(60)
             .build_cartesian_2d(0usize..steps.len().max(1), (1e-7f64..tmax).log_scale())?;
-        chart.configure_mesh().x_desc("step").y_desc("seconds").draw()?;
+        chart.configure_mesh().x_desc("step").y_desc("seconds").y_label_formatter(&|v| format!("{v:.0e}")).draw()?;
         chart
             .draw_series(steps.iter().filter(|s| !s.batch).map(|s| Circle::new((s.step, s.seconds_total.max(1e-7)), 1, BLUE.filled())))?
             .label("incremental step")
@@ -105,4 +129,38 @@ where
         chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     }
     Ok(())
+}
+
+/// The 3-sigma ellipse of a variable's x-y marginal, rotated into the world frame for poses (their
+/// tangent translation is in the body frame).
+fn ellipse(value: Option<&Variable>, cov: &DMatrix<f64>) -> Option<Vec<(f64, f64)>> {
+    let value = value?;
+    let (center, rotation) = match value {
+        Variable::Pose2(p) => ((p.x(), p.y()), p.rotation.matrix()),
+        Variable::Point2(p) => ((p.x, p.y), nalgebra::Matrix2::identity()),
+        Variable::Pose3(p) => {
+            let r = p.rotation.matrix();
+            ((p.translation.x, p.translation.y), r.fixed_view::<2, 2>(0, 0).into_owned())
+        }
+        Variable::Point3(p) => ((p.x, p.y), nalgebra::Matrix2::identity()),
+    };
+    if cov.nrows() < 2 {
+        return None;
+    }
+    let c = nalgebra::Matrix2::new(cov[(0, 0)], cov[(0, 1)], cov[(1, 0)], cov[(1, 1)]);
+    let world = rotation * c * rotation.transpose();
+    let eig = nalgebra::SymmetricEigen::new(world);
+    if eig.eigenvalues.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return None;
+    }
+    let axes = eig.eigenvectors * nalgebra::Matrix2::from_diagonal(&eig.eigenvalues.map(|v| 3.0 * v.sqrt()));
+    Some(
+        (0..=48)
+            .map(|i| {
+                let t = i as f64 / 48.0 * std::f64::consts::TAU;
+                let d = axes * nalgebra::Vector2::new(t.cos(), t.sin());
+                (center.0 + d.x, center.1 + d.y)
+            })
+            .collect(),
+    )
 }

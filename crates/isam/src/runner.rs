@@ -102,6 +102,12 @@ pub struct IncrementalRun {
 pub struct BatchRun {
     /// The optimized values.
     pub values: Values,
+    /// R and d of the last linearization, for covariances.
+    pub sqrt_information: crate::sparse::SqrtInformation,
+    /// The elimination order of `sqrt_information`.
+    pub ordering: crate::ordering::Ordering,
+    /// Variable keys by index (the ordering's variable indices).
+    pub keys: Vec<crate::key::Key>,
     /// The optimizer's statistics.
     pub batch: BatchStats,
     /// Summary statistics.
@@ -174,7 +180,14 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
     stats.iterations = result.stats.iterations;
     stats.converged = result.stats.converged;
     stats.total_seconds = start.elapsed().as_secs_f64();
-    Ok(BatchRun { values: result.values, batch: result.stats, stats })
+    Ok(BatchRun {
+        values: result.values,
+        sqrt_information: result.sqrt_information,
+        ordering: result.ordering,
+        keys: graph.keys().to_vec(),
+        batch: result.stats,
+        stats,
+    })
 }
 
 /// Incremental iSAM over a dataset, one step per new pose; `progress(step_stats, total_steps)` is
