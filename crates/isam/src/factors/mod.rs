@@ -11,8 +11,10 @@
 mod between;
 mod landmark;
 mod prior;
+pub mod robust;
 
 pub use between::{BetweenPose2, BetweenPose3};
+pub use robust::{Robust, RobustKernel};
 pub use landmark::{Bearing2, PosePoint2, PosePoint3, RangeBearing2};
 pub use prior::Prior;
 
@@ -41,6 +43,11 @@ pub trait Factor: Debug + Send + Sync {
     /// Number of scalar rows.
     fn dim(&self) -> usize {
         self.noise().dim()
+    }
+    /// The robust kernel applied to this factor's whitened residual, if any ([`Robust`]); `None`
+    /// (the default) is the plain squared cost.
+    fn robust_kernel(&self) -> Option<RobustKernel> {
+        None
     }
 }
 
@@ -90,6 +97,15 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
     for (block, v) in blocks.iter_mut().zip(variables) {
         noise.whiten_rows_in_place(block, v.dim());
     }
+    if let Some(kernel) = factor.robust_kernel() {
+        // IRLS: scale the whitened rows by sqrt(w(s)), s the whitened residual norm.
+        let s = e.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let sw = kernel.weight(s).sqrt();
+        if sw != 1.0 {
+            e.iter_mut().for_each(|x| *x *= sw);
+            blocks.iter_mut().flatten().for_each(|x| *x *= sw);
+        }
+    }
     let rhs: Vec<f64> = e.iter().map(|x| -x).collect();
     if rhs.iter().chain(blocks.iter().flatten()).any(|x| !x.is_finite()) {
         return Err(Error::Numerical(format!(
@@ -107,6 +123,15 @@ pub fn chi2(factor: &dyn Factor, variables: &[&Variable]) -> Result<f64> {
     check_error_len(factor, &e)?;
     factor.noise().whiten_in_place(&mut e);
     Ok(e.iter().map(|x| x * x).sum())
+}
+
+/// The robust cost ρ(||S e(x)||) of one factor (its plain chi2 when it has no robust kernel).
+pub fn robust_chi2(factor: &dyn Factor, variables: &[&Variable]) -> Result<f64> {
+    let plain = chi2(factor, variables)?;
+    Ok(match factor.robust_kernel() {
+        Some(kernel) => kernel.cost(plain.sqrt()),
+        None => plain,
+    })
 }
 
 fn check_error_len(factor: &dyn Factor, e: &[f64]) -> Result<()> {

@@ -46,6 +46,13 @@ impl Rot2 {
         Rot2 { c: c / n, s: s / n }
     }
 
+    /// Rotation from an exact unit `(cos, sin)` pair, taken as is (no normalization): for restoring
+    /// a saved rotation bit for bit. The caller guarantees c² + s² = 1 up to rounding.
+    #[inline]
+    pub const fn from_cos_sin_unchecked(c: f64, s: f64) -> Self {
+        Rot2 { c, s }
+    }
+
     /// The rotation angle in `(-π, π]`.
     #[inline]
     pub fn angle(&self) -> f64 {

@@ -49,6 +49,8 @@ pub struct Isam {
     /// Squared column norms of A, (AᵀA)_ii, by scalar position: the scale against which a pivot of R
     /// counts as zero (|r_ii| ≤ tol·‖A_i‖ means the column is a combination of the others).
     column_norms_squared: Vec<f64>,
+    /// Spare solution buffer (no allocation per solve).
+    scratch: Vec<f64>,
 }
 
 /// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
@@ -73,6 +75,7 @@ impl Isam {
             total_rotations: 0,
             batch_steps: 0,
             column_norms_squared: Vec::new(),
+            scratch: Vec::new(),
         })
     }
 
@@ -245,9 +248,17 @@ impl Isam {
     }
 
     fn solve_now(&mut self) -> Result<()> {
-        self.check_pivots()?;
-        let delta = solve(&self.graph, &self.ordering, &self.r)?;
-        self.delta = delta;
+        // Solve into a spare buffer so that a failure leaves the previous solution intact.
+        let mut theta = std::mem::take(&mut self.scratch);
+        theta.resize(self.r.dim(), 0.0);
+        let scale = Some((self.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
+        if self.r.back_substitute_checked(&mut theta, scale).is_err() || theta.iter().any(|v| !v.is_finite()) {
+            self.scratch = theta;
+            self.check_pivots()?;
+            // not a negligible pivot: a non-finite solution
+            return Err(Error::Numerical("back-substitution produced a non-finite solution".into()));
+        }
+        self.scratch = std::mem::replace(&mut self.delta, theta);
         self.solved = true;
         Ok(())
     }
@@ -263,7 +274,7 @@ impl Isam {
             for i in 0..row.dim() {
                 let scale = self.column_norms_squared[o + i].sqrt();
                 let pivot = row.diag(i, i).abs();
-                if !(pivot > RELATIVE_PIVOT_TOLERANCE * scale) || scale == 0.0 {
+                if !(pivot * pivot > RELATIVE_PIVOT_TOLERANCE * RELATIVE_PIVOT_TOLERANCE * scale * scale) || scale == 0.0 {
                     let v = self.ordering.order[k];
                     if bad.last() != Some(&v) {
                         bad.push(v);

@@ -154,6 +154,11 @@ impl FactorGraph {
         variables.dedup();
         Error::UnderConstrained { variables, detail }
     }
+    /// Take the graph apart: keys and kinds by variable index, factors by factor index (used to
+    /// rebuild a graph without removed factors or variables, and by checkpoints).
+    pub(crate) fn into_parts(self) -> (Vec<Key>, Vec<VariableKind>, Vec<Box<dyn Factor>>) {
+        (self.keys, self.kinds, self.factors)
+    }
     /// Factor patterns as variable-index slices.
     pub fn patterns(&self) -> impl Iterator<Item = &[usize]> + Clone {
         self.factor_variables.iter().map(|v| v.as_slice())

@@ -40,6 +40,13 @@ impl SqrtInformation {
     /// Solve Rθ = d by back-substitution into `theta` (length n, scalar position order).
     /// Returns the first singular pivot met instead of dividing by it.
     pub fn back_substitute(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
+        self.back_substitute_checked(theta, None)
+    }
+
+    /// Back-substitution that also refuses pivots negligible against a scale: with
+    /// `Some((scale_squared, tolerance))`, a pivot with r_ii² ≤ tolerance² · scale_squared[i] (e.g. the
+    /// squared column norms of A) is reported as singular. The check is fused into the solve.
+    pub fn back_substitute_checked(&self, theta: &mut [f64], scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let n = self.dim();
         debug_assert_eq!(theta.len(), n);
         let mut gathered: Vec<f64> = Vec::new();
@@ -76,7 +83,11 @@ impl SqrtInformation {
             for i in (0..d).rev() {
                 let r = &row.values[i * w..(i + 1) * w];
                 let pivot = r[i];
-                if pivot == 0.0 || !pivot.is_finite() {
+                let negligible = match scale {
+                    Some((squares, tolerance)) => pivot * pivot <= tolerance * tolerance * squares[base + i],
+                    None => false,
+                };
+                if pivot == 0.0 || !pivot.is_finite() || negligible {
                     return Err(SingularPivot { position: k, row: i, pivot });
                 }
                 // The reciprocal does not depend on the solution, so it is off the critical path.

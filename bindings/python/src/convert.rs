@@ -1,0 +1,197 @@
+//! Conversions between Python objects and the library's values.
+//!
+//! Points are plain numpy arrays of shape (2,) / (3,) (anything array-like is accepted on input);
+//! poses are the `Pose2` / `Pose3` classes.
+
+use crate::errors::invalid;
+use crate::geometry::{Pose2, Pose3};
+use isam::geometry::{Point2, Point3};
+use isam::{Values, Variable};
+use numpy::{AllowTypeChange, IntoPyArray, PyArrayLike1, PyArrayLike2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A float vector from any array-like; `want` checks the length.
+pub fn vector(obj: &Bound<'_, PyAny>, want: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
+    let arr: PyArrayLike1<'_, f64, AllowTypeChange> = obj.extract().map_err(|_| {
+        PyTypeError::new_err(format!("{what}: expected a 1-D array-like of numbers"))
+    })?;
+    let v: Vec<f64> = arr.as_array().iter().copied().collect();
+    if let Some(n) = want {
+        if v.len() != n {
+            return Err(invalid(format!(
+                "{what}: expected {n} numbers, got {}",
+                v.len()
+            )));
+        }
+    }
+    Ok(v)
+}
+
+/// A float matrix (row-major values, rows, cols) from any 2-D array-like.
+pub fn matrix(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<nalgebra::DMatrix<f64>> {
+    let arr: PyArrayLike2<'_, f64, AllowTypeChange> = obj.extract().map_err(|_| {
+        PyTypeError::new_err(format!("{what}: expected a 2-D array-like of numbers"))
+    })?;
+    let shape = arr.shape();
+    let (r, c) = (shape[0], shape[1]);
+    let a = arr.as_array();
+    Ok(nalgebra::DMatrix::from_fn(r, c, |i, j| a[[i, j]]))
+}
+
+/// A 2-D numpy array from row-major data.
+pub fn array2<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let a = numpy::ndarray::Array2::from_shape_vec((rows, cols), data)
+        .map_err(|e| invalid(format!("internal shape error: {e}")))?;
+    Ok(a.into_pyarray(py).into_any())
+}
+
+/// A 1-D numpy array.
+pub fn array1<'py>(py: Python<'py>, data: Vec<f64>) -> Bound<'py, PyAny> {
+    data.into_pyarray(py).into_any()
+}
+
+/// A numpy array from a nalgebra matrix.
+pub fn from_dmatrix<'py>(
+    py: Python<'py>,
+    m: &nalgebra::DMatrix<f64>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut data = Vec::with_capacity(m.len());
+    for i in 0..m.nrows() {
+        for j in 0..m.ncols() {
+            data.push(m[(i, j)]);
+        }
+    }
+    array2(py, m.nrows(), m.ncols(), data)
+}
+
+/// A variable value from Python: `Pose2`, `Pose3`, or an array-like of 2 (Point2) or 3 (Point3) numbers.
+pub fn variable(obj: &Bound<'_, PyAny>) -> PyResult<Variable> {
+    if let Ok(p) = obj.cast::<Pose2>() {
+        return Ok(Variable::Pose2(p.get().inner));
+    }
+    if let Ok(p) = obj.cast::<Pose3>() {
+        return Ok(Variable::Pose3(p.get().inner));
+    }
+    let v =
+        vector(obj, None, "value").map_err(|_| {
+            PyTypeError::new_err(format!(
+            "a value must be a Pose2, a Pose3 or an array-like of 2 or 3 numbers (a point), got {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+        ))
+        })?;
+    let value = match v.len() {
+        2 => Variable::Point2(Point2::new(v[0], v[1])),
+        3 => Variable::Point3(Point3::new(v[0], v[1], v[2])),
+        n => {
+            return Err(invalid(format!(
+                "a point must have 2 or 3 coordinates, got {n}"
+            )))
+        }
+    };
+    if !value.is_finite() {
+        return Err(invalid(format!("point {v:?} is not finite")));
+    }
+    Ok(value)
+}
+
+/// A variable value as a Python object (`Pose2`, `Pose3`, or a numpy array for points).
+pub fn variable_to_py<'py>(py: Python<'py>, v: &Variable) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match v {
+        Variable::Pose2(p) => Bound::new(py, Pose2 { inner: *p })?.into_any(),
+        Variable::Pose3(p) => Bound::new(py, Pose3 { inner: *p })?.into_any(),
+        Variable::Point2(p) => array1(py, vec![p.x, p.y]),
+        Variable::Point3(p) => array1(py, vec![p.x, p.y, p.z]),
+    })
+}
+
+/// A dict key (int) → value from [`Values`].
+pub fn values_to_dict<'py>(py: Python<'py>, values: &Values) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in values.iter() {
+        d.set_item(k.0, variable_to_py(py, v)?)?;
+    }
+    Ok(d)
+}
+
+/// [`Values`] from a mapping key → value.
+pub fn dict_to_values(obj: &Bound<'_, PyAny>) -> PyResult<Values> {
+    let d = obj
+        .cast::<PyDict>()
+        .map_err(|_| PyTypeError::new_err("values must be a dict mapping keys (int) to values"))?;
+    let mut values = Values::new();
+    for (k, v) in d.iter() {
+        let key = isam::Key(k.extract::<u64>().map_err(|_| {
+            PyTypeError::new_err("keys must be non-negative ints (see isam.X, isam.L, isam.symbol)")
+        })?);
+        values
+            .insert(key, variable(&v)?)
+            .map_err(crate::errors::to_py)?;
+    }
+    Ok(values)
+}
+
+/// Poses in pose-id order as rows: (N, 3) [x y theta] or (N, 7) [x y z qx qy qz qw]; `dim` (2/3)
+/// gives the width when there are no poses.
+pub fn poses_array<'py>(
+    py: Python<'py>,
+    values: &Values,
+    dim: usize,
+) -> PyResult<Bound<'py, PyAny>> {
+    keyed_rows(
+        py,
+        values,
+        |k| k.is_pose(),
+        if dim == 3 { 7 } else { 3 },
+        "poses",
+    )
+}
+
+/// Landmarks in landmark-id order as rows: (M, 2) or (M, 3).
+pub fn landmarks_array<'py>(
+    py: Python<'py>,
+    values: &Values,
+    dim: usize,
+) -> PyResult<Bound<'py, PyAny>> {
+    keyed_rows(py, values, |k| k.is_landmark(), dim, "landmarks")
+}
+
+fn keyed_rows<'py>(
+    py: Python<'py>,
+    values: &Values,
+    keep: impl Fn(isam::Key) -> bool,
+    default_width: usize,
+    what: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut items: Vec<(isam::Key, &Variable)> = values.iter().filter(|(k, _)| keep(*k)).collect();
+    items.sort_by_key(|(k, _)| k.index());
+    let width = items
+        .first()
+        .map(|(_, v)| v.coordinates().len())
+        .unwrap_or(default_width);
+    let mut data = Vec::with_capacity(items.len() * width);
+    for (k, v) in &items {
+        let c = v.coordinates();
+        if c.len() != width {
+            return Err(invalid(format!(
+                "{what} mix kinds: {k} is a {}",
+                v.kind().name()
+            )));
+        }
+        data.extend_from_slice(&c);
+    }
+    array2(py, items.len(), width, data)
+}
+
+/// Keys as Python ints.
+pub fn key(obj: &Bound<'_, PyAny>) -> PyResult<isam::Key> {
+    obj.extract::<u64>().map(isam::Key).map_err(|_| {
+        PyTypeError::new_err("a key must be a non-negative int (see isam.X, isam.L, isam.symbol)")
+    })
+}

@@ -1,0 +1,108 @@
+//! Python bindings of the `isam` crate: `import isam`.
+//!
+//! A thin layer: every class wraps a library type, every error becomes an exception of the
+//! package ([`errors`]), parameters are keyword arguments mirroring the Rust structs ([`params`]),
+//! and the long-running calls (`Isam.update`, `run`, `optimize`, `load`) release the GIL.
+//!
+//! - [`geometry`] — `Pose2`, `Pose3` (points are numpy arrays)
+//! - [`noise`] — `Gaussian`
+//! - [`factors`] — `Factor` and its subclasses
+//! - [`solver`] — `Isam`, `optimize`, `BatchResult`
+//! - [`dataset`] — `load`, `loads`, `Dataset`, `run`, `RunResult`
+
+use pyo3::prelude::*;
+
+mod convert;
+mod dataset;
+mod errors;
+mod factors;
+mod geometry;
+mod noise;
+mod params;
+mod solver;
+
+/// The key of pose `index` (`x<index>`), as an int.
+#[pyfunction]
+#[pyo3(name = "X")]
+fn key_x(index: u64) -> PyResult<u64> {
+    symbol("x", index)
+}
+
+/// The key of landmark `index` (`l<index>`), as an int.
+#[pyfunction]
+#[pyo3(name = "L")]
+fn key_l(index: u64) -> PyResult<u64> {
+    symbol("l", index)
+}
+
+/// The key of a character and an index (< 2**56), as GTSAM's `symbol('x', 3)`.
+#[pyfunction]
+fn symbol(character: &str, index: u64) -> PyResult<u64> {
+    let b = character.as_bytes();
+    if b.len() != 1 || !b[0].is_ascii_graphic() {
+        return Err(errors::invalid(format!(
+            "symbol character must be one printable ASCII character, got {character:?}"
+        )));
+    }
+    if index >= 1u64 << 56 {
+        return Err(errors::invalid(format!(
+            "symbol index must be below 2**56, got {index}"
+        )));
+    }
+    Ok(isam::Key::symbol(b[0], index).0)
+}
+
+/// A key's name: "x12", "l5".
+#[pyfunction]
+fn key_name(key: u64) -> String {
+    isam::Key(key).to_string()
+}
+
+/// A key's character ("x", "l", ...).
+#[pyfunction]
+fn key_char(key: u64) -> String {
+    (isam::Key(key).character() as char).to_string()
+}
+
+/// A key's index.
+#[pyfunction]
+fn key_index(key: u64) -> u64 {
+    isam::Key(key).index()
+}
+
+#[pymodule]
+fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<geometry::Pose2>()?;
+    m.add_class::<geometry::Pose3>()?;
+    m.add_class::<noise::Gaussian>()?;
+    m.add_class::<factors::Factor>()?;
+    m.add_class::<factors::PriorFactor>()?;
+    m.add_class::<factors::BetweenFactorPose2>()?;
+    m.add_class::<factors::BetweenFactorPose3>()?;
+    m.add_class::<factors::PosePoint2Factor>()?;
+    m.add_class::<factors::PosePoint3Factor>()?;
+    m.add_class::<factors::RangeBearingFactor2>()?;
+    m.add_class::<factors::BearingFactor2>()?;
+    m.add_class::<solver::Isam>()?;
+    m.add_class::<solver::BatchResult>()?;
+    m.add_class::<dataset::Dataset>()?;
+    m.add_class::<dataset::RunResult>()?;
+    m.add_function(wrap_pyfunction!(key_x, m)?)?;
+    m.add_function(wrap_pyfunction!(key_l, m)?)?;
+    m.add_function(wrap_pyfunction!(symbol, m)?)?;
+    m.add_function(wrap_pyfunction!(key_name, m)?)?;
+    m.add_function(wrap_pyfunction!(key_char, m)?)?;
+    m.add_function(wrap_pyfunction!(key_index, m)?)?;
+    m.add_function(wrap_pyfunction!(solver::optimize, m)?)?;
+    m.add_function(wrap_pyfunction!(solver::default_batch_params, m)?)?;
+    m.add_function(wrap_pyfunction!(
+        solver::conservative_landmark_covariance,
+        m
+    )?)?;
+    m.add_function(wrap_pyfunction!(dataset::load, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::loads, m)?)?;
+    m.add_function(wrap_pyfunction!(dataset::run, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,175 @@
+import json
+import os
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import isam
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+STATS_KEYS = {
+    "dataset", "mode", "method", "poses", "landmarks", "factors", "variables", "measurement_rows", "chi2",
+    "normalized_chi2", "initial_chi2", "nnz_r", "iterations", "converged", "total_seconds", "steps",
+    "batch_steps", "givens_rotations", "max_step_seconds", "read_seconds", "phase_seconds",
+}
+
+
+def test_load(datasets):
+    d = isam.load(datasets / "manhattanOlson3500.txt")
+    assert d.name == "manhattanOlson3500" and d.format == "isam" and d.dimension == 2
+    assert d.num_poses == 3500 and d.num_landmarks == 0
+    assert d.num_entries == len(d) == 5599  # 5598 measurements + the gauge prior
+    steps = d.steps()
+    assert len(steps) == d.num_steps == 3500 and steps[0][0] == 0 and steps[-1][1] == len(d)
+    entries = d.entries()
+    assert entries[0] == (0, "Prior", [isam.X(0)])
+    assert entries[1][0] == 1 and entries[1][1] == "BetweenPose2"
+    factors = d.factors()
+    assert len(factors) == len(d)
+    assert isinstance(factors[0], isam.PriorFactor) and isinstance(factors[1], isam.BetweenFactorPose2)
+    init = d.initial_values()
+    assert len(init) == 3500 and isinstance(init[isam.X(10)], isam.Pose2)
+    assert d.vertices() == {} and not d.reordered
+    assert "manhattanOlson3500" in repr(d)
+    v = isam.load(str(datasets / "victoriaPark.txt"), format="isam")
+    assert v.num_landmarks > 0 and isinstance(v.factors()[2], (isam.PosePoint2Factor, isam.BetweenFactorPose2))
+    s = isam.load(datasets / "sphere400.txt")
+    assert s.dimension == 3 and isinstance(s.factors()[1], isam.BetweenFactorPose3)
+
+
+def test_loads_and_parse_errors(small_isam_text, tmp_path):
+    d = isam.loads(small_isam_text, name="square.txt")
+    assert d.num_poses == 4 and d.num_landmarks == 1 and d.name == "square"
+    with pytest.raises(isam.ParseError) as e:
+        isam.loads("ODOMETRY 0 1 1 0 0 10 0 0 10 0\n", name="bad.txt")
+    assert e.value.file == "bad.txt" and e.value.line == 1 and e.value.message
+    bad = tmp_path / "bad.txt"
+    bad.write_text(small_isam_text + "ODOMETRY 3 4 1 0 zero 10 0 0 10 0 20\n")
+    with pytest.raises(isam.ParseError) as e:
+        isam.load(bad)
+    assert e.value.file == str(bad) and e.value.line == 7
+    assert isinstance(e.value, isam.IsamError)
+    with pytest.raises(isam.ParseError) as e:
+        isam.loads("FOO 1 2 3\n")
+    assert e.value.line == 1
+    with pytest.raises(isam.ParseError):
+        isam.loads("")
+    with pytest.raises(isam.FileError) as e:
+        isam.load(tmp_path / "missing.txt")
+    assert e.value.path.endswith("missing.txt")
+    with pytest.raises(isam.InvalidParameterError):
+        isam.load(bad, format="xml")
+    with pytest.raises(TypeError):
+        isam.load(3)
+
+
+def test_run_incremental_matches_cli_stats(datasets, tmp_path):
+    r = isam.run(datasets / "manhattanOlson3500.txt")
+    s = r.stats
+    assert set(s) == STATS_KEYS
+    assert set(s["phase_seconds"]) == {"linearize", "givens", "ordering", "factor", "solve"}
+    assert s["mode"] == "incremental" == r.mode and s["method"] == "isam"
+    assert s["poses"] == 3500 and s["steps"] == 3500
+    assert s["normalized_chi2"] == pytest.approx(1.0375, abs=2e-3)
+    poses = r.poses()
+    assert poses.shape == (3500, 3) and r.landmarks().shape == (0, 2)
+    np.testing.assert_allclose(poses[0], [0, 0, 0], atol=1e-6)
+    per = r.per_step
+    assert len(per["seconds_total"]) == 3501 and per["batch"][-1] and per["batch"].dtype == bool
+    assert int(per["givens_rotations"].sum()) == s["givens_rotations"]
+    assert r.solver is not None and r.solver.nnz_r == s["nnz_r"]
+    assert r.batch_stats is None and r.dimension == 2
+    assert set(r.estimate()) == {isam.X(i) for i in range(3500)}
+    assert "RunResult(" in repr(r)
+    cli = os.path.join(ROOT, "target", "release", "isam")
+    if os.path.exists(cli):
+        out = tmp_path / "stats.json"
+        subprocess.run([cli, "run", str(datasets / "manhattanOlson3500.txt"), "--stats", str(out)], check=True, capture_output=True)
+        cs = json.loads(out.read_text())
+        assert set(cs) == STATS_KEYS
+        for k in ("poses", "factors", "variables", "measurement_rows", "nnz_r", "steps", "batch_steps", "givens_rotations"):
+            assert cs[k] == s[k], k
+        assert cs["chi2"] == pytest.approx(s["chi2"], rel=1e-9)
+
+
+def test_run_params_and_batch(datasets, small_isam_text):
+    path = datasets / "manhattanOlson3500.txt"
+    d = isam.load(path)
+    r = isam.run(d, reorder_every=0, final_batch=False, solve_every=10)
+    assert r.stats["batch_steps"] == 0 and len(r.per_step["step"]) == 3500
+    b = isam.run(d, batch=True, method="lm", max_iterations=30)
+    assert b.mode == "batch" and b.stats["method"] == "lm" and b.solver is None
+    assert b.batch_stats is not None and b.batch_stats["iterations"] <= 30
+    assert b.stats["normalized_chi2"] == pytest.approx(1.0375, abs=2e-3)
+    assert b.poses().shape == (3500, 3) and len(b.per_step["step"]) == 0
+    sq = isam.run(isam.loads(small_isam_text, name="square.txt"))
+    assert sq.landmarks().shape == (1, 2)
+    s3 = isam.run(datasets / "sphere400.txt")
+    assert s3.poses().shape == (400, 7) and s3.dimension == 3
+    np.testing.assert_allclose(np.linalg.norm(s3.poses()[:, 3:], axis=1), 1.0)
+    with pytest.raises(TypeError, match="'max_iterations'"):
+        isam.run(d, max_iterations=3)  # a batch parameter in an incremental run
+    with pytest.raises(TypeError, match="'reorder_every'"):
+        isam.run(d, batch=True, reorder_every=3)
+    with pytest.raises(isam.InvalidParameterError):
+        isam.run(d, method="lm")
+    with pytest.raises(isam.InvalidParameterError):
+        isam.run(d, batch=True, method="bfgs")
+    with pytest.raises(isam.InvalidParameterError) as e:
+        isam.run(d, solve_every=0)
+    assert e.value.name == "solve_every"
+    with pytest.raises(TypeError):
+        isam.run(42)
+    with pytest.raises(isam.FileError):
+        isam.run("/nonexistent/file.txt")
+
+
+def test_run_releases_the_gil(datasets):
+    d = isam.load(datasets / "manhattanOlson3500.txt")
+    counter = [0]
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            counter[0] += 1
+            time.sleep(0.001)
+
+    t = threading.Thread(target=spin)
+    t.start()
+    try:
+        time.sleep(0.01)
+        before = counter[0]
+        t0 = time.perf_counter()
+        isam.run(d)
+        elapsed = time.perf_counter() - t0
+        during = counter[0] - before
+    finally:
+        stop.set()
+        t.join()
+    # with the GIL held the spinner could not run at all during the call
+    assert during > 0.2 * elapsed / 0.0012, (during, elapsed)
+
+
+def test_step_by_step_equals_run(datasets):
+    path = datasets / "manhattanOlson3500.txt"
+    d = isam.load(path)
+    factors, steps = d.factors(), d.steps()[:300]
+    s = isam.Isam(final_batch=False)
+    for start, end in steps:
+        for f in factors[start:end]:
+            for k in f.keys:
+                if k not in s.keys():
+                    if isinstance(f, isam.PriorFactor):
+                        s.add_variable(k, f.measured)
+                    else:
+                        s.add_variable(k, s.estimate_of(f.keys[0]) * f.measured)
+            s.add_factor(f)
+        s.update()
+    last_line = d.entries()[steps[-1][1] - 1][0]
+    text = "".join(path.read_text().splitlines(True)[:last_line])
+    ref = isam.run(isam.loads(text, name="prefix.txt"), final_batch=False)
+    np.testing.assert_allclose(s.poses(), ref.poses(), atol=1e-12)
+    assert s.steps == 300 and s.chi2() == pytest.approx(ref.stats["chi2"], rel=1e-12)
