@@ -54,50 +54,99 @@ pub struct NewRows<'a> {
 /// Reusable buffers for [`SqrtInformation::add_rows`].
 #[derive(Default, Debug, Clone)]
 pub struct Workspace {
-    work: Vec<f64>,
-    pending_cols: Vec<usize>,
-    pending_offsets: Vec<usize>,
-    pending_values: Vec<f64>,
+    /// Pending rows: row-major with stride `stride`, columns from `column_offset` on.
+    pending: Vec<f64>,
+    /// The buffer the pending rows are re-laid into when their pattern changes.
+    spare: Vec<f64>,
     pending_rhs: Vec<f64>,
+    pending_cols: Vec<usize>,
+    /// Scalar offsets of `pending_cols` relative to the first pending column.
+    pending_offsets: Vec<usize>,
     union_cols: Vec<usize>,
     union_offsets: Vec<usize>,
+    relayout: Vec<f64>,
+}
+
+/// Merge two ascending block patterns with their scalar offsets into `cols`/`offsets`.
+fn merge_patterns(a_cols: &[usize], a_offsets: &[usize], b_cols: &[usize], b_offsets: &[usize], cols: &mut Vec<usize>, offsets: &mut Vec<usize>) {
+    cols.clear();
+    offsets.clear();
+    offsets.push(0);
+    let (mut i, mut j) = (0, 0);
+    while i < a_cols.len() || j < b_cols.len() {
+        let take_a = j >= b_cols.len() || (i < a_cols.len() && a_cols[i] <= b_cols[j]);
+        let (p, d) = if take_a {
+            let p = a_cols[i];
+            let d = a_offsets[i + 1] - a_offsets[i];
+            if j < b_cols.len() && b_cols[j] == p {
+                j += 1;
+            }
+            i += 1;
+            (p, d)
+        } else {
+            let p = b_cols[j];
+            j += 1;
+            (p, b_offsets[j] - b_offsets[j - 1])
+        };
+        cols.push(p);
+        let last = *offsets.last().unwrap_or(&0);
+        offsets.push(last + d);
+    }
+}
+
+/// Copy the blocks of a row laid out by (`from_cols`, `from_offsets`) into the layout
+/// (`to_cols`, `to_offsets`), whose pattern contains the source's; other entries are left as they are.
+#[allow(clippy::too_many_arguments)]
+fn scatter_row(src: &[f64], from_cols: &[usize], from_offsets: &[usize], dst: &mut [f64], to_cols: &[usize], to_offsets: &[usize]) {
+    let mut u = 0;
+    for (b, &p) in from_cols.iter().enumerate() {
+        while to_cols[u] != p {
+            u += 1;
+        }
+        let (s0, s1) = (from_offsets[b], from_offsets[b + 1]);
+        let d0 = to_offsets[u];
+        copy_small(&mut dst[d0..d0 + (s1 - s0)], &src[s0..s1]);
+    }
 }
 
 impl SqrtInformation {
     /// Eliminate new measurement rows into R and d by Givens rotations; returns the number of
     /// rotations applied (paper Fig. 4 counts these). Positions must exist (see
     /// [`SqrtInformation::push_variable`]).
+    ///
+    /// For each block row K met (the smallest position left in the pending rows), R's row takes the
+    /// union of its pattern and the pending pattern (fill-in), the pending rows are laid out on that
+    /// pattern, and the rotations run in place on R's panel and the pending rows.
     pub fn add_rows(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
         let r = new.rows;
         if r == 0 {
             return 0;
         }
-        // Pending rows as a panel over their sorted blocks, plus the rhs.
-        let mut order: Vec<usize> = (0..new.blocks.len()).collect();
-        order.sort_by_key(|&i| new.blocks[i].0);
+        // Pending rows over their sorted blocks.
+        let mut order: Vec<(usize, usize)> = new.blocks.iter().enumerate().map(|(i, b)| (b.0, i)).collect();
+        order.sort_unstable();
         ws.pending_cols.clear();
         ws.pending_offsets.clear();
         ws.pending_offsets.push(0);
-        for &i in &order {
-            let p = new.blocks[i].0;
+        for &(p, _) in &order {
             if ws.pending_cols.last() == Some(&p) {
-                continue; // merged below
+                continue;
             }
             ws.pending_cols.push(p);
-            let last = *ws.pending_offsets.last().unwrap();
+            let last = *ws.pending_offsets.last().unwrap_or(&0);
             ws.pending_offsets.push(last + self.block_dim(p));
         }
-        let mut width = *ws.pending_offsets.last().unwrap();
-        ws.pending_values.clear();
-        ws.pending_values.resize(r * width, 0.0);
+        let mut stride = *ws.pending_offsets.last().unwrap_or(&0);
+        let mut column_offset = 0usize;
+        ws.pending.clear();
+        ws.pending.resize(r * stride, 0.0);
         for &(p, block) in &new.blocks {
-            let k = ws.pending_cols.binary_search(&p).unwrap();
+            let Ok(k) = ws.pending_cols.binary_search(&p) else { continue };
             let off = ws.pending_offsets[k];
             let d = ws.pending_offsets[k + 1] - off;
-            debug_assert_eq!(block.len(), r * d);
             for i in 0..r {
                 for c in 0..d {
-                    ws.pending_values[i * width + off + c] += block[i * d + c];
+                    ws.pending[i * stride + off + c] += block[i * d + c];
                 }
             }
         }
@@ -105,121 +154,63 @@ impl SqrtInformation {
         ws.pending_rhs.extend_from_slice(new.rhs);
 
         let mut rotations = 0;
-        let mut start = 0; // first pending block still to eliminate
-        while start < ws.pending_cols.len() {
-            let k_pos = ws.pending_cols[start];
-            let row = &self.rows_mut()[k_pos];
+        while !ws.pending_cols.is_empty() {
+            let k_pos = ws.pending_cols[0];
+            let row = &mut self.rows_mut()[k_pos];
             let dk = row.dim();
-            // Union of R's row pattern and the pending pattern (from `start` on).
-            ws.union_cols.clear();
-            ws.union_offsets.clear();
-            ws.union_offsets.push(0);
-            {
-                let (a, b) = (&row.cols, &ws.pending_cols[start..]);
-                let (mut i, mut j) = (0, 0);
-                while i < a.len() || j < b.len() {
-                    let (p, d) = if j >= b.len() || (i < a.len() && a[i] < b[j]) {
-                        let p = a[i];
-                        i += 1;
-                        (p, row.offsets[i] - row.offsets[i - 1])
-                    } else if i >= a.len() || b[j] < a[i] {
-                        let p = b[j];
-                        j += 1;
-                        (p, ws.pending_offsets[start + j] - ws.pending_offsets[start + j - 1])
-                    } else {
-                        let p = a[i];
-                        i += 1;
-                        j += 1;
-                        (p, row.offsets[i] - row.offsets[i - 1])
-                    };
-                    ws.union_cols.push(p);
-                    let last = *ws.union_offsets.last().unwrap();
-                    ws.union_offsets.push(last + d);
-                }
-            }
-            let uw = *ws.union_offsets.last().unwrap();
-            let wcols = uw + 1; // + rhs column
-            let nrows = dk + r;
-            ws.work.clear();
-            ws.work.resize(nrows * wcols, 0.0);
-            // Scatter R's row.
-            {
-                let mut u = 0;
+            merge_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
+            let uw = *ws.union_offsets.last().unwrap_or(&0);
+            // Fill-in: R's row takes the union pattern.
+            if ws.union_cols.len() != row.cols.len() {
                 let w = row.width();
-                for (bi, &p) in row.cols.iter().enumerate() {
-                    while ws.union_cols[u] != p {
-                        u += 1;
-                    }
-                    let (src, dst, d) = (row.offsets[bi], ws.union_offsets[u], row.offsets[bi + 1] - row.offsets[bi]);
-                    for i in 0..dk {
-                        copy_small(&mut ws.work[i * wcols + dst..i * wcols + dst + d], &row.values[i * w + src..i * w + src + d]);
-                    }
-                }
+                ws.relayout.clear();
+                ws.relayout.resize(dk * uw, 0.0);
                 for i in 0..dk {
-                    ws.work[i * wcols + uw] = row.rhs[i];
+                    scatter_row(&row.values[i * w..(i + 1) * w], &row.cols, &row.offsets, &mut ws.relayout[i * uw..(i + 1) * uw], &ws.union_cols, &ws.union_offsets);
                 }
+                std::mem::swap(&mut row.values, &mut ws.relayout);
+                row.cols.clear();
+                row.cols.extend_from_slice(&ws.union_cols);
+                row.offsets.clear();
+                row.offsets.extend_from_slice(&ws.union_offsets);
             }
-            // Scatter the pending rows.
-            {
-                let mut u = 0;
-                for bi in start..ws.pending_cols.len() {
-                    let p = ws.pending_cols[bi];
-                    while ws.union_cols[u] != p {
-                        u += 1;
-                    }
-                    let (src, dst) = (ws.pending_offsets[bi], ws.union_offsets[u]);
-                    let d = ws.pending_offsets[bi + 1] - src;
-                    for i in 0..r {
-                        let to = (dk + i) * wcols + dst;
-                        let from = i * width + src;
-                        copy_small(&mut ws.work[to..to + d], &ws.pending_values[from..from + d]);
-                    }
-                }
+            // Pending rows on the union pattern: in place when the patterns agree, else re-laid.
+            if ws.pending_cols.len() != ws.union_cols.len() {
+                ws.spare.clear();
+                ws.spare.resize(r * uw, 0.0);
                 for i in 0..r {
-                    ws.work[(dk + i) * wcols + uw] = ws.pending_rhs[i];
+                    let src = &ws.pending[i * stride + column_offset..i * stride + column_offset + *ws.pending_offsets.last().unwrap_or(&0)];
+                    scatter_row(src, &ws.pending_cols, &ws.pending_offsets, &mut ws.spare[i * uw..(i + 1) * uw], &ws.union_cols, &ws.union_offsets);
                 }
+                std::mem::swap(&mut ws.pending, &mut ws.spare);
+                stride = uw;
+                column_offset = 0;
             }
-            // Givens: zero the pending rows' entries in the diagonal block's columns.
+            // Givens rotations zero the pending rows in the diagonal block's columns.
             for c in 0..dk {
                 for i in 0..r {
-                    let beta = ws.work[(dk + i) * wcols + c];
+                    let beta = ws.pending[i * stride + column_offset + c];
                     if beta == 0.0 {
                         continue;
                     }
-                    let alpha = ws.work[c * wcols + c];
+                    let alpha = row.values[c * uw + c];
                     let (cs, sn) = rotation(alpha, beta);
-                    let (top, bottom) = ws.work.split_at_mut((dk + i) * wcols);
-                    rotate(&mut top[c * wcols + c..(c + 1) * wcols], &mut bottom[c..wcols], cs, sn);
-                    bottom[c] = 0.0;
+                    let pending_row = &mut ws.pending[i * stride + column_offset + c..i * stride + column_offset + uw];
+                    rotate(&mut row.values[c * uw + c..(c + 1) * uw], pending_row, cs, sn);
+                    pending_row[0] = 0.0;
+                    let (x, y) = (row.rhs[c], ws.pending_rhs[i]);
+                    row.rhs[c] = cs * x - sn * y;
+                    ws.pending_rhs[i] = sn * x + cs * y;
                     rotations += 1;
                 }
             }
-            // Write R's row back with the union pattern.
-            let row = &mut self.rows_mut()[k_pos];
-            row.cols.clear();
-            row.cols.extend_from_slice(&ws.union_cols);
-            row.offsets.clear();
-            row.offsets.extend_from_slice(&ws.union_offsets);
-            row.values.clear();
-            row.values.reserve(dk * uw);
-            for i in 0..dk {
-                row.values.extend_from_slice(&ws.work[i * wcols..i * wcols + uw]);
-                row.rhs[i] = ws.work[i * wcols + uw];
-            }
             // The pending rows continue over the union pattern minus this block.
-            let d0 = ws.union_offsets[1];
             ws.pending_cols.clear();
             ws.pending_cols.extend_from_slice(&ws.union_cols[1..]);
+            let d0 = ws.union_offsets[1];
             ws.pending_offsets.clear();
             ws.pending_offsets.extend(ws.union_offsets[1..].iter().map(|o| o - d0));
-            width = uw - d0;
-            ws.pending_values.clear();
-            for i in 0..r {
-                let base = (dk + i) * wcols;
-                ws.pending_values.extend_from_slice(&ws.work[base + d0..base + uw]);
-                ws.pending_rhs[i] = ws.work[base + uw];
-            }
-            start = 0;
+            column_offset += d0;
         }
         let r2: f64 = ws.pending_rhs.iter().map(|v| v * v).sum();
         self.add_residual(r2);
