@@ -18,6 +18,7 @@ pub mod cholesky;
 pub mod givens;
 pub mod qr;
 pub mod reconstruct;
+pub mod schedule;
 pub mod solve;
 
 /// One block row of R: the variable at position `cols[0]` and its blocks to the right.

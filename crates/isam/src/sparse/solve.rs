@@ -18,6 +18,33 @@ pub struct SingularPivot {
     pub pivot: f64,
 }
 
+/// A raw view of θ shared by the threads of a split back-substitution (they write disjoint rows).
+#[derive(Clone, Copy)]
+struct ThetaView {
+    ptr: *mut f64,
+    len: usize,
+}
+
+// SAFETY: access is coordinated by the schedule (disjoint writes, reads of completed entries).
+unsafe impl Send for ThetaView {}
+unsafe impl Sync for ThetaView {}
+
+impl ThetaView {
+    fn new(theta: &mut [f64]) -> ThetaView {
+        ThetaView { ptr: theta.as_mut_ptr(), len: theta.len() }
+    }
+    #[inline(always)]
+    unsafe fn get(&self, i: usize) -> f64 {
+        debug_assert!(i < self.len);
+        *self.ptr.add(i)
+    }
+    #[inline(always)]
+    unsafe fn set(&self, i: usize, v: f64) {
+        debug_assert!(i < self.len);
+        *self.ptr.add(i) = v;
+    }
+}
+
 /// Relative size below which a pivot counts as zero.
 pub const PIVOT_TOLERANCE: f64 = 1e-12;
 
@@ -47,58 +74,92 @@ impl SqrtInformation {
     /// `Some((scale_squared, tolerance))`, a pivot with r_ii² ≤ tolerance² · scale_squared[i] (e.g. the
     /// squared column norms of A) is reported as singular. The check is fused into the solve.
     pub fn back_substitute_checked(&self, theta: &mut [f64], scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
-        let n = self.dim();
-        debug_assert_eq!(theta.len(), n);
-        let mut gathered: Vec<f64> = Vec::new();
+        debug_assert_eq!(theta.len(), self.dim());
+        let view = ThetaView::new(theta);
+        if let Some(schedule) = super::schedule::Split::find(self) {
+            return self.back_substitute_split(&schedule, view, scale);
+        }
+        let mut gathered = Vec::new();
         for k in (0..self.len()).rev() {
-            let row = self.row(k);
-            let d = row.dim();
-            let w = row.width();
-            let base = self.scalar_offset(k);
-            // Gather the solved θ of the blocks to the right into one contiguous vector, so that each
-            // scalar row is a single dense dot product.
-            gathered.clear();
-            gathered.resize(w - d, 0.0);
-            for (b, &p) in row.cols.iter().enumerate().skip(1) {
-                let o = self.scalar_offset(p);
-                let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
-                copy_small(&mut gathered[g0..g1], &theta[o..o + (g1 - g0)]);
+            // SAFETY: one thread, rows in descending order.
+            unsafe { self.solve_row(k, view, &mut gathered, scale)? };
+        }
+        Ok(())
+    }
+
+    /// The top rows sequentially, then the two independent subtrees of the elimination tree on two
+    /// threads (rows only read θ of their ancestors, which are in the top part or their own subtree).
+    fn back_substitute_split(&self, split: &super::schedule::Split, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+        let mut gathered = Vec::new();
+        for &k in &split.top {
+            // SAFETY: sequential; rows in descending order.
+            unsafe { self.solve_row(k, view, &mut gathered, scale)? };
+        }
+        let run = |rows: &[usize]| -> Result<(), SingularPivot> {
+            let mut gathered = Vec::new();
+            for &k in rows {
+                // SAFETY: the two subtrees write disjoint rows and read only their own rows and the
+                // top part, which is complete; see `Split`.
+                unsafe { self.solve_row(k, view, &mut gathered, scale)? };
             }
-            // Off-diagonal products of all d rows in one pass over the gathered θ.
-            let mut off = [0.0f64; 8];
-            match d {
-                1 => off[0] = dot(&row.values[d..w], &gathered),
-                2 => multi_dot::<2>(&row.values, w, d, &gathered, &mut off),
-                3 => multi_dot::<3>(&row.values, w, d, &gathered, &mut off),
-                6 => multi_dot::<6>(&row.values, w, d, &gathered, &mut off),
-                _ => {
-                    for (i, o) in off.iter_mut().enumerate().take(d.min(8)) {
-                        *o = dot(&row.values[i * w + d..(i + 1) * w], &gathered);
-                    }
-                    for i in 8..d {
-                        let _ = i; // dimensions above 8 use the plain loop below
-                    }
+            Ok(())
+        };
+        let (a, b) = rayon::join(|| run(&split.first), || run(&split.second));
+        a.and(b)
+    }
+
+    /// Solve block row `k` of Rθ = d given θ of every block to its right.
+    ///
+    /// # Safety
+    /// θ of the blocks in row `k`'s pattern must be final, and no other thread may access θ of row
+    /// `k` or write θ of its pattern concurrently.
+    #[inline]
+    unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+        let row = self.row(k);
+        let d = row.dim();
+        let w = row.width();
+        let base = self.scalar_offset(k);
+        // Gather the solved θ of the blocks to the right into one contiguous vector, so that each
+        // scalar row is a single dense dot product.
+        gathered.clear();
+        gathered.resize(w - d, 0.0);
+        for (b, &p) in row.cols.iter().enumerate().skip(1) {
+            let o = self.scalar_offset(p);
+            let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
+            for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
+                *g = theta.get(o + j);
+            }
+        }
+        // Off-diagonal products of all d rows in one pass over the gathered θ.
+        let mut off = [0.0f64; 8];
+        match d {
+            2 => multi_dot::<2>(&row.values, w, d, gathered, &mut off),
+            3 => multi_dot::<3>(&row.values, w, d, gathered, &mut off),
+            6 => multi_dot::<6>(&row.values, w, d, gathered, &mut off),
+            _ => {
+                for (i, o) in off.iter_mut().enumerate().take(d.min(8)) {
+                    *o = dot(&row.values[i * w + d..(i + 1) * w], gathered);
                 }
             }
-            for i in (0..d).rev() {
-                let r = &row.values[i * w..(i + 1) * w];
-                let pivot = r[i];
-                let negligible = match scale {
-                    Some((squares, tolerance)) => pivot * pivot <= tolerance * tolerance * squares[base + i],
-                    None => false,
-                };
-                if pivot == 0.0 || !pivot.is_finite() || negligible {
-                    return Err(SingularPivot { position: k, row: i, pivot });
-                }
-                // The reciprocal does not depend on the solution, so it is off the critical path.
-                let inverse_pivot = 1.0 / pivot;
-                let off_i = if i < 8 { off[i] } else { dot(&r[d..], &gathered) };
-                let mut acc = row.rhs[i] - off_i;
-                for j in (i + 1)..d {
-                    acc -= r[j] * theta[base + j];
-                }
-                theta[base + i] = acc * inverse_pivot;
+        }
+        for i in (0..d).rev() {
+            let r = &row.values[i * w..(i + 1) * w];
+            let pivot = r[i];
+            let negligible = match scale {
+                Some((squares, tolerance)) => pivot * pivot <= tolerance * tolerance * squares[base + i],
+                None => false,
+            };
+            if pivot == 0.0 || !pivot.is_finite() || negligible {
+                return Err(SingularPivot { position: k, row: i, pivot });
             }
+            // The reciprocal does not depend on the solution, so it is off the critical path.
+            let inverse_pivot = 1.0 / pivot;
+            let off_i = if i < 8 { off[i] } else { dot(&r[d..], gathered) };
+            let mut acc = row.rhs[i] - off_i;
+            for j in (i + 1)..d {
+                acc -= r[j] * theta.get(base + j);
+            }
+            theta.set(base + i, acc * inverse_pivot);
         }
         Ok(())
     }
