@@ -122,13 +122,26 @@ impl SqrtInformation {
         // Gather the solved θ of the blocks to the right into one contiguous vector, so that each
         // scalar row is a single dense dot product.
         gathered.clear();
-        gathered.resize(w - d, 0.0);
-        for (b, &p) in row.cols.iter().enumerate().skip(1) {
-            let o = self.scalar_offset(p);
-            let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
-            for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
-                *g = theta.get(o + j);
+        gathered.reserve(w - d);
+        {
+            let g = gathered.as_mut_ptr();
+            let (cols, offsets) = (&row.cols, &row.offsets);
+            debug_assert_eq!(offsets.len(), cols.len() + 1);
+            for b in 1..cols.len() {
+                // SAFETY: b < cols.len() and offsets has cols.len() + 1 entries; every position in
+                // cols is < self.len(); the block's scalars lie inside θ and inside the reserved
+                // w - d entries of `gathered` (offsets are the panel layout, starting at d).
+                let p = *cols.get_unchecked(b);
+                let o = *self.scalar_offsets.get_unchecked(p);
+                let start = *offsets.get_unchecked(b);
+                let end = *offsets.get_unchecked(b + 1);
+                for j in 0..(end - start) {
+                    *g.add(start - d + j) = theta.get(o + j);
+                }
             }
+            // SAFETY: the blocks cover offsets[1]..offsets[last] = d..w contiguously, so all w - d
+            // entries were written above.
+            gathered.set_len(w - d);
         }
         // Off-diagonal products of all d rows in one pass over the gathered θ.
         let mut off = [0.0f64; 8];
