@@ -121,17 +121,41 @@ impl Isam {
         let k = crate::convert::key(key)?;
         self.inner.add_variable(k, variable(value)?).py()
     }
-    /// Add a factor over variables already added; it enters R at the next update().
-    fn add_factor(&mut self, factor: &Bound<'_, PyAny>) -> PyResult<()> {
+    /// Add a factor over variables already added; it enters R at the next update(). Returns the
+    /// factor's id (for remove_factor).
+    fn add_factor(&mut self, factor: &Bound<'_, PyAny>) -> PyResult<u64> {
         let f = extract(factor)?;
-        self.inner.add_factor(f.boxed()).py()
+        self.inner.add_factor(f.boxed()).py().map(|id| id.0)
     }
-    /// Add several factors (stops at the first error; the ones before it stay added).
-    fn add_factors(&mut self, factors: &Bound<'_, PyAny>) -> PyResult<()> {
+    /// Add several factors (stops at the first error; the ones before it stay added). Returns their ids.
+    fn add_factors(&mut self, factors: &Bound<'_, PyAny>) -> PyResult<Vec<u64>> {
+        let mut ids = Vec::new();
         for f in factors.try_iter()? {
-            self.add_factor(&f?)?;
+            ids.push(self.add_factor(&f?)?);
         }
-        Ok(())
+        Ok(ids)
+    }
+    /// Remove a factor by the id add_factor returned; takes effect by a batch step at the next update().
+    fn remove_factor(&mut self, factor_id: u64) -> PyResult<()> {
+        self.inner.remove_factor(isam::solver::FactorId(factor_id)).py()
+    }
+    /// Remove a variable and every factor on it; takes effect by a batch step at the next update().
+    fn remove_variable(&mut self, key: &Bound<'_, PyAny>) -> PyResult<()> {
+        let k = crate::convert::key(key)?;
+        self.inner.remove_variable(k).py()
+    }
+    /// Save the complete solver state to `path` (versioned, written atomically).
+    fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
+        self.inner.save(&path).py()
+    }
+    /// Load a solver saved by save().
+    #[staticmethod]
+    fn load(path: std::path::PathBuf) -> PyResult<Isam> {
+        Ok(Isam { inner: isam::Isam::load(&path).py()? })
+    }
+    /// The robust cost (equal to chi2() when no factor has a robust kernel).
+    fn robust_chi2(&self) -> PyResult<f64> {
+        self.inner.robust_chi2().py()
     }
     /// Process everything added since the last update as one step; returns its statistics
     /// (the Rust `UpdateStats` fields). Releases the GIL.

@@ -9,7 +9,7 @@ mod report;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use isam::io::{self, Format};
-use isam::runner::{run_batch, run_incremental};
+use isam::runner::{run_batch, run_incremental_with, IncrementalOptions};
 use isam::{BatchParams, IsamParams, Method};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -26,6 +26,26 @@ struct Cli {
 enum Command {
     /// Run a dataset (iSAM text, g2o or TORO): incrementally by default, or in batch with --batch.
     Run(RunArgs),
+    /// Continue an incremental run from a checkpoint (written by `run --checkpoint`) with the steps
+    /// of FILE after the checkpoint's step counter. The solver parameters (--solve-every,
+    /// --reorder-every, final batch) are those saved in the checkpoint; output options apply as for
+    /// `run`, and --checkpoint-every / --checkpoint keep checkpointing.
+    Resume(ResumeArgs),
+}
+
+#[derive(Args, Debug)]
+struct ResumeArgs {
+    /// The checkpoint file to continue from.
+    checkpoint_file: PathBuf,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum RobustArg {
+    Huber,
+    Cauchy,
+    PseudoHuber,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -119,6 +139,19 @@ struct RunArgs {
     /// row-major (tangent order; Pose2: x y theta).
     #[arg(long, value_name = "FILE")]
     covariance_out: Option<PathBuf>,
+    /// Incremental: save the complete solver to --checkpoint every N steps (0 = never). Checkpoints
+    /// are written atomically; `isam resume` continues from one.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    checkpoint_every: usize,
+    /// Incremental: the checkpoint file (with --checkpoint-every).
+    #[arg(long, value_name = "PATH")]
+    checkpoint: Option<PathBuf>,
+    /// Incremental: robust cost on every measurement except the gauge prior (IRLS reweighting).
+    #[arg(long, value_enum)]
+    robust: Option<RobustArg>,
+    /// Width k of the robust kernel, in standard deviations of the whitened residual.
+    #[arg(long, default_value_t = 1.0, value_name = "K")]
+    robust_width: f64,
     /// No summary on stdout.
     #[arg(long, short)]
     quiet: bool,
@@ -127,7 +160,10 @@ struct RunArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(args) => run(args),
+        Command::Run(args) => run(args, None),
+        Command::Resume(args) => isam::Isam::load(&args.checkpoint_file)
+            .map_err(|e| e.to_string())
+            .and_then(|solver| run(args.run, Some(solver))),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -150,7 +186,7 @@ fn progress_bar(total: usize) -> ProgressBar {
     bar
 }
 
-fn run(args: RunArgs) -> Result<(), String> {
+fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
     let format = args.format.map(|f| match f {
         FormatArg::Isam => Format::Isam,
         FormatArg::G2o => Format::G2o,
@@ -159,6 +195,23 @@ fn run(args: RunArgs) -> Result<(), String> {
     let t_read = std::time::Instant::now();
     let dataset = io::read(&args.file, format).map_err(|e| e.to_string())?;
     let read_seconds = t_read.elapsed().as_secs_f64();
+    if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
+        return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
+    }
+    if args.checkpoint_every > 0 && args.checkpoint.is_none() {
+        return Err("--checkpoint-every needs --checkpoint PATH".into());
+    }
+    let robust = match args.robust {
+        None => None,
+        Some(kind) => {
+            let name = match kind {
+                RobustArg::Huber => "huber",
+                RobustArg::Cauchy => "cauchy",
+                RobustArg::PseudoHuber => "pseudo-huber",
+            };
+            Some(isam::factors::RobustKernel::from_name(name, args.robust_width).map_err(|e| e.to_string())?)
+        }
+    };
     if args.batch {
         let params = BatchParams {
             method: match args.method {
@@ -196,8 +249,13 @@ fn run(args: RunArgs) -> Result<(), String> {
             ..IsamParams::default()
         };
         params.validate().map_err(|e| e.to_string())?;
+        let params = match &resume {
+            Some(solver) => solver.params().clone(),
+            None => params,
+        };
         let bar = progress_bar(dataset.steps().len());
-        let mut run = run_incremental(&dataset, &params, |s, _total| {
+        let options = IncrementalOptions { checkpoint_every: args.checkpoint_every, checkpoint: args.checkpoint.clone(), robust, resume };
+        let mut run = run_incremental_with(&dataset, &params, options, |s, _total| {
             bar.inc(1);
             if s.step % 50 == 0 {
                 bar.set_message(format!("nnz(R) {}", s.nnz_r));

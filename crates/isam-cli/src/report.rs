@@ -49,6 +49,9 @@ pub fn print_incremental(run: &IncrementalRun) {
         "iSAM: {} steps, {} batch steps, {} Givens rotations, chi2 {:.6}, normalized chi2 {:.6}",
         s.steps, s.batch_steps, s.givens_rotations, s.chi2, s.normalized_chi2
     );
+    if let Some(robust) = s.robust_chi2 {
+        println!("robust cost {robust:.6} (chi2 above is the plain sum of squares)");
+    }
     let p = &s.phase_seconds;
     println!(
         "nnz(R) {}, {:.3} s total, slowest step {:.4} s (linearize {:.3}, givens {:.3}, ordering {:.3}, factor {:.3}, solve {:.3})",

@@ -55,5 +55,5 @@ pub mod covariance;
 
 pub use error::{Error, Result};
 pub use key::Key;
-pub use solver::{BatchParams, BatchResult, Factorization, Isam, IsamParams, Method, UpdateStats};
+pub use solver::{BatchParams, BatchResult, FactorId, Factorization, Isam, IsamParams, Method, UpdateStats};
 pub use values::{Values, Variable, VariableKind};

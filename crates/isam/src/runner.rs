@@ -56,6 +56,9 @@ pub struct RunStats {
     pub read_seconds: f64,
     /// Seconds by phase over the run: linearize, givens, ordering, factor, solve.
     pub phase_seconds: PhaseSeconds,
+    /// Robust cost Σ ρ(||S e||) at the result, for runs with a robust kernel.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub robust_chi2: Option<f64>,
     /// Error of the trajectory against ground truth, when one was given.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub trajectory_error: Option<crate::evaluation::TrajectoryError>,
@@ -190,22 +193,76 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
     })
 }
 
+/// Options of [`run_incremental_with`] beyond the solver parameters: checkpoints, robust costs and
+/// resuming from a checkpoint.
+#[derive(Debug, Default)]
+pub struct IncrementalOptions {
+    /// Save the solver to `checkpoint` after every this many steps (0 = never).
+    pub checkpoint_every: usize,
+    /// Where checkpoints are written (atomically, see [`Isam::save`]); needed with `checkpoint_every`.
+    pub checkpoint: Option<std::path::PathBuf>,
+    /// Wrap every measurement except priors in [`crate::factors::Robust`] with this kernel.
+    pub robust: Option<crate::factors::RobustKernel>,
+    /// Continue this solver (loaded by [`Isam::load`]) with the dataset steps after its step counter,
+    /// instead of starting from scratch. Its parameters replace `params`.
+    pub resume: Option<Isam>,
+}
+
 /// Incremental iSAM over a dataset, one step per new pose; `progress(step_stats, total_steps)` is
 /// called after every step.
 pub fn run_incremental(
     dataset: &Dataset,
     params: &IsamParams,
+    progress: impl FnMut(&UpdateStats, usize),
+) -> Result<IncrementalRun> {
+    run_incremental_with(dataset, params, IncrementalOptions::default(), progress)
+}
+
+/// [`run_incremental`] with checkpoints, robust costs, or resuming a checkpoint ([`IncrementalOptions`]).
+/// A resumed run continues with the steps of `dataset` after the checkpoint's step counter; the
+/// checkpoint must come from the same dataset (its factor count is checked against the steps done).
+/// Per-step statistics cover the steps run here.
+pub fn run_incremental_with(
+    dataset: &Dataset,
+    params: &IsamParams,
+    options: IncrementalOptions,
     mut progress: impl FnMut(&UpdateStats, usize),
 ) -> Result<IncrementalRun> {
     params.validate()?;
+    if let Some(kernel) = &options.robust {
+        kernel.validate()?;
+    }
+    if options.checkpoint_every > 0 && options.checkpoint.is_none() {
+        return Err(Error::InvalidParameter { name: "checkpoint", message: "checkpoint_every needs a checkpoint path".into() });
+    }
     let start = Instant::now();
-    let mut solver = Isam::new(params.clone())?;
     let steps = dataset.steps();
     let total = steps.len();
-    let mut per_step = Vec::with_capacity(total + 1);
+    let (mut solver, done) = match options.resume {
+        Some(solver) => {
+            let done = solver.steps();
+            if done > total {
+                return Err(Error::InvalidInput(format!(
+                    "the checkpoint is at step {done} but {} has only {total} steps",
+                    dataset.path.display()
+                )));
+            }
+            let factors: usize = steps[..done].iter().map(|r| r.len()).sum();
+            if !solver.has_pending_removals() && solver.graph().num_factors() != factors {
+                return Err(Error::InvalidInput(format!(
+                    "the checkpoint does not come from {}: it has {} factors after {done} steps, the file has {factors}",
+                    dataset.path.display(),
+                    solver.graph().num_factors()
+                )));
+            }
+            (solver, done)
+        }
+        None => (Isam::new(params.clone())?, 0),
+    };
+    let mut per_step = Vec::with_capacity(total + 1 - done);
     let mut phases = PhaseSeconds::default();
     let mut max_step = 0.0f64;
-    for range in steps {
+    for range in steps.into_iter().skip(done) {
         let t0 = Instant::now();
         for entry in &dataset.entries[range] {
             let m = &entry.measurement;
@@ -227,7 +284,10 @@ pub fn run_incremental(
                 })?;
                 solver.add_variable(key, value).map_err(|e| with_line(dataset, entry.line, e))?;
             }
-            let factor = m.to_factor().map_err(|e| with_line(dataset, entry.line, e))?;
+            let mut factor = m.to_factor().map_err(|e| with_line(dataset, entry.line, e))?;
+            if let (Some(kernel), false) = (options.robust, matches!(m, crate::io::DatasetMeasurement::Prior { .. })) {
+                factor = Box::new(crate::factors::Robust::new(factor, kernel)?);
+            }
             solver.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
         }
         let mut s = solver.update()?;
@@ -236,9 +296,14 @@ pub fn run_incremental(
         phases.add(&s);
         progress(&s, total);
         per_step.push(s);
+        if let (true, Some(path)) = (options.checkpoint_every > 0, &options.checkpoint) {
+            if solver.steps() % options.checkpoint_every == 0 {
+                solver.save(path)?;
+            }
+        }
     }
     if let Some(mut s) = solver.finish()? {
-        s.step = per_step.len();
+        s.step = solver.steps();
         max_step = max_step.max(s.seconds_total);
         phases.add(&s);
         per_step.push(s);
@@ -248,7 +313,13 @@ pub fn run_incremental(
     let mut stats = base_stats(dataset, graph);
     stats.mode = "incremental".into();
     stats.method = "isam".into();
+    if let Some((key, _)) = solver.estimate().iter().find(|(_, v)| !v.is_finite()) {
+        return Err(Error::Numerical(format!("the final estimate of {key} is not finite")));
+    }
     stats.chi2 = solver.chi2()?;
+    if options.robust.is_some() || solver.graph().num_factors() > 0 && (0..solver.graph().num_factors()).any(|f| solver.graph().factor(f).robust_kernel().is_some()) {
+        stats.robust_chi2 = Some(solver.robust_chi2()?);
+    }
     stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.variables);
     stats.nnz_r = solver.sqrt_information().nnz();
     stats.iterations = solver.batch_steps();

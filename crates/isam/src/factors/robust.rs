@@ -172,7 +172,7 @@ mod tests {
     #[test]
     fn weights_are_derivatives_of_the_cost() {
         for kernel in [RobustKernel::Huber(1.3), RobustKernel::Cauchy(0.7), RobustKernel::PseudoHuber(2.0)] {
-            for &s in &[0.01, 0.5, 1.0, 2.5, 10.0, 100.0] {
+            for &s in &[0.01f64, 0.5, 1.0, 2.5, 10.0, 100.0] {
                 let h = 1e-6 * s.max(1.0);
                 let d = (kernel.cost(s + h) - kernel.cost(s - h)) / (2.0 * h);
                 let w = d / (2.0 * s);

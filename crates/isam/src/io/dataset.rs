@@ -307,7 +307,7 @@ fn replay_error(path: &std::path::Path, entry: &Entry) -> Error {
             keys.get(1).map(|k| k.index()).unwrap_or(0)
         ),
     };
-    parse_error(path, entry.line, format!("line {}: {message}", entry.line))
+    parse_error(path, entry.line, message)
 }
 
 /// What a format reader hands to [`assemble`]: entries in file order and the vertices.

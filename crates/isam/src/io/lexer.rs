@@ -11,6 +11,10 @@ use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::str::{FromStr, SplitAsciiWhitespace};
 
+/// The largest id a record may use: keys hold 56-bit indices ([`crate::Key`]); a larger id would
+/// silently alias a smaller one.
+pub(crate) const MAX_ID: u64 = (1u64 << 56) - 1;
+
 /// How many fields (after the record name) a record accepts.
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Arity {
@@ -147,12 +151,16 @@ impl<'a> Record<'a> {
         (start..start + n).map(|i| self.num(i)).collect()
     }
 
-    /// Field `i` as an id (a non-negative integer).
+    /// Field `i` as an id (a non-negative integer below 2⁵⁶, the index range of a [`crate::Key`]).
     pub fn id(&self, i: usize) -> Result<u64> {
         let token = self.fields.get(i).copied().unwrap_or("");
-        u64::from_str(token).map_err(|_| {
+        let id = u64::from_str(token).map_err(|_| {
             self.error(format!("field {} '{token}' is not a valid id (ids are non-negative integers)", i + 1))
-        })
+        })?;
+        if id > MAX_ID {
+            return Err(self.error(format!("field {} id {id} is too large (ids must be at most {MAX_ID})", i + 1)));
+        }
+        Ok(id)
     }
 
     /// Number of fields.

@@ -12,7 +12,7 @@ use super::system::{placed_positions, FactorGraph};
 use crate::error::{Error, Result};
 use crate::factors::Linearization;
 use crate::ordering::{colamd, Ordering};
-use crate::sparse::cholesky::{factor, Damping, PlacedRows};
+use crate::sparse::cholesky::{Damping, PlacedRows, Symbolic};
 use crate::sparse::SqrtInformation;
 use crate::values::{Values, Variable};
 use std::time::Instant;
@@ -65,9 +65,22 @@ pub(crate) fn factor_system(
     damping: Option<Damping>,
 ) -> Result<SqrtInformation> {
     let dims = graph.dims_by_position(&ordering.order);
+    let symbolic = Symbolic::new(&dims, positions.iter().map(|p| p.as_slice()));
+    factor_symbolic(graph, ordering, &symbolic, positions, lins, damping)
+}
+
+/// [`factor_system`] with the symbolic phase done once for all iterations.
+fn factor_symbolic(
+    graph: &FactorGraph,
+    ordering: &Ordering,
+    symbolic: &Symbolic,
+    positions: &[Vec<usize>],
+    lins: &[Linearization],
+    damping: Option<Damping>,
+) -> Result<SqrtInformation> {
     let placed: Vec<PlacedRows<'_>> =
         positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
-    factor(&dims, &placed, damping).map_err(|p| {
+    symbolic.factor(&placed, damping).map_err(|p| {
         graph.under_constrained(
             ordering.order[p.position],
             format!("pivot {} of its block is {:e} in the Cholesky factorization", p.row, p.pivot),
@@ -79,12 +92,13 @@ pub(crate) fn factor_system(
 fn factor_with(
     graph: &FactorGraph,
     ordering: &Ordering,
+    symbolic: &Symbolic,
     positions: &[Vec<usize>],
     lins: &[Linearization],
     method: Factorization,
 ) -> Result<SqrtInformation> {
     match method {
-        Factorization::Cholesky => factor_system(graph, ordering, positions, lins, None),
+        Factorization::Cholesky => factor_symbolic(graph, ordering, symbolic, positions, lins, None),
         Factorization::Qr => {
             let dims = graph.dims_by_position(&ordering.order);
             let placed: Vec<PlacedRows<'_>> =
@@ -181,10 +195,11 @@ pub(crate) fn optimize_indexed(
     let start = Instant::now();
     let ordering = order(graph, last)?;
     let positions = placed_positions(graph, &ordering.position);
+    let symbolic = Symbolic::new(&graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
     let mut chi2 = check_chi2(graph.chi2(&x)?, "at the initial values")?;
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
     let mut lins = linearize_all(graph, &x)?;
-    let mut r = factor_with(graph, &ordering, &positions, &lins, params.factorization)?;
+    let mut r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
     let converged_by = |old: f64, new: f64, step: f64| -> bool {
         new <= params.absolute_tolerance
             || (old - new).abs() <= params.relative_tolerance * old
@@ -205,7 +220,7 @@ pub(crate) fn optimize_indexed(
                     break;
                 }
                 lins = linearize_all(graph, &x)?;
-                r = factor_with(graph, &ordering, &positions, &lins, params.factorization)?;
+                r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
             }
         }
         Method::LevenbergMarquardt => {
@@ -215,7 +230,7 @@ pub(crate) fn optimize_indexed(
                 loop {
                     attempts += 1;
                     let damping = Damping { lambda, min_diagonal: 1e-6, max_diagonal: 1e32 };
-                    let step = factor_system(graph, &ordering, &positions, &lins, Some(damping))
+                    let step = factor_symbolic(graph, &ordering, &symbolic, &positions, &lins, Some(damping))
                         .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
                         let candidate = retract_all(graph, &ordering, &rd, &x, &delta);
@@ -242,7 +257,7 @@ pub(crate) fn optimize_indexed(
                     }
                 }
             }
-            r = factor_system(graph, &ordering, &positions, &lins, None)?;
+            r = factor_symbolic(graph, &ordering, &symbolic, &positions, &lins, None)?;
         }
         Method::DogLeg => {
             let mut radius = params.trust_region_initial;
@@ -294,7 +309,7 @@ pub(crate) fn optimize_indexed(
                     let done = converged_by(chi2, new, max_abs(&delta));
                     chi2 = new;
                     lins = linearize_all(graph, &x)?;
-                    r = factor_with(graph, &ordering, &positions, &lins, params.factorization)?;
+                    r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
                     if done {
                         stats.converged = true;
                         break;

@@ -12,6 +12,10 @@
 //!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).
 //!
 //! The estimate is materialized lazily from x⁰ and δ: [`Isam::estimate_of`] costs one retraction.
+//!
+//! Factors and variables can be removed ([`Isam::remove_factor`], [`Isam::remove_variable`]); the
+//! removal takes effect by a batch step at the next update (see [`FactorId`]). The complete solver
+//! state can be saved and restored bit for bit ([`Isam::save`], [`Isam::load`]).
 
 use super::batch::{factor_system, last_poses, linearize_all, order, solve};
 use super::params::IsamParams;
@@ -25,6 +29,14 @@ use crate::sparse::givens::{NewRows, Workspace};
 use crate::sparse::SqrtInformation;
 use crate::values::{Values, Variable};
 use std::time::Instant;
+
+#[path = "checkpoint.rs"]
+mod checkpoint;
+#[path = "removal.rs"]
+mod removal;
+
+pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
+pub use removal::FactorId;
 
 /// The incremental solver.
 #[derive(Debug)]
@@ -51,6 +63,14 @@ pub struct Isam {
     column_norms_squared: Vec<f64>,
     /// Spare solution buffer (no allocation per solve).
     scratch: Vec<f64>,
+    /// Handle of each factor of the graph, by factor index.
+    factor_ids: Vec<FactorId>,
+    /// The handle the next added factor gets.
+    next_factor_id: u64,
+    /// Factors and variables to remove at the next update.
+    pending_removals: removal::PendingRemovals,
+    /// Whether the graph was rebuilt (after removals) and R must be refactored by a batch step.
+    needs_batch: bool,
 }
 
 /// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
@@ -76,6 +96,10 @@ impl Isam {
             batch_steps: 0,
             column_norms_squared: Vec::new(),
             scratch: Vec::new(),
+            factor_ids: Vec::new(),
+            next_factor_id: 0,
+            pending_removals: removal::PendingRemovals::default(),
+            needs_batch: false,
         })
     }
 
@@ -97,7 +121,8 @@ impl Isam {
 
     /// Add a factor over variables already added; it enters R at the next [`Isam::update`].
     /// Its linearization is checked now, so a factor that cannot be evaluated is refused.
-    pub fn add_factor(&mut self, factor: Box<dyn Factor>) -> Result<()> {
+    /// Returns the factor's handle, for [`Isam::remove_factor`].
+    pub fn add_factor(&mut self, factor: Box<dyn Factor>) -> Result<FactorId> {
         {
             let vars: Vec<&Variable> = factor
                 .keys()
@@ -112,13 +137,21 @@ impl Isam {
             crate::factors::linearize(factor.as_ref(), &vars)?;
         }
         self.graph.add_factor(factor)?;
-        Ok(())
+        let id = FactorId(self.next_factor_id);
+        self.next_factor_id += 1;
+        self.factor_ids.push(id);
+        Ok(id)
     }
 
     /// Process everything added since the last update as one step; returns its statistics.
     pub fn update(&mut self) -> Result<UpdateStats> {
+        self.update_inner().map_err(|e| self.explain_under_constrained(e))
+    }
+
+    fn update_inner(&mut self) -> Result<UpdateStats> {
         let t0 = Instant::now();
         let mut stats = UpdateStats { step: self.step, ..Default::default() };
+        self.apply_removals()?;
         let n_vars = self.graph.num_variables();
         let n_factors = self.graph.num_factors();
         stats.new_variables = n_vars - self.pending_variables;
@@ -133,7 +166,8 @@ impl Isam {
         self.delta.resize(self.r.dim(), 0.0);
         self.column_norms_squared.resize(self.r.dim(), 0.0);
         self.pending_variables = n_vars;
-        let batch = self.params.reorder_every > 0 && self.step > 0 && self.step % self.params.reorder_every == 0;
+        let batch = self.needs_batch
+            || (self.params.reorder_every > 0 && self.step > 0 && self.step % self.params.reorder_every == 0);
         if batch {
             self.batch_step_inner(&mut stats)?;
             self.pending_factors = n_factors;
@@ -179,8 +213,13 @@ impl Isam {
     /// A batch step now (relinearize, reorder, refactor, solve), outside the step schedule. Any
     /// pending variables and factors are included.
     pub fn batch_step(&mut self) -> Result<UpdateStats> {
+        self.batch_step_outer().map_err(|e| self.explain_under_constrained(e))
+    }
+
+    fn batch_step_outer(&mut self) -> Result<UpdateStats> {
         let t0 = Instant::now();
         let mut stats = UpdateStats { step: self.step, ..Default::default() };
+        self.apply_removals()?;
         let n_vars = self.graph.num_variables();
         stats.new_variables = n_vars - self.pending_variables;
         stats.new_factors = self.graph.num_factors() - self.pending_factors;
@@ -210,6 +249,7 @@ impl Isam {
 
     fn batch_step_inner(&mut self, stats: &mut UpdateStats) -> Result<()> {
         stats.batch = true;
+        self.check_gauge()?;
         // x⁰ ← current estimate.
         let tl = Instant::now();
         let estimate = self.estimate_vec()?;
@@ -242,8 +282,10 @@ impl Isam {
         self.r = r;
         self.delta = delta;
         self.solved = true;
+        self.needs_batch = false;
         stats.solved = true;
         self.batch_steps += 1;
+        self.check_estimate_finite()?;
         Ok(())
     }
 
@@ -260,6 +302,24 @@ impl Isam {
         }
         self.scratch = std::mem::replace(&mut self.delta, theta);
         self.solved = true;
+        self.check_estimate_finite()
+    }
+
+    /// δ is finite (checked by the solve), but x⁰ ⊕ δ may still overflow for a huge δ, and the
+    /// estimate would be silently non-finite. Checked only when δ is large (cheap otherwise).
+    fn check_estimate_finite(&self) -> Result<()> {
+        let largest = self.delta.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if largest < 1e12 {
+            return Ok(());
+        }
+        for v in 0..self.graph.num_variables() {
+            if !self.value_at(v).is_finite() {
+                return Err(Error::Numerical(format!(
+                    "the estimate of {} is not finite after a step of size {largest:e} (diverged: check the measurements and noise models)",
+                    self.graph.key(v)
+                )));
+            }
+        }
         Ok(())
     }
 
@@ -338,10 +398,26 @@ impl Isam {
         self.graph.values_to(&self.linpoint)
     }
 
-    /// chi2 of all factors at the current estimate.
+    /// chi2 of all factors at the current estimate; an error if it overflows (never NaN or ∞).
     pub fn chi2(&self) -> Result<f64> {
         let x = self.estimate_vec()?;
-        self.graph.chi2(&x)
+        let chi2 = self.graph.chi2(&x)?;
+        if !chi2.is_finite() {
+            return Err(Error::Numerical(format!("chi2 at the current estimate is not finite ({chi2}): a residual overflows")));
+        }
+        Ok(chi2)
+    }
+
+    /// The robust cost Σ ρ(||S e||) of all factors at the current estimate (equal to [`Isam::chi2`]
+    /// when no factor has a robust kernel, see [`crate::factors::Robust`]).
+    pub fn robust_chi2(&self) -> Result<f64> {
+        let x = self.estimate_vec()?;
+        let mut total = 0.0;
+        for f in 0..self.graph.num_factors() {
+            let vars: Vec<&Variable> = self.graph.factor_variables(f).iter().map(|&v| &x[v]).collect();
+            total += crate::factors::robust_chi2(self.graph.factor(f), &vars)?;
+        }
+        Ok(total)
     }
 
     /// The factor graph (variables and factors).

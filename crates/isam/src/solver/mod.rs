@@ -8,7 +8,7 @@ mod stats;
 mod system;
 
 pub use batch::{optimize, BatchResult};
-pub use incremental::Isam;
+pub use incremental::{FactorId, Isam, CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
 pub use params::{BatchParams, Factorization, IsamParams, Method};
 pub use stats::{BatchStats, UpdateStats};
 pub use system::FactorGraph;

@@ -70,8 +70,37 @@ pub fn factor(
     factors: &[PlacedRows<'_>],
     damping: Option<Damping>,
 ) -> Result<SqrtInformation, SingularPivot> {
+    Symbolic::new(dims, factors.iter().map(|f| f.positions)).factor(factors, damping)
+}
+
+/// The symbolic phase, reusable while the ordering and the factor patterns stay the same (every
+/// iteration of a batch optimization).
+#[derive(Clone, Debug)]
+pub struct Symbolic {
+    dims: Vec<usize>,
+    patterns: Vec<Vec<usize>>,
+}
+
+impl Symbolic {
+    /// Row patterns of R for factors with the given positions; `dims[k]` is the dimension at k.
+    pub fn new<'a>(dims: &[usize], patterns: impl Iterator<Item = &'a [usize]>) -> Symbolic {
+        Symbolic { dims: dims.to_vec(), patterns: symbolic(dims.len(), patterns) }
+    }
+
+    /// The numeric phase: R and d of the factors (whose positions must be those given to
+    /// [`Symbolic::new`]), with optional damping.
+    pub fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+        numeric(&self.dims, self.patterns.clone(), factors, damping)
+    }
+}
+
+fn numeric(
+    dims: &[usize],
+    patterns: Vec<Vec<usize>>,
+    factors: &[PlacedRows<'_>],
+    damping: Option<Damping>,
+) -> Result<SqrtInformation, SingularPivot> {
     let n_pos = dims.len();
-    let patterns = symbolic(n_pos, factors.iter().map(|f| f.positions));
     let mut rows: Vec<BlockRow> = patterns
         .into_iter()
         .enumerate()
@@ -103,15 +132,19 @@ pub fn factor(
                 }
                 let jb = &lin.blocks[ib];
                 let db = dims[pb];
-                let bi = row.find(pb).expect("symbolic pattern holds every factor pair");
+                let Some(bi) = row.find(pb) else { continue };
                 let off = row.offsets[bi];
-                for i in 0..da {
-                    for j in 0..db {
-                        let mut acc = 0.0;
-                        for r in 0..m {
-                            acc += ja[r * da + i] * jb[r * db + j];
+                for r in 0..m {
+                    let jb_r = &jb[r * db..(r + 1) * db];
+                    for i in 0..da {
+                        let x = ja[r * da + i];
+                        if x == 0.0 {
+                            continue;
                         }
-                        row.values[i * w + off + j] += acc;
+                        let target = &mut row.values[i * w + off..i * w + off + db];
+                        for (t, y) in target.iter_mut().zip(jb_r) {
+                            *t += x * y;
+                        }
                     }
                 }
             }
@@ -189,13 +222,17 @@ pub fn factor(
                 let (ob0, ob1) = (row.offsets[b], row.offsets[b + 1]);
                 let db = ob1 - ob0;
                 let toff = target.offsets[t];
-                for i in 0..da {
-                    for j in 0..db {
-                        let mut acc = 0.0;
-                        for r in 0..d {
-                            acc += row.values[r * w + oa0 + i] * row.values[r * w + ob0 + j];
+                for r in 0..d {
+                    let xb = &row.values[r * w + ob0..r * w + ob0 + db];
+                    for i in 0..da {
+                        let x = row.values[r * w + oa0 + i];
+                        if x == 0.0 {
+                            continue;
                         }
-                        target.values[i * tw + toff + j] -= acc;
+                        let dst = &mut target.values[i * tw + toff..i * tw + toff + db];
+                        for (t, y) in dst.iter_mut().zip(xb) {
+                            *t -= x * y;
+                        }
                     }
                 }
             }

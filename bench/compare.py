@@ -1,0 +1,273 @@
+#!/usr/bin/env python3
+"""End-to-end timings of the `isam` CLI on the bundled datasets, against iSAM 1.7 and GTSAM 4.3.
+
+For each dataset:
+
+  * incremental (CLI defaults: full solution every step, batch step every 100, final batch step):
+    `target/release/isam run FILE --stats s.json -q` REPS times under `/usr/bin/time -v`; median of
+    the solver's own total_seconds (file reading excluded), max of "Maximum resident set size";
+  * batch: `--batch --method gn` (lm for victoriaPark, where GN diverges), same.
+
+Reported next to ours:
+
+  * iSAM 1.7 (Kaess's C++): CONSTANTS measured earlier on this kind of machine
+    (/work/shared/anchors/README.md), not run here;
+  * GTSAM 4.3 (ISAM2, NonlinearISAM, batch GN/LM) run by this script through
+    /work/shared/anchors/gtsam_bench.py in fresh processes, REPS times each, median of its solve_s
+    (graph construction per step included, parsing excluded);
+  * optionally g2o (g2opy, batch) through /work/shared/anchors/g2o_bench.py (2D datasets).
+
+The table goes to stdout and to bench/results.md (overwritten) with the date, `uname -a`, nproc and
+the load average before and after (the machine may be shared: read ratios, not absolute times).
+
+Usage (from the repository root, or anywhere: paths are resolved from this file):
+    bench/compare.py [--quick] [--reps N] [--no-build] [--no-gtsam] [--no-g2o]
+                     [--gtsam-datasets manhattanOlson3500,sphere400]
+                     [--datasets name,...] [--out bench/results.md]
+--quick: 1 repetition, no GTSAM / g2o (smoke test).
+"""
+
+import argparse
+import datetime
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ANCHORS = os.environ.get('ISAM_ANCHORS', '/work/shared/anchors')
+GTSAM_PY = os.environ.get('GTSAM_PYTHON', '/work/venv-gtsam/bin/python')
+ISAM_BIN = os.path.join(ROOT, 'target', 'release', 'isam')
+
+# (dataset stem, batch method)
+DATASETS = [
+    ('manhattanOlson3500', 'gn'),
+    ('victoriaPark', 'lm'),
+    ('cityTrees10000', 'gn'),
+    ('sphere400', 'gn'),
+    ('sphere2500', 'gn'),
+]
+
+# iSAM 1.7, Release build, medians of 3, on this kind of machine (anchors README). Not run here.
+ISAM17_INCREMENTAL = {'manhattanOlson3500': 2.22, 'victoriaPark': 5.99, 'cityTrees10000': 12.40,
+                      'sphere400': 0.31, 'sphere2500': 19.84}
+ISAM17_BATCH = {('manhattanOlson3500', 'gn'): 0.11, ('manhattanOlson3500', 'lm'): 0.12,
+                ('cityTrees10000', 'gn'): 0.31, ('cityTrees10000', 'lm'): 0.34,
+                ('sphere2500', 'gn'): 2.06, ('sphere2500', 'lm'): 1.73,
+                ('victoriaPark', 'lm'): 2.05}
+
+# victoriaPark is left out by default: its landmark factors are Python CustomFactors in gtsam_bench.py,
+# and one ISAM2 run took more than 3 minutes on the shared 2-core machine.
+DEFAULT_GTSAM = 'manhattanOlson3500,sphere400'
+TWO_D = {'manhattanOlson3500', 'victoriaPark', 'cityTrees10000'}
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def uptime():
+    try:
+        return subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        with open('/proc/loadavg') as f:
+            return 'loadavg ' + f.read().strip()
+
+
+def run_ours(path, extra, reps):
+    """REPS runs of the CLI; returns the stats of the median run plus median seconds and max RSS."""
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        stats_path = os.path.join(tmp, 's.json')
+        for r in range(reps):
+            cmd = ['/usr/bin/time', '-v', ISAM_BIN, 'run', path, '--stats', stats_path, '-q'] + extra
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            if p.returncode != 0:
+                raise SystemExit('failed (%d): %s\n%s' % (p.returncode, ' '.join(cmd), p.stderr[-2000:]))
+            m = re.search(r'Maximum resident set size \(kbytes\): (\d+)', p.stderr)
+            with open(stats_path) as f:
+                s = json.load(f)
+            s['rss_mb'] = int(m.group(1)) / 1024.0 if m else float('nan')
+            runs.append(s)
+            log('  ours %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
+                % (os.path.basename(path), ' '.join(extra) or 'incremental', r + 1, s['total_seconds'], s['chi2'],
+                   s['rss_mb']))
+    times = sorted(s['total_seconds'] for s in runs)
+    out = dict(runs[0])
+    out['median_s'] = statistics.median(times)
+    out['min_s'], out['max_s'] = times[0], times[-1]
+    out['rss_mb'] = max(s['rss_mb'] for s in runs)
+    return out
+
+
+def run_anchor(script, args, reps):
+    """REPS fresh processes of an anchor script (single mode, --json); median of solve_s."""
+    runs = []
+    for r in range(reps):
+        cmd = [GTSAM_PY, os.path.join(ANCHORS, script)] + args + ['--json']
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            log('  anchor failed (%d): %s\n%s' % (p.returncode, ' '.join(cmd), p.stderr[-1500:]))
+            return None
+        res = json.loads(p.stdout.strip().splitlines()[-1])
+        res['process_wall_s'] = time.perf_counter() - t0
+        runs.append(res)
+        log('  %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
+            % (script, ' '.join(args[1:]), r + 1, res['solve_s'], res.get('chi2_isam', res['chi2']),
+               res['peak_rss_mb']))
+    times = sorted(r['solve_s'] for r in runs)
+    out = dict(runs[0])
+    out['median_s'] = statistics.median(times)
+    out['min_s'], out['max_s'] = times[0], times[-1]
+    out['peak_rss_mb'] = max(r['peak_rss_mb'] for r in runs)
+    out['reps'] = reps
+    return out
+
+
+def fmt(v, spec='%.3f'):
+    if v is None:
+        return '–'
+    if isinstance(v, float) and v != v:
+        return '–'
+    return spec % v
+
+
+def ratio(a, b):
+    if a is None or b is None or not b:
+        return None
+    return a / b
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--quick', action='store_true', help='1 repetition, skip GTSAM and g2o')
+    ap.add_argument('--reps', type=int, default=5)
+    ap.add_argument('--no-build', action='store_true')
+    ap.add_argument('--no-gtsam', action='store_true')
+    ap.add_argument('--no-g2o', action='store_true')
+    ap.add_argument('--gtsam-datasets', default=DEFAULT_GTSAM,
+                    help='comma-separated dataset stems to run GTSAM on (default %s)' % DEFAULT_GTSAM)
+    ap.add_argument('--gtsam-reps', type=int, default=0, help='default: --reps')
+    ap.add_argument('--datasets', default=','.join(d for d, _ in DATASETS))
+    ap.add_argument('--out', default=os.path.join(ROOT, 'bench', 'results.md'))
+    args = ap.parse_args()
+    reps = 1 if args.quick else args.reps
+    gtsam_reps = args.gtsam_reps or reps
+    use_gtsam = not (args.quick or args.no_gtsam)
+    if use_gtsam and not os.path.exists(GTSAM_PY):
+        log('no GTSAM python at %s: skipping GTSAM' % GTSAM_PY)
+        use_gtsam = False
+    use_g2o = use_gtsam and not args.no_g2o
+    if use_g2o:
+        chk = subprocess.run([GTSAM_PY, '-c', 'import g2opy'], capture_output=True)
+        if chk.returncode != 0:
+            log('g2opy not importable: skipping g2o')
+            use_g2o = False
+    gtsam_sets = set(x for x in args.gtsam_datasets.split(',') if x)
+    wanted = [x for x in args.datasets.split(',') if x]
+
+    load_before = uptime()
+    started = datetime.datetime.now().astimezone()
+    if not args.no_build:
+        log('cargo build --release -p isam-cli')
+        subprocess.run(['cargo', 'build', '--release', '-p', 'isam-cli'], cwd=ROOT, check=True)
+    if not os.path.exists('/usr/bin/time'):
+        raise SystemExit('/usr/bin/time missing: apt-get install -y time')
+
+    rows = []      # main table
+    anchors = []   # GTSAM / g2o detail
+    for name, method in DATASETS:
+        if name not in wanted:
+            continue
+        path = os.path.join(ROOT, 'datasets', name + '.txt')
+        log('%s' % name)
+        inc = run_ours(path, [], reps)
+        bat = run_ours(path, ['--batch', '--method', method], reps)
+        g_inc = g_nl = g_bat = None
+        if use_gtsam and name in gtsam_sets:
+            g_inc = run_anchor('gtsam_bench.py', [path, '--mode', 'isam2'], gtsam_reps)
+            g_nl = run_anchor('gtsam_bench.py', [path, '--mode', 'nlisam'], gtsam_reps)
+            g_bat = run_anchor('gtsam_bench.py', [path, '--mode', method], gtsam_reps)
+            for tool, mode, res, ours in (('GTSAM ISAM2', 'incremental', g_inc, inc),
+                                          ('GTSAM NonlinearISAM', 'incremental', g_nl, inc),
+                                          ('GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat)):
+                if res:
+                    anchors.append((name, tool, mode, res, ours))
+        if use_g2o and name in TWO_D:
+            res = run_anchor('g2o_bench.py', [path, '--algo', method], gtsam_reps)
+            if res:
+                anchors.append((name, 'g2o batch ' + method.upper(), 'batch ' + method, res, bat))
+        rows.append((name, 'incremental', inc, ISAM17_INCREMENTAL.get(name), g_inc, g_nl))
+        rows.append((name, 'batch ' + method, bat, ISAM17_BATCH.get((name, method)), g_bat, None))
+    load_after = uptime()
+
+    def gt(res):
+        return res['median_s'] if res else None
+
+    lines = []
+    lines.append('| dataset | mode | ours s | iSAM 1.7 s | 1.7/ours | GTSAM s ¹ | GTSAM/ours | '
+                 'GTSAM NonlinearISAM s | NLISAM/ours | chi2 ours | norm. chi2 ours | chi2 GTSAM ² | '
+                 'nnz(R) | iters ³ | peak RSS ours MB |')
+    lines.append('|' + '---|' * 15)
+    for name, mode, s, ref, g, gnl in rows:
+        gchi = (g.get('chi2_isam', g['chi2']) if g else None)
+        lines.append('| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %d | %d | %.0f |' % (
+            name, mode, fmt(s['median_s']), fmt(ref, '%.2f'), fmt(ratio(ref, s['median_s']), '%.2f'),
+            fmt(gt(g)), fmt(ratio(gt(g), s['median_s']), '%.2f'),
+            fmt(gt(gnl)), fmt(ratio(gt(gnl), s['median_s']), '%.2f'),
+            fmt(s['chi2'], '%.6g'), fmt(s['normalized_chi2'], '%.4f'), fmt(gchi, '%.6g'),
+            s['nnz_r'], s['iterations'], s['rss_mb']))
+    table = '\n'.join(lines)
+
+    alines = []
+    if anchors:
+        alines.append('| dataset | system | mode | median s | min–max s | ours s | system/ours | chi2 (own cost) | '
+                      'chi2 (iSAM cost) | norm. chi2 (iSAM cost) | peak RSS MB | ours RSS MB |')
+        alines.append('|' + '---|' * 12)
+        for name, tool, mode, res, ours in anchors:
+            alines.append('| %s | %s | %s | %s | %s–%s | %s | %s | %s | %s | %s | %.0f | %.0f |' % (
+                name, tool, mode, fmt(res['median_s']), fmt(res['min_s']), fmt(res['max_s']),
+                fmt(ours['median_s']), fmt(ratio(res['median_s'], ours['median_s']), '%.2f'),
+                fmt(res['chi2'], '%.6g'), fmt(res.get('chi2_isam'), '%.6g'), fmt(res.get('chi2_isam_norm'), '%.4f'),
+                res['peak_rss_mb'], ours['rss_mb']))
+    atable = '\n'.join(alines)
+
+    uname = subprocess.run(['uname', '-a'], capture_output=True, text=True).stdout.strip()
+    nproc = subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()
+    notes = [
+        'Ours: median of %d run(s) of `target/release/isam run FILE --stats s.json -q` (incremental: CLI defaults, '
+        'full solution every step, batch step every 100, final batch step; batch: `--batch --method M`), the '
+        'solver\'s total_seconds (file reading excluded); peak RSS = max "Maximum resident set size" of '
+        '`/usr/bin/time -v` over the runs (whole process).' % reps,
+        'iSAM 1.7 figures are CONSTANTS measured earlier on this kind of machine (Release build, medians of 3; '
+        '/work/shared/anchors/README.md), not run by this script; GTSAM (and g2o) run in this script, %s.'
+        % ('%d fresh process(es) each, median of solve_s' % gtsam_reps if use_gtsam else 'skipped in this run'),
+        '¹ GTSAM ISAM2 (default ISAM2Params, calculateEstimate every step) for incremental rows, GTSAM batch with '
+        'the same method (default params) for batch rows; "–" = not run on this dataset.',
+        '² GTSAM\'s result evaluated with iSAM\'s cost (chi2_isam of gtsam_bench.py), comparable with "chi2 ours".',
+        '³ batch: optimizer iterations; incremental: batch steps (relinearize + reorder + refactor).',
+        'Ratios > 1 mean ours is faster.',
+    ]
+    header = ['# isam benchmark results', '',
+              '- date: %s' % started.strftime('%Y-%m-%d %H:%M:%S %Z'),
+              '- machine: `%s`, nproc %s' % (uname, nproc),
+              '- load before: `%s`' % load_before,
+              '- load after: `%s`' % load_after,
+              '- command: `bench/compare.py %s`' % ' '.join(sys.argv[1:]), '']
+    body = header + ['## Ours vs iSAM 1.7 and GTSAM', '', table, ''] + ['- ' + n for n in notes] + ['']
+    if anchors:
+        body += ['## GTSAM / g2o runs', '', atable, '']
+    text = '\n'.join(body)
+    print(text)
+    with open(args.out, 'w') as f:
+        f.write(text)
+    log('written %s' % args.out)
+
+
+if __name__ == '__main__':
+    main()
