@@ -17,11 +17,11 @@ fn split_back_substitution_equals_sequential() {
         assert_eq!(split.top.len() + split.first.len() + split.second.len(), r.len());
         assert!(!split.first.is_empty() && !split.second.is_empty());
         let mut parallel = vec![0.0; r.dim()];
-        pool.install(|| r.back_substitute(&mut parallel)).unwrap();
+        pool.install(|| r.back_substitute_parallel(&mut parallel)).unwrap();
         let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         assert!(single.install(|| Split::find(r)).is_none());
         let mut sequential = vec![0.0; r.dim()];
-        single.install(|| r.back_substitute(&mut sequential)).unwrap();
+        r.back_substitute(&mut sequential).unwrap();
         assert_eq!(parallel, sequential);
         // and it solves R θ = d
         let residual: f64 = r.multiply(&parallel).iter().zip(r.rhs_dense().iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);

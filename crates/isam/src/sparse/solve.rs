@@ -76,15 +76,24 @@ impl SqrtInformation {
     pub fn back_substitute_checked(&self, theta: &mut [f64], scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         debug_assert_eq!(theta.len(), self.dim());
         let view = ThetaView::new(theta);
-        if let Some(schedule) = super::schedule::Split::find(self) {
-            return self.back_substitute_split(&schedule, view, scale);
-        }
         let mut gathered = Vec::new();
         for k in (0..self.len()).rev() {
             // SAFETY: one thread, rows in descending order.
             unsafe { self.solve_row(k, view, &mut gathered, scale)? };
         }
         Ok(())
+    }
+
+    /// Back-substitution split over two threads along the elimination tree when R is large and
+    /// branched enough ([`super::schedule::Split`]); the same result, bit for bit, as
+    /// [`SqrtInformation::back_substitute`]. Measured on the bundled datasets it is *slower* (the
+    /// per-step solves of 0.1-0.5 ms are too short to amortize waking a second thread), so the solvers
+    /// use the sequential one; it pays for single solves of much larger systems.
+    pub fn back_substitute_parallel(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
+        match super::schedule::Split::find(self) {
+            Some(split) => self.back_substitute_split(&split, ThetaView::new(theta), None),
+            None => self.back_substitute(theta),
+        }
     }
 
     /// The top rows sequentially, then the two independent subtrees of the elimination tree on two
