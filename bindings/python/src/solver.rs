@@ -269,8 +269,16 @@ impl Isam {
     fn r_nonzeros<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         pair(py, scalar_pattern(self.inner.sqrt_information()))
     }
-    /// (R, d) as dense numpy arrays (n x n and n) in the current ordering. For small problems.
+    /// (R, d) as dense numpy arrays (n x n and n) in the current ordering. For small problems
+    /// (n <= 5000; use r_nonzeros() for larger ones).
     fn r_dense<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let n_total = self.inner.sqrt_information().dim();
+        if n_total > 5000 {
+            return Err(crate::errors::InvalidInputError::new_err(format!(
+                "r_dense: n = {n_total} would allocate {} MB; use r_nonzeros() or r_block_pattern() instead",
+                n_total * n_total * 8 / 1_000_000
+            )));
+        }
         let (m, d, n) = dense(self.inner.sqrt_information());
         PyTuple::new(
             py,

@@ -212,6 +212,9 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             Some(isam::factors::RobustKernel::from_name(name, args.robust_width).map_err(|e| e.to_string())?)
         }
     };
+    if args.batch && args.per_step.is_some() {
+        return Err("--per-step needs an incremental run (drop --batch)".into());
+    }
     if args.batch {
         let params = BatchParams {
             method: match args.method {
@@ -233,9 +236,6 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             report::print_batch(&run);
         }
         report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), &dataset, &run.values, &run.stats)?;
-        if args.per_step.is_some() {
-            return Err("--per-step needs an incremental run (drop --batch)".into());
-        }
         let covariances = covariance::compute(args.covariances, &run.sqrt_information, &run.ordering, &run.keys)?;
         covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {

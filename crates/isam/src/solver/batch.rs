@@ -24,7 +24,8 @@ pub struct BatchResult {
     pub values: Values,
     /// What the optimizer did.
     pub stats: BatchStats,
-    /// R and d of the last linearization (at the values before the last step).
+    /// R and d of the last linearization: for Gauss-Newton at the values before the last step, for
+    /// Levenberg-Marquardt and dog leg at the final values.
     pub sqrt_information: SqrtInformation,
     /// The elimination order of `sqrt_information`.
     pub ordering: Ordering,
@@ -103,7 +104,32 @@ fn factor_with(
             let dims = graph.dims_by_position(&ordering.order);
             let placed: Vec<PlacedRows<'_>> =
                 positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
-            Ok(crate::sparse::qr::factor(&dims, &placed))
+            let r = crate::sparse::qr::factor(&dims, &placed);
+            // Givens rounding leaves tiny nonzero pivots where a column is dependent: compare each
+            // pivot with its column of A, as the incremental solver does.
+            let mut column_norms_squared = vec![0.0; r.dim()];
+            for (pos, lin) in positions.iter().zip(lins) {
+                for (&p, block) in pos.iter().zip(&lin.blocks) {
+                    let (o, d) = (r.scalar_offset(p), r.block_dim(p));
+                    for (i, v) in block.iter().enumerate() {
+                        column_norms_squared[o + i % d] += v * v;
+                    }
+                }
+            }
+            for k in 0..r.len() {
+                let row = r.row(k);
+                for i in 0..row.dim() {
+                    let pivot = row.diag(i, i);
+                    let scale = column_norms_squared[r.scalar_offset(k) + i];
+                    if !(pivot * pivot > 1e-14 * scale) {
+                        return Err(graph.under_constrained(
+                            ordering.order[k],
+                            format!("pivot {i} of its block in R (QR) is {pivot:e} against a column norm {:e}", scale.sqrt()),
+                        ));
+                    }
+                }
+            }
+            Ok(r)
         }
     }
 }
@@ -121,8 +147,7 @@ pub(crate) fn solve(graph: &FactorGraph, ordering: &Ordering, r: &SqrtInformatio
 }
 
 /// x ⊕ δ with δ in position order.
-pub(crate) fn retract_all(graph: &FactorGraph, ordering: &Ordering, r: &SqrtInformation, x: &[Variable], delta: &[f64]) -> Vec<Variable> {
-    let _ = graph;
+pub(crate) fn retract_all(ordering: &Ordering, r: &SqrtInformation, x: &[Variable], delta: &[f64]) -> Vec<Variable> {
     x.iter()
         .enumerate()
         .map(|(v, value)| {
@@ -209,7 +234,7 @@ pub(crate) fn optimize_indexed(
         Method::GaussNewton => {
             for _ in 0..params.max_iterations {
                 let delta = solve(graph, &ordering, &r)?;
-                x = retract_all(graph, &ordering, &r, &x, &delta);
+                x = retract_all(&ordering, &r, &x, &delta);
                 let new = check_chi2(graph.chi2(&x)?, "after a Gauss-Newton step")?;
                 stats.iterations += 1;
                 stats.chi2_history.push(new);
@@ -233,7 +258,7 @@ pub(crate) fn optimize_indexed(
                     let step = factor_symbolic(graph, &ordering, &symbolic, &positions, &lins, Some(damping))
                         .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
-                        let candidate = retract_all(graph, &ordering, &rd, &x, &delta);
+                        let candidate = retract_all(&ordering, &rd, &x, &delta);
                         let new = graph.chi2(&candidate)?;
                         if new.is_finite() && new <= chi2 {
                             x = candidate;
@@ -252,7 +277,7 @@ pub(crate) fn optimize_indexed(
                     }
                     lambda *= params.lambda_factor;
                     if lambda > params.lambda_max || attempts > 10 * params.max_iterations {
-                        stats.converged = true; // no further decrease possible
+                        stats.converged = false; // stalled: no damping gives a decrease
                         break 'outer;
                     }
                 }
@@ -293,7 +318,7 @@ pub(crate) fn optimize_indexed(
                 let ad = jacobian_times(&lins, &positions, &r, &delta);
                 let b: Vec<f64> = lins.iter().flat_map(|l| l.rhs.iter().copied()).collect();
                 let predicted = 2.0 * b.iter().zip(&ad).map(|(x, y)| x * y).sum::<f64>() - ad.iter().map(|v| v * v).sum::<f64>();
-                let candidate = retract_all(graph, &ordering, &r, &x, &delta);
+                let candidate = retract_all(&ordering, &r, &x, &delta);
                 let new = graph.chi2(&candidate)?;
                 let rho = if predicted > 0.0 && new.is_finite() { (chi2 - new) / predicted } else { -1.0 };
                 let step_norm = norm(&delta);
@@ -317,7 +342,7 @@ pub(crate) fn optimize_indexed(
                     g = gradient(&lins, &positions, &r);
                     gn = solve(graph, &ordering, &r)?;
                 } else if radius < 1e-12 || attempts > 10 * params.max_iterations {
-                    stats.converged = true;
+                    stats.converged = false; // stalled: the trust region collapsed
                     break;
                 }
             }

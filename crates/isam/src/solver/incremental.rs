@@ -161,7 +161,6 @@ impl Isam {
             let p = self.r.push_variable(self.graph.kind(v).dim());
             let q = self.ordering.push();
             debug_assert_eq!(p, q);
-            let _ = v;
         }
         self.delta.resize(self.r.dim(), 0.0);
         self.column_norms_squared.resize(self.r.dim(), 0.0);

@@ -1,9 +1,10 @@
 //! Batch factorization: R from the normal equations AᵀA = RᵀR by block Cholesky (paper II-B; used by
 //! the batch steps of paper IV-A after reordering).
 //!
-//! The measured alternative, QR of A by Givens rotations into an empty R (`add_rows` on every factor
-//! in the new ordering), gives the same R up to row signs; Cholesky is several times faster on the
-//! bundled datasets (see `benches/` and the crate docs), so batch steps use it.
+//! The alternative, QR of A by Givens rotations into an empty R ([`super::qr`], `--factorization qr`),
+//! gives the same R up to row signs without squaring the condition number; Cholesky is 8-20 times
+//! faster on the bundled datasets (`cargo bench -p isam --bench kernels`: Manhattan 19.8 ms vs
+//! 156 ms), so it is the default and incremental batch steps always use it.
 //!
 //! Symbolic phase: the block pattern of row K is {K} ∪ {J > K : (AᵀA)_KJ ≠ 0} ∪ the patterns of the
 //! rows whose parent in the elimination tree is K. Numeric phase (right-looking): for K in order,

@@ -10,8 +10,10 @@
 //! stream over it). Everything here is in positions; the solver maps positions to variables.
 //!
 //! - [`givens`]: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B).
-//! - [`cholesky`]: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A).
+//! - [`cholesky`]: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A), the default.
+//! - [`qr`]: batch factorization by Givens QR of A into an empty R (selectable, slower).
 //! - [`solve`]: back-substitution Rθ = d and forward substitution Rᵀy = b.
+//! - [`schedule`]: a two-thread split of the back-substitution along the elimination tree.
 //! - [`reconstruct`]: dense R, RᵀR and Rᵀd, the test oracle.
 
 pub mod cholesky;

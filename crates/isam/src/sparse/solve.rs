@@ -35,12 +35,13 @@ impl ThetaView {
     }
     #[inline(always)]
     unsafe fn get(&self, i: usize) -> f64 {
-        debug_assert!(i < self.len);
+        // Checked in release too: R's rows are public data, a malformed one must not read out of bounds.
+        assert!(i < self.len, "θ index {i} out of bounds ({})", self.len);
         *self.ptr.add(i)
     }
     #[inline(always)]
     unsafe fn set(&self, i: usize, v: f64) {
-        debug_assert!(i < self.len);
+        assert!(i < self.len, "θ index {i} out of bounds ({})", self.len);
         *self.ptr.add(i) = v;
     }
 }
@@ -49,21 +50,6 @@ impl ThetaView {
 pub const PIVOT_TOLERANCE: f64 = 1e-12;
 
 impl SqrtInformation {
-    /// The first (from the bottom) negligible pivot, if any: |r_ii| <= tol · max |R_i·|.
-    pub fn find_singular_pivot(&self) -> Option<SingularPivot> {
-        for (k, row) in self.rows().iter().enumerate().rev() {
-            let d = row.dim();
-            for i in 0..d {
-                let r = row.row(i);
-                let scale = r[i..].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                if !(r[i].abs() > PIVOT_TOLERANCE * scale) || r[i] == 0.0 {
-                    return Some(SingularPivot { position: k, row: i, pivot: r[i] });
-                }
-            }
-        }
-        None
-    }
-
     /// Solve Rθ = d by back-substitution into `theta` (length n, scalar position order).
     /// Returns the first singular pivot met instead of dividing by it.
     pub fn back_substitute(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
@@ -91,25 +77,25 @@ impl SqrtInformation {
     /// use the sequential one; it pays for single solves of much larger systems.
     pub fn back_substitute_parallel(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
         match super::schedule::Split::find(self) {
-            Some(split) => self.back_substitute_split(&split, ThetaView::new(theta), None),
+            Some(split) => self.back_substitute_split(&split, ThetaView::new(theta)),
             None => self.back_substitute(theta),
         }
     }
 
     /// The top rows sequentially, then the two independent subtrees of the elimination tree on two
     /// threads (rows only read θ of their ancestors, which are in the top part or their own subtree).
-    fn back_substitute_split(&self, split: &super::schedule::Split, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    fn back_substitute_split(&self, split: &super::schedule::Split, view: ThetaView) -> Result<(), SingularPivot> {
         let mut gathered = Vec::new();
         for &k in &split.top {
             // SAFETY: sequential; rows in descending order.
-            unsafe { self.solve_row(k, view, &mut gathered, scale)? };
+            unsafe { self.solve_row(k, view, &mut gathered, None)? };
         }
         let run = |rows: &[usize]| -> Result<(), SingularPivot> {
             let mut gathered = Vec::new();
             for &k in rows {
                 // SAFETY: the two subtrees write disjoint rows and read only their own rows and the
                 // top part, which is complete; see `Split`.
-                unsafe { self.solve_row(k, view, &mut gathered, scale)? };
+                unsafe { self.solve_row(k, view, &mut gathered, None)? };
             }
             Ok(())
         };
@@ -131,26 +117,13 @@ impl SqrtInformation {
         // Gather the solved θ of the blocks to the right into one contiguous vector, so that each
         // scalar row is a single dense dot product.
         gathered.clear();
-        gathered.reserve(w - d);
-        {
-            let g = gathered.as_mut_ptr();
-            let (cols, offsets) = (&row.cols, &row.offsets);
-            debug_assert_eq!(offsets.len(), cols.len() + 1);
-            for b in 1..cols.len() {
-                // SAFETY: b < cols.len() and offsets has cols.len() + 1 entries; every position in
-                // cols is < self.len(); the block's scalars lie inside θ and inside the reserved
-                // w - d entries of `gathered` (offsets are the panel layout, starting at d).
-                let p = *cols.get_unchecked(b);
-                let o = *self.scalar_offsets.get_unchecked(p);
-                let start = *offsets.get_unchecked(b);
-                let end = *offsets.get_unchecked(b + 1);
-                for j in 0..(end - start) {
-                    *g.add(start - d + j) = theta.get(o + j);
-                }
+        gathered.resize(w - d, 0.0);
+        for (b, &p) in row.cols.iter().enumerate().skip(1) {
+            let o = self.scalar_offset(p);
+            let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
+            for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
+                *g = theta.get(o + j);
             }
-            // SAFETY: the blocks cover offsets[1]..offsets[last] = d..w contiguously, so all w - d
-            // entries were written above.
-            gathered.set_len(w - d);
         }
         // Off-diagonal products of all d rows in one pass over the gathered θ.
         let mut off = [0.0f64; 8];
