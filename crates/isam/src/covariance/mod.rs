@@ -663,7 +663,8 @@ impl crate::Isam {
     /// The block column Σ_{·,p} of the most recent pose by eqs. 14-17, with the key of that pose.
     pub fn last_pose_column(&self) -> Result<(Key, BlockColumn)> {
         let key = self.last_pose_key().ok_or_else(|| Error::InvalidInput("there is no pose in R".into()))?;
-        let p = self.ordering().position[self.graph().index_of(key).unwrap()];
-        Ok((key, BlockColumn::solve(self.sqrt_information(), p)))
+        // Through `Covariances`, which refuses an R with a zero or non-finite pivot.
+        let column = self.covariances()?.block_column(key)?;
+        Ok((key, column))
     }
 }
