@@ -109,12 +109,7 @@ fn factor_with(
             // pivot with its column of A, as the incremental solver does.
             let mut column_norms_squared = vec![0.0; r.dim()];
             for (pos, lin) in positions.iter().zip(lins) {
-                for (&p, block) in pos.iter().zip(&lin.blocks) {
-                    let (o, d) = (r.scalar_offset(p), r.block_dim(p));
-                    for (i, v) in block.iter().enumerate() {
-                        column_norms_squared[o + i % d] += v * v;
-                    }
-                }
+                add_column_norms(&mut column_norms_squared, &r, pos, lin);
             }
             for k in 0..r.len() {
                 let row = r.row(k);
@@ -130,6 +125,17 @@ fn factor_with(
                 }
             }
             Ok(r)
+        }
+    }
+}
+
+/// Accumulate the squared column norms of A, (AᵀA)_ii, of one linearized factor placed at
+/// `positions`: the scale against which a pivot of R counts as negligible.
+pub(crate) fn add_column_norms(norms: &mut [f64], r: &SqrtInformation, positions: &[usize], lin: &Linearization) {
+    for (&p, block) in positions.iter().zip(&lin.blocks) {
+        let (o, d) = (r.scalar_offset(p), r.block_dim(p));
+        for (i, v) in block.iter().enumerate() {
+            norms[o + i % d] += v * v;
         }
     }
 }

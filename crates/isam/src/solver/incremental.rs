@@ -17,7 +17,7 @@
 //! removal takes effect by a batch step at the next update (see [`FactorId`]). The complete solver
 //! state can be saved and restored bit for bit ([`Isam::save`], [`Isam::load`]).
 
-use super::batch::{factor_system, last_poses, linearize_all, order, solve};
+use super::batch::{add_column_norms, factor_system, last_poses, linearize_all, order, solve};
 use super::params::IsamParams;
 use super::stats::UpdateStats;
 use super::system::{placed_positions, FactorGraph};
@@ -183,12 +183,7 @@ impl Isam {
                     blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
                     rhs: &lin.rhs,
                 };
-                for (&p, block) in positions.iter().zip(&lin.blocks) {
-                    let (o, d) = (self.r.scalar_offset(p), self.r.block_dim(p));
-                    for (i, v) in block.iter().enumerate() {
-                        self.column_norms_squared[o + i % d] += v * v;
-                    }
-                }
+                add_column_norms(&mut self.column_norms_squared, &self.r, &positions, &lin);
                 stats.givens_rotations += self.r.add_rows(&rows, &mut self.workspace);
                 stats.seconds_givens += tg.elapsed().as_secs_f64();
                 self.solved = false;
@@ -267,12 +262,7 @@ impl Isam {
         stats.seconds_solve = ts.elapsed().as_secs_f64();
         let mut column_norms_squared = vec![0.0; r.dim()];
         for (pos, lin) in positions.iter().zip(&lins) {
-            for (&p, block) in pos.iter().zip(&lin.blocks) {
-                let (o, d) = (r.scalar_offset(p), r.block_dim(p));
-                for (i, v) in block.iter().enumerate() {
-                    column_norms_squared[o + i % d] += v * v;
-                }
-            }
+            add_column_norms(&mut column_norms_squared, &r, pos, lin);
         }
         // Commit only once everything succeeded: a failure leaves the previous state intact.
         self.column_norms_squared = column_norms_squared;
