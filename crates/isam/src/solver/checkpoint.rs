@@ -366,12 +366,31 @@ impl Isam {
             if f.id >= s.next_factor_id || factor_ids.last().is_some_and(|&FactorId(last)| last >= f.id) {
                 return Err(bad(format!("factor {i}: handle {} out of order", f.id)));
             }
-            graph.add_factor(decode_factor(i, f)?).map_err(|e| bad(format!("factor {i}: {e}")))?;
+            let factor = decode_factor(i, f)?;
+            // The factor must evaluate on the saved values (kinds match), as `Isam::add_factor` checks.
+            {
+                let vars: Vec<&Variable> = factor
+                    .keys()
+                    .iter()
+                    .map(|&k| graph.index_of(k).map(|v| &linpoint[v]).ok_or_else(|| bad(format!("factor {i}: variable {k} is not in the checkpoint"))))
+                    .collect::<Result<_>>()?;
+                // (a numerical failure at the saved point, e.g. a landmark on its pose, is not damage)
+                if let Err(e @ Error::InvalidInput(_)) = factor.error(&vars, None) {
+                    return Err(bad(format!("factor {i}: {e}")));
+                }
+            }
+            graph.add_factor(factor).map_err(|e| bad(format!("factor {i}: {e}")))?;
             factor_ids.push(FactorId(f.id));
         }
         let n_vars = graph.num_variables();
         if s.pending_variables > n_vars || s.pending_factors > graph.num_factors() {
             return Err(bad("pending counts exceed the problem"));
+        }
+        // Factors already in R may only use variables already in R.
+        for f in 0..s.pending_factors {
+            if graph.factor_variables(f).iter().any(|&v| v >= s.pending_variables) {
+                return Err(bad(format!("factor {f} is in R but uses a variable that is not")));
+            }
         }
         if s.rows.len() != s.pending_variables || s.order.len() != s.rows.len() {
             return Err(bad(format!(
