@@ -156,6 +156,7 @@ impl SqrtInformation {
         let mut rotations = 0;
         while !ws.pending_cols.is_empty() {
             let k_pos = ws.pending_cols[0];
+            let mut relaid = false;
             let row = &mut self.rows_mut()[k_pos];
             let dk = row.dim();
             merge_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
@@ -173,6 +174,7 @@ impl SqrtInformation {
                 row.cols.extend_from_slice(&ws.union_cols);
                 row.offsets.clear();
                 row.offsets.extend_from_slice(&ws.union_offsets);
+                relaid = true;
             }
             // Pending rows on the union pattern: in place when the patterns agree, else re-laid.
             if ws.pending_cols.len() != ws.union_cols.len() {
@@ -203,6 +205,9 @@ impl SqrtInformation {
                     ws.pending_rhs[i] = sn * x + cs * y;
                     rotations += 1;
                 }
+            }
+            if relaid {
+                self.refresh_theta_index(k_pos);
             }
             // The pending rows continue over the union pattern minus this block.
             ws.pending_cols.clear();

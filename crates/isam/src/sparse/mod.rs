@@ -67,19 +67,31 @@ impl BlockRow {
 }
 
 /// R and d in block-row form, over variables at positions `0..len()`.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SqrtInformation {
     rows: Vec<BlockRow>,
     /// Scalar offset of each position, and the total dimension at the end.
     scalar_offsets: Vec<usize>,
     /// Accumulated squared residual ||e||² of rows eliminated completely (eq. 8).
     residual_squared: f64,
+    /// Derived from `rows`: per block row, the scalar index in θ of each off-diagonal panel column,
+    /// so that back-substitution reads θ in one loop per row. Rebuilt whenever a row's pattern
+    /// changes; empty (and then unused) after deserialization until [`SqrtInformation::from_rows`].
+    #[serde(skip)]
+    theta_index: Vec<Vec<u32>>,
+}
+
+impl PartialEq for SqrtInformation {
+    fn eq(&self, other: &Self) -> bool {
+        // the θ index is derived data
+        self.rows == other.rows && self.scalar_offsets == other.scalar_offsets && self.residual_squared == other.residual_squared
+    }
 }
 
 impl SqrtInformation {
     /// An empty factor.
     pub fn new() -> SqrtInformation {
-        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0 }
+        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new() }
     }
     /// Empty rows for variables of the given dimensions, in position order.
     pub fn with_dims(dims: &[usize]) -> SqrtInformation {
@@ -97,7 +109,9 @@ impl SqrtInformation {
             let last = *scalar_offsets.last().unwrap();
             scalar_offsets.push(last + row.dim());
         }
-        SqrtInformation { rows, scalar_offsets, residual_squared: 0.0 }
+        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new() };
+        r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
+        r
     }
     /// Extend R by an empty block row and column, d by zeros (paper III-B); returns the position.
     pub fn push_variable(&mut self, dim: usize) -> usize {
@@ -105,7 +119,38 @@ impl SqrtInformation {
         self.rows.push(BlockRow::empty(position, dim));
         let last = *self.scalar_offsets.last().unwrap();
         self.scalar_offsets.push(last + dim);
+        if self.theta_index.len() + 1 == self.rows.len() {
+            self.theta_index.push(Vec::new());
+        }
         position
+    }
+
+    /// The θ indices of row `k`'s off-diagonal panel columns.
+    fn compute_theta_index(&self, k: usize) -> Vec<u32> {
+        let row = &self.rows[k];
+        let mut index = Vec::with_capacity(row.width() - row.dim());
+        for (b, &p) in row.cols.iter().enumerate().skip(1) {
+            let o = self.scalar_offsets[p];
+            index.extend((0..(row.offsets[b + 1] - row.offsets[b])).map(|c| (o + c) as u32));
+        }
+        index
+    }
+
+    /// Rebuild the θ index of row `k` after its pattern changed.
+    pub(crate) fn refresh_theta_index(&mut self, k: usize) {
+        if self.theta_index.len() == self.rows.len() {
+            self.theta_index[k] = self.compute_theta_index(k);
+        }
+    }
+
+    /// The θ index of row `k`, when it is current.
+    #[inline]
+    pub(crate) fn theta_index(&self, k: usize) -> Option<&[u32]> {
+        if self.theta_index.len() == self.rows.len() {
+            Some(&self.theta_index[k])
+        } else {
+            None
+        }
     }
     /// Number of block rows (variables).
     pub fn len(&self) -> usize {

@@ -114,24 +114,25 @@ impl SqrtInformation {
         let d = row.dim();
         let w = row.width();
         let base = self.scalar_offset(k);
-        // Gather the solved θ of the blocks to the right into one contiguous vector, so that each
-        // scalar row is a single dense dot product.
-        gathered.clear();
-        gathered.resize(w - d, 0.0);
-        for (b, &p) in row.cols.iter().enumerate().skip(1) {
-            let o = self.scalar_offset(p);
-            let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
-            for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
-                *g = theta.get(o + j);
-            }
-        }
-        // Off-diagonal products of all d rows in one pass over the gathered θ.
         let mut off = [0.0f64; 8];
-        match d {
-            2 => multi_dot::<2>(&row.values, w, d, gathered, &mut off),
-            3 => multi_dot::<3>(&row.values, w, d, gathered, &mut off),
-            6 => multi_dot::<6>(&row.values, w, d, gathered, &mut off),
+        match (d, self.theta_index(k)) {
+            // The common dimensions with a current θ index: all d rows in one pass, θ read straight
+            // through the index (no per-block loop, no gather buffer).
+            (2, Some(index)) => indexed_dot::<2>(&row.values, w, d, index, theta, &mut off),
+            (3, Some(index)) => indexed_dot::<3>(&row.values, w, d, index, theta, &mut off),
+            (6, Some(index)) => indexed_dot::<6>(&row.values, w, d, index, theta, &mut off),
             _ => {
+                // Gather the solved θ of the blocks to the right into one contiguous vector, so that
+                // each scalar row is a single dense dot product.
+                gathered.clear();
+                gathered.resize(w - d, 0.0);
+                for (b, &p) in row.cols.iter().enumerate().skip(1) {
+                    let o = self.scalar_offset(p);
+                    let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
+                    for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
+                        *g = theta.get(o + j);
+                    }
+                }
                 for (i, o) in off.iter_mut().enumerate().take(d.min(8)) {
                     *o = dot(&row.values[i * w + d..(i + 1) * w], gathered);
                 }
@@ -222,30 +223,26 @@ impl SqrtInformation {
     }
 }
 
-/// out[i] = panel row i (columns d..w) · g, for D rows at once with two accumulators per row.
+/// out[i] = Σ_j panel(i, d + j) · θ[index[j]] for the D rows of a block row, two accumulators each.
 #[inline(always)]
-fn multi_dot<const D: usize>(values: &[f64], w: usize, d: usize, g: &[f64], out: &mut [f64; 8]) {
+unsafe fn indexed_dot<const D: usize>(values: &[f64], w: usize, d: usize, index: &[u32], theta: ThetaView, out: &mut [f64; 8]) {
     let wo = w - d;
+    assert_eq!(index.len(), wo, "θ index out of date");
     let rows: [&[f64]; D] = std::array::from_fn(|i| &values[i * w + d..i * w + d + wo]);
-    let g = &g[..wo];
     let mut acc = [[0.0f64; 2]; D];
     let pairs = wo / 2;
     for c in 0..pairs {
         let j = 2 * c;
-        // SAFETY: j + 1 < 2 * pairs <= wo, and every row and g have length wo.
-        unsafe {
-            let (g0, g1) = (*g.get_unchecked(j), *g.get_unchecked(j + 1));
-            for i in 0..D {
-                let r = rows.get_unchecked(i);
-                acc[i][0] += *r.get_unchecked(j) * g0;
-                acc[i][1] += *r.get_unchecked(j + 1) * g1;
-            }
+        let (t0, t1) = (theta.get(index[j] as usize), theta.get(index[j + 1] as usize));
+        for i in 0..D {
+            acc[i][0] += rows[i][j] * t0;
+            acc[i][1] += rows[i][j + 1] * t1;
         }
     }
     for i in 0..D {
         let mut t = acc[i][0] + acc[i][1];
         if wo % 2 == 1 {
-            t += rows[i][wo - 1] * g[wo - 1];
+            t += rows[i][wo - 1] * theta.get(index[wo - 1] as usize);
         }
         out[i] = t;
     }
