@@ -74,7 +74,20 @@ fn incremental_then_batch(problem: &Problem, reorder_every: usize) -> (Isam, f64
     }
     let fin = isam.finish().unwrap().expect("final batch step");
     assert!(fin.batch && fin.solved);
-    let inc = isam.chi2().unwrap();
+    let one_step = isam.chi2().unwrap();
+    // The final batch step is one Gauss-Newton iteration; iterate it to convergence so that the
+    // comparison with a converged batch solve does not depend on how far one step gets.
+    let mut inc = one_step;
+    for _ in 0..20 {
+        isam.batch_step().unwrap();
+        let next = isam.chi2().unwrap();
+        let done = (inc - next).abs() <= 1e-13 * inc.max(1e-300);
+        inc = next;
+        if done {
+            break;
+        }
+    }
+    assert!(inc <= one_step * (1.0 + 1e-9), "further batch steps increased chi2: {one_step} -> {inc}");
     let (graph, initial) = problem.graph_and_initial();
     let bp = BatchParams { max_iterations: 50, relative_tolerance: 1e-12, step_tolerance: 1e-12, ..BatchParams::default() };
     let batch = optimize(&graph, &initial, &bp).unwrap();
@@ -84,9 +97,10 @@ fn incremental_then_batch(problem: &Problem, reorder_every: usize) -> (Isam, f64
 proptest! {
     #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
 
-    /// After `finish()` (final batch step) the incremental chi2 matches a converged batch
-    /// Gauss-Newton on the same graph when the problem is mildly nonlinear (small noise, initial
-    /// values near the truth, prior as tight as the measurements).
+    /// After `finish()` (final batch step), iterated to convergence with further batch steps, the
+    /// incremental chi2 matches a converged batch Gauss-Newton on the same graph when the problem is
+    /// mildly nonlinear (small noise, initial values near the truth, prior as tight as the
+    /// measurements).
     #[test]
     fn finish_matches_batch_gauss_newton(seed in any::<u64>(), poses in 5usize..40, reorder in 0usize..6, three_d in any::<bool>()) {
         let opts = GenOptions {

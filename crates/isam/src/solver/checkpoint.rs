@@ -438,6 +438,7 @@ impl Isam {
         }
         // Variables of the graph outside R are pending: they may not appear in the ordering.
         Ok(Isam {
+            pending_linearizations: Vec::new(),
             params: s.params,
             graph,
             linpoint,

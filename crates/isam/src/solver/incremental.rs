@@ -63,6 +63,9 @@ pub struct Isam {
     column_norms_squared: Vec<f64>,
     /// Spare solution buffer (no allocation per solve).
     scratch: Vec<f64>,
+    /// Linearizations computed by `add_factor` (its validity check) at x⁰, by factor index, for the
+    /// next update's Givens rows. Dropped whenever x⁰ or the factor indices change.
+    pending_linearizations: Vec<(usize, crate::factors::Linearization)>,
     /// Handle of each factor of the graph, by factor index.
     factor_ids: Vec<FactorId>,
     /// The handle the next added factor gets.
@@ -96,6 +99,7 @@ impl Isam {
             batch_steps: 0,
             column_norms_squared: Vec::new(),
             scratch: Vec::new(),
+            pending_linearizations: Vec::new(),
             factor_ids: Vec::new(),
             next_factor_id: 0,
             pending_removals: removal::PendingRemovals::default(),
@@ -134,9 +138,15 @@ impl Isam {
                         .ok_or_else(|| Error::Key { key: k.to_string(), message: format!("is used by factor {} but was never added as a variable", factor.name()) })
                 })
                 .collect::<Result<_>>()?;
-            crate::factors::linearize(factor.as_ref(), &vars)?;
+            let lin = crate::factors::linearize(factor.as_ref(), &vars)?;
+            // Kept for the next update: x⁰ of existing variables only changes in batch steps,
+            // which drop this cache.
+            self.pending_linearizations.push((self.graph.num_factors(), lin));
         }
-        self.graph.add_factor(factor)?;
+        if let Err(e) = self.graph.add_factor(factor) {
+            self.pending_linearizations.pop();
+            return Err(e);
+        }
         let id = FactorId(self.next_factor_id);
         self.next_factor_id += 1;
         self.factor_ids.push(id);
@@ -174,7 +184,11 @@ impl Isam {
             // 2. Givens updates for the new factors.
             for f in self.pending_factors..n_factors {
                 let tl = Instant::now();
-                let lin = self.graph.linearize(f, &self.linpoint)?;
+                let cached = self.pending_linearizations.iter().position(|(g, _)| *g == f);
+                let lin = match cached {
+                    Some(i) => self.pending_linearizations.swap_remove(i).1,
+                    None => self.graph.linearize(f, &self.linpoint)?,
+                };
                 stats.seconds_linearize += tl.elapsed().as_secs_f64();
                 let tg = Instant::now();
                 let positions: Vec<usize> = self.graph.factor_variables(f).iter().map(|&v| self.ordering.position[v]).collect();
@@ -267,6 +281,7 @@ impl Isam {
         // Commit only once everything succeeded: a failure leaves the previous state intact.
         self.column_norms_squared = column_norms_squared;
         self.linpoint = estimate;
+        self.pending_linearizations.clear();
         self.ordering = ordering;
         self.r = r;
         self.delta = delta;

@@ -118,6 +118,7 @@ impl Isam {
         let dims: Vec<usize> = (0..new_graph.num_variables()).map(|v| new_graph.kind(v).dim()).collect();
         self.graph = new_graph;
         self.linpoint = linpoint;
+        self.pending_linearizations.clear();
         self.factor_ids = factor_ids;
         self.r = SqrtInformation::with_dims(&dims);
         self.ordering = Ordering::natural(dims.len());

@@ -66,6 +66,14 @@ impl BlockRow {
     }
 }
 
+fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u32>) {
+    index.clear();
+    for (b, &p) in row.cols.iter().enumerate().skip(1) {
+        let o = scalar_offsets[p];
+        index.extend((0..(row.offsets[b + 1] - row.offsets[b])).map(|c| (o + c) as u32));
+    }
+}
+
 /// R and d in block-row form, over variables at positions `0..len()`.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SqrtInformation {
@@ -127,19 +135,15 @@ impl SqrtInformation {
 
     /// The θ indices of row `k`'s off-diagonal panel columns.
     fn compute_theta_index(&self, k: usize) -> Vec<u32> {
-        let row = &self.rows[k];
-        let mut index = Vec::with_capacity(row.width() - row.dim());
-        for (b, &p) in row.cols.iter().enumerate().skip(1) {
-            let o = self.scalar_offsets[p];
-            index.extend((0..(row.offsets[b + 1] - row.offsets[b])).map(|c| (o + c) as u32));
-        }
+        let mut index = Vec::new();
+        fill_theta_index(&self.rows[k], &self.scalar_offsets, &mut index);
         index
     }
 
-    /// Rebuild the θ index of row `k` after its pattern changed.
+    /// Rebuild the θ index of row `k` after its pattern changed (reusing its buffer).
     pub(crate) fn refresh_theta_index(&mut self, k: usize) {
         if self.theta_index.len() == self.rows.len() {
-            self.theta_index[k] = self.compute_theta_index(k);
+            fill_theta_index(&self.rows[k], &self.scalar_offsets, &mut self.theta_index[k]);
         }
     }
 
