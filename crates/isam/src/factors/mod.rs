@@ -106,7 +106,8 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
             blocks.iter_mut().flatten().for_each(|x| *x *= sw);
         }
     }
-    let rhs: Vec<f64> = e.iter().map(|x| -x).collect();
+    let mut rhs = e;
+    rhs.iter_mut().for_each(|x| *x = -*x);
     if rhs.iter().chain(blocks.iter().flatten()).any(|x| !x.is_finite()) {
         return Err(Error::Numerical(format!(
             "factor {} on {:?} linearizes to non-finite values",

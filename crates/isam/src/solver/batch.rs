@@ -54,7 +54,14 @@ pub(crate) fn order(graph: &FactorGraph, last: &[usize]) -> Result<Ordering> {
 
 /// Linearize every factor at `x`.
 pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<Linearization>> {
-    (0..graph.num_factors()).map(|f| graph.linearize(f, x)).collect()
+    let mut vars: Vec<&Variable> = Vec::new();
+    let mut out = Vec::with_capacity(graph.num_factors());
+    for f in 0..graph.num_factors() {
+        vars.clear();
+        vars.extend(graph.factor_variables(f).iter().map(|&v| &x[v]));
+        out.push(crate::factors::linearize(graph.factor(f), &vars)?);
+    }
+    Ok(out)
 }
 
 /// Factor the linearized system under `ordering`, mapping a singular pivot to the variable.
@@ -67,7 +74,16 @@ pub(crate) fn factor_system(
 ) -> Result<SqrtInformation> {
     let dims = graph.dims_by_position(&ordering.order);
     let symbolic = Symbolic::new(&dims, positions.iter().map(|p| p.as_slice()));
-    factor_symbolic(graph, ordering, &symbolic, positions, lins, damping)
+    let placed: Vec<PlacedRows<'_>> =
+        positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
+    symbolic.into_factor(&placed, damping).map_err(|p| singular(graph, ordering, p))
+}
+
+fn singular(graph: &FactorGraph, ordering: &Ordering, p: crate::sparse::solve::SingularPivot) -> crate::Error {
+    graph.under_constrained(
+        ordering.order[p.position],
+        format!("pivot {} of its block is {:e} in the Cholesky factorization", p.row, p.pivot),
+    )
 }
 
 /// [`factor_system`] with the symbolic phase done once for all iterations.
@@ -81,12 +97,7 @@ fn factor_symbolic(
 ) -> Result<SqrtInformation> {
     let placed: Vec<PlacedRows<'_>> =
         positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
-    symbolic.factor(&placed, damping).map_err(|p| {
-        graph.under_constrained(
-            ordering.order[p.position],
-            format!("pivot {} of its block is {:e} in the Cholesky factorization", p.row, p.pivot),
-        )
-    })
+    symbolic.factor(&placed, damping).map_err(|p| singular(graph, ordering, p))
 }
 
 /// Factor by the chosen method (QR never sees damping).

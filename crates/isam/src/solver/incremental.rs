@@ -298,7 +298,14 @@ impl Isam {
         let mut theta = std::mem::take(&mut self.scratch);
         theta.resize(self.r.dim(), 0.0);
         let scale = Some((self.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
-        if self.r.back_substitute_checked(&mut theta, scale).is_err() || theta.iter().any(|v| !v.is_finite()) {
+        let solved = self.r.back_substitute_checked(&mut theta, scale).is_ok();
+        // one pass for both: finiteness and the largest step (for check_estimate_finite)
+        let (mut finite, mut largest) = (true, 0.0f64);
+        for v in &theta {
+            finite &= v.is_finite();
+            largest = largest.max(v.abs());
+        }
+        if !solved || !finite {
             self.scratch = theta;
             self.check_pivots()?;
             // not a negligible pivot: a non-finite solution
@@ -306,13 +313,17 @@ impl Isam {
         }
         self.scratch = std::mem::replace(&mut self.delta, theta);
         self.solved = true;
-        self.check_estimate_finite()
+        self.check_estimate_finite_with(largest)
     }
 
     /// δ is finite (checked by the solve), but x⁰ ⊕ δ may still overflow for a huge δ, and the
     /// estimate would be silently non-finite. Checked only when δ is large (cheap otherwise).
     fn check_estimate_finite(&self) -> Result<()> {
-        let largest = self.delta.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.check_estimate_finite_with(self.delta.iter().fold(0.0f64, |a, v| a.max(v.abs())))
+    }
+
+    /// [`Isam::check_estimate_finite`] given the largest |δ_i|.
+    fn check_estimate_finite_with(&self, largest: f64) -> Result<()> {
         if largest < 1e12 {
             return Ok(());
         }

@@ -71,7 +71,7 @@ pub fn factor(
     factors: &[PlacedRows<'_>],
     damping: Option<Damping>,
 ) -> Result<SqrtInformation, SingularPivot> {
-    Symbolic::new(dims, factors.iter().map(|f| f.positions)).factor(factors, damping)
+    Symbolic::new(dims, factors.iter().map(|f| f.positions)).into_factor(factors, damping)
 }
 
 /// The symbolic phase, reusable while the ordering and the factor patterns stay the same (every
@@ -92,6 +92,11 @@ impl Symbolic {
     /// [`Symbolic::new`]), with optional damping.
     pub fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
         numeric(&self.dims, self.patterns.clone(), factors, damping)
+    }
+
+    /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
+    pub fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+        numeric(&self.dims, self.patterns, factors, damping)
     }
 }
 
