@@ -1,5 +1,6 @@
 //! Times the kernels of one incremental run on a dataset: back-substitution of the final R,
-//! repeated, and the Givens updates (from the run's statistics).
+//! repeated, against a dense dot product over as many scalars in the same process (the ratio is
+//! what to compare across machines), and the Givens updates (from the run's statistics).
 //!
 //! `cargo run --release --example solve_timing -- datasets/manhattanOlson3500.txt`
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -29,6 +30,3 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("incremental run: {:.3} s, givens {:.3} s, solve {:.3} s", run.stats.total_seconds, run.stats.phase_seconds.givens, run.stats.phase_seconds.solve);
     Ok(())
 }
-
-#[allow(dead_code)]
-fn calibrate() {}
