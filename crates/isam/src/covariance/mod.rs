@@ -57,7 +57,7 @@ pub mod output;
 pub use column::BlockColumn;
 pub use conservative::conservative_landmark_covariance;
 pub use full::{dense_covariance, full_inversion_marginals};
-pub use output::{export_linear_system, write_covariances, CovarianceSelection};
+pub use output::{export_linear_system, marginals, write_covariances, write_marginals, CovarianceSelection};
 
 use crate::error::{Error, Result};
 use crate::key::Key;

@@ -8,7 +8,13 @@
 //!   script `bench/gtsam_marginals.py`).
 
 use crate::error::{Error, Result};
+use crate::key::Key;
+use crate::ordering::Ordering;
+use crate::sparse::SqrtInformation;
 use crate::Isam;
+use nalgebra::DMatrix;
+
+use super::Covariances;
 use std::io::Write;
 use std::path::Path;
 
@@ -39,26 +45,46 @@ fn io_error(path: &Path, source: std::io::Error) -> Error {
     Error::Io { path: path.to_path_buf(), source }
 }
 
-/// Write marginal covariances of the solver's current R to `path` (see the [module docs](self)).
-pub fn write_covariances(path: &Path, isam: &Isam, which: CovarianceSelection) -> Result<()> {
-    let lines: Vec<(u64, nalgebra::DMatrix<f64>)> = match which {
-        CovarianceSelection::None => return Ok(()),
+/// The selected marginal covariances of R (in `ordering`, whose variable indices name `keys`), as
+/// (key, d x d block) in variable order: the most recent pose's from its block column (eqs. 14-17),
+/// or every variable's from one bottom-up sweep of eqs. 22-23. Works for the incremental solver's R
+/// and for the R of a batch solve alike.
+pub fn marginals(
+    r: &SqrtInformation,
+    ordering: &Ordering,
+    keys: &[Key],
+    which: CovarianceSelection,
+) -> Result<Vec<(Key, DMatrix<f64>)>> {
+    // Variables added since the last update are not in R yet: the first r.len() indices are.
+    let keys = &keys[..keys.len().min(r.len())];
+    if which == CovarianceSelection::None || keys.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut cov = Covariances::new(r, ordering, keys)?;
+    match which {
         CovarianceSelection::Last => {
-            let (key, column) = isam.last_pose_column()?;
-            vec![(key.index(), column.marginal(isam.sqrt_information()))]
+            let last = keys
+                .iter()
+                .rev()
+                .find(|k| k.is_pose())
+                .copied()
+                .ok_or_else(|| Error::InvalidInput("there is no pose in R".into()))?;
+            Ok(vec![(last, cov.block_column(last)?.marginal(r))])
         }
         CovarianceSelection::All => {
-            let mut cov = isam.covariances()?;
             let by_position = cov.all_marginals();
-            let graph = isam.graph();
-            let n = isam.sqrt_information().len();
-            (0..n).map(|v| (graph.key(v).index(), by_position[isam.ordering().position[v]].clone())).collect()
+            Ok(keys.iter().enumerate().map(|(v, &k)| (k, by_position[ordering.position[v]].clone())).collect())
         }
-    };
+        CovarianceSelection::None => Ok(Vec::new()),
+    }
+}
+
+/// Write marginals to `path` in the format of the [module docs](self).
+pub fn write_marginals(path: &Path, marginals: &[(Key, DMatrix<f64>)]) -> Result<()> {
     let file = std::fs::File::create(path).map_err(|e| io_error(path, e))?;
     let mut w = std::io::BufWriter::new(file);
-    for (id, m) in lines {
-        let mut line = id.to_string();
+    for (key, m) in marginals {
+        let mut line = key.index().to_string();
         for i in 0..m.nrows() {
             for j in 0..m.ncols() {
                 line.push(' ');
@@ -69,6 +95,16 @@ pub fn write_covariances(path: &Path, isam: &Isam, which: CovarianceSelection) -
         w.write_all(line.as_bytes()).map_err(|e| io_error(path, e))?;
     }
     w.flush().map_err(|e| io_error(path, e))
+}
+
+/// Write marginal covariances of the solver's current R to `path` (see the [module docs](self));
+/// [`CovarianceSelection::None`] writes nothing and creates no file.
+pub fn write_covariances(path: &Path, isam: &Isam, which: CovarianceSelection) -> Result<()> {
+    if which == CovarianceSelection::None {
+        return Ok(());
+    }
+    let selected = marginals(isam.sqrt_information(), isam.ordering(), isam.graph().keys(), which)?;
+    write_marginals(path, &selected)
 }
 
 /// Write the linearized whitened system that R factors (A, b of every factor at the

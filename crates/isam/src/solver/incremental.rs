@@ -167,14 +167,7 @@ impl Isam {
         stats.new_variables = n_vars - self.pending_variables;
         stats.new_factors = n_factors - self.pending_factors;
         // 1. New variables at the end of the ordering.
-        for v in self.pending_variables..n_vars {
-            let p = self.r.push_variable(self.graph.kind(v).dim());
-            let q = self.ordering.push();
-            debug_assert_eq!(p, q);
-        }
-        self.delta.resize(self.r.dim(), 0.0);
-        self.column_norms_squared.resize(self.r.dim(), 0.0);
-        self.pending_variables = n_vars;
+        self.push_pending_variables();
         let batch = self.needs_batch
             || (self.params.reorder_every > 0 && self.step > 0 && self.step % self.params.reorder_every == 0);
         if batch {
@@ -231,17 +224,26 @@ impl Isam {
         let n_vars = self.graph.num_variables();
         stats.new_variables = n_vars - self.pending_variables;
         stats.new_factors = self.graph.num_factors() - self.pending_factors;
-        for _ in self.pending_variables..n_vars {
-            let v = self.r.len();
-            self.r.push_variable(self.graph.kind(v).dim());
-            self.ordering.push();
-        }
-        self.pending_variables = n_vars;
+        self.push_pending_variables();
         self.batch_step_inner(&mut stats)?;
         self.pending_factors = self.graph.num_factors();
         stats.nnz_r = self.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
+    }
+
+    /// Extend R by empty block rows (and d, δ, the column norms by zeros) for the variables added
+    /// since the last update, at the end of the ordering (paper III-B).
+    fn push_pending_variables(&mut self) {
+        let n_vars = self.graph.num_variables();
+        for v in self.pending_variables..n_vars {
+            let p = self.r.push_variable(self.graph.kind(v).dim());
+            let q = self.ordering.push();
+            debug_assert_eq!(p, q);
+        }
+        self.delta.resize(self.r.dim(), 0.0);
+        self.column_norms_squared.resize(self.r.dim(), 0.0);
+        self.pending_variables = n_vars;
     }
 
     /// End of a run: the final batch step if `final_batch` is set, else a solve if one is due.
