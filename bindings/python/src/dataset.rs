@@ -203,6 +203,7 @@ impl RunResult {
         col!(step, usize);
         col!(batch, bool);
         col!(solved, bool);
+        col!(solved_rows, usize);
         col!(givens_rotations, usize);
         col!(nnz_r, usize);
         col!(new_variables, usize);

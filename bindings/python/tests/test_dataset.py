@@ -13,7 +13,7 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", "..")
 STATS_KEYS = {
     "dataset", "mode", "method", "poses", "landmarks", "factors", "variables", "measurement_rows", "chi2",
     "normalized_chi2", "initial_chi2", "nnz_r", "iterations", "converged", "total_seconds", "steps",
-    "batch_steps", "givens_rotations", "max_step_seconds", "read_seconds", "phase_seconds",
+    "batch_steps", "givens_rotations", "partial_solves", "max_step_seconds", "read_seconds", "phase_seconds",
 }
 
 
@@ -173,3 +173,15 @@ def test_step_by_step_equals_run(datasets):
     ref = isam.run(isam.loads(text, name="prefix.txt"), final_batch=False)
     np.testing.assert_allclose(s.poses(), ref.poses(), atol=1e-12)
     assert s.steps == 300 and s.chi2() == pytest.approx(ref.stats["chi2"], rel=1e-12)
+
+
+def test_full_back_substitution_gives_the_same_solution(datasets):
+    d = isam.load(datasets / "cityTrees10000.txt")
+    default = isam.run(d, final_batch=False)
+    full = isam.run(d, final_batch=False, full_back_substitution=True)
+    rows = default.per_step["solved_rows"]
+    full_rows = full.per_step["solved_rows"]
+    # the default solves only the new variables' rows on most steps; the full one every row
+    assert (rows < full_rows).sum() > 5000 and (rows <= full_rows).all()
+    assert np.abs(default.poses() - full.poses()).max() < 1e-8
+    assert default.stats["chi2"] == pytest.approx(full.stats["chi2"], rel=1e-10)

@@ -24,7 +24,8 @@ def chain(solver: isam.Isam, n: int = 5, landmark: bool = True) -> None:
 
 def test_params_mirror_rust():
     d = isam.Isam.default_params()
-    assert d == {"solve_every": 1, "reorder_every": 100, "final_batch": True, "keep_last_poses": 1}
+    assert d == {"solve_every": 1, "reorder_every": 100, "final_batch": True, "keep_last_poses": 1,
+                 "full_back_substitution": False}
     s = isam.Isam(reorder_every=3, final_batch=False)
     assert s.params == {**d, "reorder_every": 3, "final_batch": False}
     with pytest.raises(TypeError, match="'reorder_evry'"):
@@ -71,7 +72,7 @@ def test_update_stats_and_batch_step():
     s.add_variable(isam.X(0), isam.Pose2())
     s.add_factor(isam.PriorFactor(isam.X(0), isam.Pose2(), PRIOR))
     st = s.update()
-    expected = {"step", "batch", "solved", "givens_rotations", "nnz_r", "new_variables", "new_factors",
+    expected = {"step", "batch", "solved", "solved_rows", "givens_rotations", "nnz_r", "new_variables", "new_factors",
                 "seconds_linearize", "seconds_givens", "seconds_ordering", "seconds_factor", "seconds_solve", "seconds_total"}
     assert set(st) == expected
     assert st["step"] == 0 and st["new_variables"] == 1 and st["new_factors"] == 1 and not st["batch"]

@@ -109,6 +109,10 @@ struct RunArgs {
     /// Incremental: skip the final batch step.
     #[arg(long)]
     no_final_batch: bool,
+    /// Incremental: back-substitute all of R at every solve, as iSAM 1.7 does, also on steps whose
+    /// new rows only determine the new variables (the default solves just those; same solution).
+    #[arg(long)]
+    full_back_substitution: bool,
     /// Write run statistics as one JSON object.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -246,6 +250,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             solve_every: args.solve_every,
             reorder_every: args.reorder_every,
             final_batch: !args.no_final_batch,
+            full_back_substitution: args.full_back_substitution,
             ..IsamParams::default()
         };
         params.validate().map_err(|e| e.to_string())?;

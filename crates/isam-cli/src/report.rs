@@ -46,8 +46,8 @@ pub fn print_incremental(run: &IncrementalRun) {
     let s = &run.stats;
     header(s);
     println!(
-        "iSAM: {} steps, {} batch steps, {} Givens rotations, chi2 {:.6}, normalized chi2 {:.6}",
-        s.steps, s.batch_steps, s.givens_rotations, s.chi2, s.normalized_chi2
+        "iSAM: {} steps, {} batch steps, {} Givens rotations, {} solves of only the new variables, chi2 {:.6}, normalized chi2 {:.6}",
+        s.steps, s.batch_steps, s.givens_rotations, s.partial_solves, s.chi2, s.normalized_chi2
     );
     if let Some(robust) = s.robust_chi2 {
         println!("robust cost {robust:.6} (chi2 above is the plain sum of squares)");

@@ -177,7 +177,7 @@ fn check_covariances(isam: &Isam, cov_r: &SqrtInformation, rng: &mut Rng) -> Res
 fn drive_random(seed: u64, three_d: bool, poses: usize, reorder_every: usize) {
     let opts = GenOptions { poses, three_d, loop_probability: 0.3, ..GenOptions::default() };
     let problem = random_problem(seed, &opts);
-    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every, final_batch: true, keep_last_poses: 1 }).unwrap();
+    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every, final_batch: true, keep_last_poses: 1, ..IsamParams::default() }).unwrap();
     let mut rng = Rng::new(seed ^ 0xC0FFEE);
     let mut batches = 0;
     for (i, step) in problem.steps.iter().enumerate() {
@@ -213,7 +213,7 @@ fn random_3d_graphs_match_dense_inverse() {
 #[test]
 fn a_perturbed_r_is_caught() {
     let problem = random_problem(5, &GenOptions { poses: 15, ..GenOptions::default() });
-    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every: 3, final_batch: true, keep_last_poses: 1 }).unwrap();
+    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every: 3, final_batch: true, keep_last_poses: 1, ..IsamParams::default() }).unwrap();
     for step in &problem.steps {
         feed(&mut isam, step).unwrap();
     }
@@ -337,7 +337,7 @@ fn min_eigenvalue(m: &DMatrix<f64>) -> f64 {
 /// measurement from the observing (new) pose's linearization point. Returns the number of checks.
 fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
     let mut rng = Rng::new(seed);
-    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every, final_batch: false, keep_last_poses: 1 }).unwrap();
+    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every, final_batch: false, keep_last_poses: 1, ..IsamParams::default() }).unwrap();
     let mut landmarks: Vec<(Key, Vec<f64>)> = Vec::new(); // key and true position
     let mut seen: Vec<FirstSeen> = Vec::new();
     let mut truth2 = Pose2::new(0.0, 0.0, 0.3);

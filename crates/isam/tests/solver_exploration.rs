@@ -22,7 +22,7 @@ impl Rng {
 /// Run `steps` exploration steps; returns the Givens rotations and nnz(R) / dim(R) per step.
 fn explore(steps: usize, sightings: usize) -> (Vec<usize>, Vec<f64>, Isam) {
     let mut rng = Rng(42);
-    let params = IsamParams { solve_every: 100, reorder_every: 0, final_batch: false, keep_last_poses: 1 };
+    let params = IsamParams { solve_every: 100, reorder_every: 0, final_batch: false, keep_last_poses: 1, ..IsamParams::default() };
     let mut isam = Isam::new(params).unwrap();
     let odo_noise = Gaussian::from_sigmas(&[0.05, 0.05, 0.01]).unwrap();
     let lm_noise = Gaussian::from_sigmas(&[0.1, 0.1]).unwrap();
@@ -105,7 +105,7 @@ fn givens_rotations_per_step_stay_constant_in_exploration() {
 /// The measure can fail: with loop closures to the first pose every step, the rotations grow.
 #[test]
 fn givens_rotations_grow_with_loops() {
-    let mut isam = Isam::new(IsamParams { solve_every: 1000, reorder_every: 0, final_batch: false, keep_last_poses: 1 }).unwrap();
+    let mut isam = Isam::new(IsamParams { solve_every: 1000, reorder_every: 0, final_batch: false, keep_last_poses: 1, ..IsamParams::default() }).unwrap();
     let noise = Gaussian::from_sigmas(&[0.05, 0.05, 0.01]).unwrap();
     isam.add_variable(Key::pose(0), Pose2::new(0.0, 0.0, 0.0)).unwrap();
     isam.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), Gaussian::isotropic(3, 0.01).unwrap()).unwrap())).unwrap();

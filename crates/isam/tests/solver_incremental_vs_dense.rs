@@ -39,7 +39,7 @@ fn run_checked(problem: &Problem, params: IsamParams) -> Result<Isam, String> {
 }
 
 fn params(reorder_idx: usize, solve_every: usize) -> IsamParams {
-    IsamParams { solve_every, reorder_every: REORDER[reorder_idx], final_batch: true, keep_last_poses: 1 }
+    IsamParams { solve_every, reorder_every: REORDER[reorder_idx], final_batch: true, keep_last_poses: 1, ..IsamParams::default() }
 }
 
 proptest! {
@@ -68,7 +68,7 @@ fn chi2_rel(inc: f64, batch: f64, rows: usize) -> f64 {
 }
 
 fn incremental_then_batch(problem: &Problem, reorder_every: usize) -> (Isam, f64, isam::BatchResult) {
-    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every, final_batch: true, keep_last_poses: 1 }).unwrap();
+    let mut isam = Isam::new(IsamParams { solve_every: 1, reorder_every, final_batch: true, keep_last_poses: 1, ..IsamParams::default() }).unwrap();
     for step in &problem.steps {
         feed(&mut isam, step).unwrap();
     }

@@ -228,6 +228,7 @@ class Isam:
         reorder_every: int = 100,
         final_batch: bool = True,
         keep_last_poses: int = 1,
+        full_back_substitution: bool = False,
     ) -> "Isam": ...
     @staticmethod
     def default_params() -> dict[str, Any]: ...

@@ -75,6 +75,10 @@ struct SavedState {
     pending_factors: usize,
     step: usize,
     solved: bool,
+    /// Positions whose δ is current (absent in files written before it existed: derived from
+    /// `solved`).
+    #[serde(default)]
+    solved_positions: Option<usize>,
     total_rotations: usize,
     batch_steps: usize,
     column_norms_squared: Vec<f64>,
@@ -300,6 +304,7 @@ impl Isam {
             pending_factors: self.pending_factors,
             step: self.step,
             solved: self.solved,
+            solved_positions: Some(self.solved_positions),
             total_rotations: self.total_rotations,
             batch_steps: self.batch_steps,
             column_norms_squared: self.column_norms_squared.clone(),
@@ -436,6 +441,12 @@ impl Isam {
                 return Err(bad(format!("variable {key} queued for removal is not a variable")));
             }
         }
+        let solved_positions = match s.solved_positions {
+            Some(p) if p <= r.len() => p,
+            Some(p) => return Err(bad(format!("{p} solved positions, but R has {} block rows", r.len()))),
+            None if s.solved => r.len(),
+            None => 0,
+        };
         // Variables of the graph outside R are pending: they may not appear in the ordering.
         Ok(Isam {
             pending_linearizations: Vec::new(),
@@ -450,6 +461,7 @@ impl Isam {
             pending_factors: s.pending_factors,
             step: s.step,
             solved: s.solved,
+            solved_positions,
             total_rotations: s.total_rotations,
             batch_steps: s.batch_steps,
             column_norms_squared: s.column_norms_squared,

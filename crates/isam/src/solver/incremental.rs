@@ -56,6 +56,11 @@ pub struct Isam {
     step: usize,
     /// Whether δ reflects every row in R.
     solved: bool,
+    /// δ of the positions before this one is the least-squares solution of the current R and d
+    /// (exactly, up to rounding): every step since the last solve added exactly as many rows as its
+    /// new variables' dimensions, which those variables absorb (see
+    /// [`IsamParams::full_back_substitution`]). The next solve back-substitutes from here on.
+    solved_positions: usize,
     total_rotations: usize,
     batch_steps: usize,
     /// Squared column norms of A, (AᵀA)_ii, by scalar position: the scale against which a pivot of R
@@ -95,6 +100,7 @@ impl Isam {
             pending_factors: 0,
             step: 0,
             solved: true,
+            solved_positions: 0,
             total_rotations: 0,
             batch_steps: 0,
             column_norms_squared: Vec::new(),
@@ -155,7 +161,11 @@ impl Isam {
 
     /// Process everything added since the last update as one step; returns its statistics.
     pub fn update(&mut self) -> Result<UpdateStats> {
-        self.update_inner().map_err(|e| self.explain_under_constrained(e))
+        self.update_inner().map_err(|e| {
+            // whatever part of the step was applied, the next solve starts from scratch
+            self.solved_positions = 0;
+            self.explain_under_constrained(e)
+        })
     }
 
     fn update_inner(&mut self) -> Result<UpdateStats> {
@@ -167,7 +177,10 @@ impl Isam {
         stats.new_variables = n_vars - self.pending_variables;
         stats.new_factors = n_factors - self.pending_factors;
         // 1. New variables at the end of the ordering.
+        let first_new = self.r.len();
         self.push_pending_variables();
+        let new_dims = self.r.dim() - self.r.scalar_offset(first_new);
+        let mut new_rows = 0;
         let batch = self.needs_batch
             || (self.params.reorder_every > 0 && self.step > 0 && self.step % self.params.reorder_every == 0);
         if batch {
@@ -183,6 +196,7 @@ impl Isam {
                     None => self.graph.linearize(f, &self.linpoint)?,
                 };
                 stats.seconds_linearize += tl.elapsed().as_secs_f64();
+                new_rows += lin.rows;
                 let tg = Instant::now();
                 let positions: Vec<usize> = self.graph.factor_variables(f).iter().map(|&v| self.ordering.position[v]).collect();
                 let rows = NewRows {
@@ -196,10 +210,17 @@ impl Isam {
                 self.solved = false;
                 self.pending_factors = f + 1;
             }
+            // As many new rows as new unknowns: the new variables can satisfy the new rows exactly
+            // whatever the older variables are (the new variables' block of the new rows is square,
+            // and nonsingular unless the solve's pivot check fails), so the minimum over the older
+            // variables is where it was. Otherwise every position may have moved.
+            if new_rows != new_dims {
+                self.solved_positions = 0;
+            }
             // 3. Back-substitution.
             if (self.step + 1) % self.params.solve_every == 0 {
                 let ts = Instant::now();
-                self.solve_now()?;
+                stats.solved_rows = self.solve_now()?;
                 stats.solved = true;
                 stats.seconds_solve = ts.elapsed().as_secs_f64();
             }
@@ -288,6 +309,8 @@ impl Isam {
         self.r = r;
         self.delta = delta;
         self.solved = true;
+        self.solved_positions = self.r.len();
+        stats.solved_rows = self.r.len();
         self.needs_batch = false;
         stats.solved = true;
         self.batch_steps += 1;
@@ -295,7 +318,43 @@ impl Isam {
         Ok(())
     }
 
-    fn solve_now(&mut self) -> Result<()> {
+    /// Back-substitution of the rows not solved yet (all of them, or only the new variables' rows,
+    /// see `solved_positions`); returns the number of block rows solved.
+    fn solve_now(&mut self) -> Result<usize> {
+        let first = if self.params.full_back_substitution { 0 } else { self.solved_positions.min(self.r.len()) };
+        if first == 0 {
+            self.solve_all()?;
+        } else {
+            self.solve_suffix(first)?;
+        }
+        self.solved_positions = self.r.len();
+        Ok(self.r.len() - first)
+    }
+
+    /// Back-substitution of the rows at positions `first..` in place, the others' δ kept; a failure
+    /// restores the previous δ of those rows.
+    fn solve_suffix(&mut self, first: usize) -> Result<()> {
+        let offset = self.r.scalar_offset(first);
+        self.scratch.clear();
+        self.scratch.extend_from_slice(&self.delta[offset..]);
+        let scale = Some((self.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
+        let solved = self.r.back_substitute_from(&mut self.delta, first, scale).is_ok();
+        let (mut finite, mut largest) = (true, 0.0f64);
+        for v in &self.delta[offset..] {
+            finite &= v.is_finite();
+            largest = largest.max(v.abs());
+        }
+        if !solved || !finite {
+            self.delta[offset..].copy_from_slice(&self.scratch);
+            self.check_pivots()?;
+            return Err(Error::Numerical("back-substitution produced a non-finite solution".into()));
+        }
+        self.solved = true;
+        // the other positions' δ passed this check when they were solved
+        self.check_estimate_finite_with(largest)
+    }
+
+    fn solve_all(&mut self) -> Result<()> {
         // Solve into a spare buffer so that a failure leaves the previous solution intact.
         let mut theta = std::mem::take(&mut self.scratch);
         theta.resize(self.r.dim(), 0.0);

@@ -127,6 +127,7 @@ impl Isam {
         self.pending_variables = self.graph.num_variables();
         self.pending_factors = 0;
         self.solved = false;
+        self.solved_positions = 0;
         self.needs_batch = true;
         Ok(true)
     }

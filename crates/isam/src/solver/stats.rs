@@ -9,6 +9,9 @@ pub struct UpdateStats {
     pub batch: bool,
     /// Whether the full solution was recovered by back-substitution.
     pub solved: bool,
+    /// Block rows of R back-substituted for it: all of them, only the new variables' (see
+    /// [`crate::IsamParams::full_back_substitution`]), or 0 without a solve.
+    pub solved_rows: usize,
     /// Givens rotations applied (0 in batch steps).
     pub givens_rotations: usize,
     /// Structural nonzeros of R after the step.

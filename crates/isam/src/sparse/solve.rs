@@ -60,10 +60,19 @@ impl SqrtInformation {
     /// `Some((scale_squared, tolerance))`, a pivot with r_ii² ≤ tolerance² · scale_squared[i] (e.g. the
     /// squared column norms of A) is reported as singular. The check is fused into the solve.
     pub fn back_substitute_checked(&self, theta: &mut [f64], scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+        self.back_substitute_from(theta, 0, scale)
+    }
+
+    /// Back-substitution of the block rows at positions `first..len()` only, in place: θ of the
+    /// positions before `first` is neither read nor written. R is upper triangular, so these rows
+    /// involve θ of their own positions and later ones only, and θ of the suffix is the solution of
+    /// the suffix's own triangular system R_SS θ_S = d_S. Pivot checks as in
+    /// [`SqrtInformation::back_substitute_checked`].
+    pub fn back_substitute_from(&self, theta: &mut [f64], first: usize, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         debug_assert_eq!(theta.len(), self.dim());
         let view = ThetaView::new(theta);
         let mut gathered = Vec::new();
-        for k in (0..self.len()).rev() {
+        for k in (first.min(self.len())..self.len()).rev() {
             // SAFETY: one thread, rows in descending order.
             unsafe { self.solve_row(k, view, &mut gathered, scale)? };
         }

@@ -1,0 +1,136 @@
+//! The solve of only the new variables' rows (`IsamParams::full_back_substitution` false, the
+//! default) against iSAM 1.7's full back-substitution, side by side on prefixes of the bundled
+//! datasets: after every step both estimates agree to rounding, the shortcut is taken exactly on the
+//! steps whose new rows are as many as their new unknowns, and on the other steps the older
+//! variables do move (so skipping them there would be caught).
+
+use isam::{Isam, IsamParams, Key, UpdateStats, Values};
+
+fn dataset_prefix(name: &str, lines: usize) -> isam::io::Dataset {
+    let path = format!("{}/../../datasets/{name}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let text = text.lines().take(lines).collect::<Vec<_>>().join("\n");
+    isam::io::read_str(&text, name, None).unwrap()
+}
+
+/// Add one step's variables and factors, then update.
+fn feed(isam: &mut Isam, data: &isam::io::Dataset, range: std::ops::Range<usize>) -> (UpdateStats, usize, usize) {
+    let (mut rows, mut dims) = (0, 0);
+    for entry in &data.entries[range] {
+        let m = &entry.measurement;
+        let lookup = |k: Key| isam.graph().index_of(k).map(|_| isam.estimate_of(k).unwrap());
+        if let Some((k, v)) = m.initialize(&lookup) {
+            dims += v.dim();
+            isam.add_variable(k, v).unwrap();
+        }
+        let factor = m.to_factor().unwrap();
+        rows += factor.noise().dim();
+        isam.add_factor(factor).unwrap();
+    }
+    (isam.update().unwrap(), rows, dims)
+}
+
+/// max over the variables of `before` of |local(before_k, after_k)|∞.
+fn moved(before: &Values, after: &Values) -> f64 {
+    before.iter().map(|(k, v)| v.local(after.at(k).unwrap()).unwrap().iter().fold(0.0f64, |a, x| a.max(x.abs()))).fold(0.0, f64::max)
+}
+
+fn distance(a: &Values, b: &Values) -> f64 {
+    assert_eq!(a.len(), b.len());
+    moved(a, b)
+}
+
+/// `tolerance`: on the estimates, absolute (rounding differences are amplified by the
+/// relinearizations of the batch steps, most on the badly conditioned Victoria Park).
+fn compare(name: &str, lines: usize, tolerance: f64, min_partial: usize) {
+    let data = dataset_prefix(name, lines);
+    let mut shortcut = Isam::new(IsamParams { reorder_every: 50, ..IsamParams::default() }).unwrap();
+    let mut full = Isam::new(IsamParams { reorder_every: 50, full_back_substitution: true, ..IsamParams::default() }).unwrap();
+    let (mut partial_steps, mut moving_full_steps, mut full_steps) = (0, 0, 0);
+    let mut worst = 0.0f64;
+    for (i, range) in data.steps().into_iter().enumerate() {
+        let before = shortcut.estimate();
+        let (a, rows, dims) = feed(&mut shortcut, &data, range.clone());
+        let (b, _, _) = feed(&mut full, &data, range);
+        let n = shortcut.sqrt_information().len();
+        assert_eq!(b.solved_rows, full.sqrt_information().len(), "{name} step {i}: the full solve skipped rows");
+        // (nothing is solved before the first step)
+        if a.batch || rows != dims || before.is_empty() {
+            assert_eq!(a.solved_rows, n, "{name} step {i}: {rows} new rows for {dims} new unknowns, but only {} of {n} rows solved", a.solved_rows);
+            if !a.batch && !before.is_empty() {
+                full_steps += 1;
+                if moved(&before, &shortcut.estimate()) > 1e-6 {
+                    moving_full_steps += 1;
+                }
+            }
+        } else {
+            assert_eq!(a.solved_rows, n - before.len(), "{name} step {i}: not only the new variables' rows solved");
+            assert!(a.solved_rows < n, "{name} step {i}: the shortcut was not taken");
+            partial_steps += 1;
+        }
+        // The two solutions are the same up to rounding, after every step.
+        let d = distance(&shortcut.estimate(), &full.estimate());
+        worst = worst.max(d);
+        assert!(d <= tolerance, "{name} step {i}: estimates differ by {d:e}");
+    }
+    assert!(partial_steps >= min_partial, "{name}: only {partial_steps} steps took the shortcut");
+    assert!(moving_full_steps * 2 > full_steps, "{name}: older variables moved on only {moving_full_steps} of {full_steps} non-absorbing steps");
+    shortcut.finish().unwrap();
+    full.finish().unwrap();
+    let (ca, cb) = (shortcut.chi2().unwrap(), full.chi2().unwrap());
+    assert!((ca - cb).abs() <= 1e-9 * cb, "{name}: chi2 {ca} against {cb}");
+    eprintln!("{name}: {partial_steps} shortcut steps, {full_steps} full, largest difference {worst:e}");
+}
+
+#[test]
+fn manhattan_shortcut_equals_full_back_substitution() {
+    compare("manhattanOlson3500.txt", 1500, 1e-9, 500);
+}
+
+#[test]
+fn victoria_park_shortcut_equals_full_back_substitution() {
+    compare("victoriaPark.txt", 2000, 1e-7, 300);
+}
+
+#[test]
+fn city_trees_shortcut_equals_full_back_substitution() {
+    compare("cityTrees10000.txt", 2000, 1e-9, 800);
+}
+
+#[test]
+fn sphere400_shortcut_equals_full_back_substitution() {
+    compare("sphere400.txt", 800, 1e-9, 15);
+}
+
+/// With `solve_every` > 1 the shortcut covers every step since the last solve, and one
+/// non-absorbing step among them forces the full solve.
+#[test]
+fn shortcut_accumulates_over_unsolved_steps() {
+    let data = dataset_prefix("manhattanOlson3500.txt", 800);
+    let params = IsamParams { solve_every: 3, reorder_every: 0, final_batch: false, ..IsamParams::default() };
+    let mut shortcut = Isam::new(params.clone()).unwrap();
+    let mut full = Isam::new(IsamParams { full_back_substitution: true, ..params }).unwrap();
+    // nothing is solved before the first solve
+    let mut since_solve_absorbed = false;
+    let mut partial = 0;
+    for (i, range) in data.steps().into_iter().enumerate() {
+        let (a, rows, dims) = feed(&mut shortcut, &data, range.clone());
+        feed(&mut full, &data, range);
+        since_solve_absorbed &= rows == dims;
+        if a.solved {
+            let n = shortcut.sqrt_information().len();
+            if since_solve_absorbed {
+                assert!(a.solved_rows < n, "step {i}");
+                partial += 1;
+            } else {
+                assert_eq!(a.solved_rows, n, "step {i}");
+            }
+            since_solve_absorbed = true;
+            let d = distance(&shortcut.estimate(), &full.estimate());
+            assert!(d <= 1e-9, "step {i}: estimates differ by {d:e}");
+        } else {
+            assert_eq!(a.solved_rows, 0);
+        }
+    }
+    assert!(partial > 5, "only {partial} shortcut solves");
+}
