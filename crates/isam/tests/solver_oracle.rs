@@ -333,8 +333,13 @@ pub fn check_all_with(
     tol_factor: f64,
     tol_solution: f64,
 ) -> Result<(), String> {
+    let r = isam.sqrt_information();
+    let counted: usize = r.rows().iter().map(|row| row.nnz()).sum();
+    if r.nnz() != counted {
+        return Err(format!("nnz(R) is {} but its rows hold {counted}", r.nnz()));
+    }
     let ne = system_normal_equations(isam);
-    check_factor_ne(isam.sqrt_information(), &ne, tol_factor)?;
+    check_factor_ne(r, &ne, tol_factor)?;
     let (ata, atb) = (&ne.ata, &ne.atb);
     if independent {
         let ne2 = independent_normal_equations(isam);

@@ -192,12 +192,22 @@ fn numeric(
             }
             let u_ii = piv.sqrt();
             row.values[i * w + i] = u_ii;
-            for j in (i + 1)..w {
-                let mut s = row.values[i * w + j];
+            // Row i of the panel right of the pivot: (H_i - Σ_{k2<i} u_{k2,i} U_{k2}) / u_ii, as axpys
+            // over whole scalar rows (contiguous, vectorized).
+            {
+                let (done, rest) = row.values.split_at_mut(i * w);
+                let target = &mut rest[i + 1..w];
                 for k2 in 0..i {
-                    s -= row.values[k2 * w + i] * row.values[k2 * w + j];
+                    let u = done[k2 * w + i];
+                    let src = &done[k2 * w + i + 1..(k2 + 1) * w];
+                    for (t, x) in target.iter_mut().zip(src) {
+                        *t -= u * x;
+                    }
                 }
-                row.values[i * w + j] = s / u_ii;
+                let inverse = 1.0 / u_ii;
+                for t in target.iter_mut() {
+                    *t *= inverse;
+                }
             }
             let mut s = row.rhs[i];
             for k2 in 0..i {
@@ -219,27 +229,27 @@ fn numeric(
             let tw = target.width();
             let (oa0, oa1) = (row.offsets[a], row.offsets[a + 1]);
             let da = oa1 - oa0;
+            // The blocks a.. of this row in runs that are also consecutive in the target's pattern
+            // (the target's pattern contains this row's blocks right of it, usually as one run): each
+            // run is one contiguous span in both panels.
             let mut t = 0; // walk target's blocks
-            for b in a..nb {
-                let pb = row.cols[b];
-                while target.cols[t] != pb {
+            let mut b = a;
+            while b < nb {
+                while target.cols[t] != row.cols[b] {
                     t += 1;
                 }
-                let (ob0, ob1) = (row.offsets[b], row.offsets[b + 1]);
-                let db = ob1 - ob0;
-                let toff = target.offsets[t];
-                for r in 0..d {
-                    let xb = &row.values[r * w + ob0..r * w + ob0 + db];
-                    for i in 0..da {
-                        let x = row.values[r * w + oa0 + i];
-                        if x == 0.0 {
-                            continue;
-                        }
-                        let dst = &mut target.values[i * tw + toff..i * tw + toff + db];
-                        for (t, y) in dst.iter_mut().zip(xb) {
-                            *t -= x * y;
-                        }
-                    }
+                let (run_start, target_start) = (b, t);
+                while b + 1 < nb && t + 1 < target.cols.len() && target.cols[t + 1] == row.cols[b + 1] {
+                    b += 1;
+                    t += 1;
+                }
+                b += 1;
+                t += 1;
+                let (s0, s1) = (row.offsets[run_start], row.offsets[b]);
+                let toff = target.offsets[target_start];
+                for i in 0..da {
+                    let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
+                    schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
                 }
             }
             for i in 0..da {
@@ -256,4 +266,37 @@ fn numeric(
         r.add_residual((b_squared - d_squared).max(0.0));
     }
     Ok(r)
+}
+
+/// dst -= Σ_r panel(r, column) · panel(r, s0..s1) over the `d` scalar rows of a row-major panel of
+/// width `w`: one row of the Schur complement update H_IJ -= R_KIᵀ R_KJ, fused over r so that dst is
+/// traversed once (vectorized for the common dimensions).
+#[inline]
+fn schur_update(dst: &mut [f64], panel: &[f64], w: usize, d: usize, column: usize, s0: usize, s1: usize) {
+    #[inline(always)]
+    fn fused<const D: usize>(dst: &mut [f64], panel: &[f64], w: usize, column: usize, s0: usize, s1: usize) {
+        let coef: [f64; D] = std::array::from_fn(|r| panel[r * w + column]);
+        let src: [&[f64]; D] = std::array::from_fn(|r| &panel[r * w + s0..r * w + s1]);
+        for (j, t) in dst.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for r in 0..D {
+                s += coef[r] * src[r][j];
+            }
+            *t -= s;
+        }
+    }
+    match d {
+        1 => fused::<1>(dst, panel, w, column, s0, s1),
+        2 => fused::<2>(dst, panel, w, column, s0, s1),
+        3 => fused::<3>(dst, panel, w, column, s0, s1),
+        6 => fused::<6>(dst, panel, w, column, s0, s1),
+        _ => {
+            for r in 0..d {
+                let x = panel[r * w + column];
+                for (t, y) in dst.iter_mut().zip(&panel[r * w + s0..r * w + s1]) {
+                    *t -= x * y;
+                }
+            }
+        }
+    }
 }

@@ -156,7 +156,7 @@ impl SqrtInformation {
         let mut rotations = 0;
         while !ws.pending_cols.is_empty() {
             let k_pos = ws.pending_cols[0];
-            let mut relaid = false;
+            let mut grown = 0;
             let row = &mut self.rows_mut()[k_pos];
             let dk = row.dim();
             merge_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
@@ -174,7 +174,7 @@ impl SqrtInformation {
                 row.cols.extend_from_slice(&ws.union_cols);
                 row.offsets.clear();
                 row.offsets.extend_from_slice(&ws.union_offsets);
-                relaid = true;
+                grown = uw - w;
             }
             // Pending rows on the union pattern: in place when the patterns agree, else re-laid.
             if ws.pending_cols.len() != ws.union_cols.len() {
@@ -206,8 +206,9 @@ impl SqrtInformation {
                     rotations += 1;
                 }
             }
-            if relaid {
+            if grown > 0 {
                 self.refresh_theta_index(k_pos);
+                self.note_fill(k_pos, grown);
             }
             // The pending rows continue over the union pattern minus this block.
             ws.pending_cols.clear();

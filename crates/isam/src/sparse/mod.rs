@@ -87,6 +87,10 @@ pub struct SqrtInformation {
     /// changes; empty (and then unused) after deserialization until [`SqrtInformation::from_rows`].
     #[serde(skip)]
     theta_index: Vec<Vec<u32>>,
+    /// Derived from `rows`: the sum of their [`BlockRow::nnz`], kept current by every change of a
+    /// pattern (so that the per-step statistics do not cost O(n)); `None` after deserialization.
+    #[serde(skip)]
+    nnz: Option<usize>,
 }
 
 impl PartialEq for SqrtInformation {
@@ -99,7 +103,7 @@ impl PartialEq for SqrtInformation {
 impl SqrtInformation {
     /// An empty factor.
     pub fn new() -> SqrtInformation {
-        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new() }
+        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), nnz: Some(0) }
     }
     /// Empty rows for variables of the given dimensions, in position order.
     pub fn with_dims(dims: &[usize]) -> SqrtInformation {
@@ -117,7 +121,8 @@ impl SqrtInformation {
             let last = *scalar_offsets.last().unwrap();
             scalar_offsets.push(last + row.dim());
         }
-        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new() };
+        let nnz = rows.iter().map(|r| r.nnz()).sum();
+        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), nnz: Some(nnz) };
         r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
         r
     }
@@ -125,6 +130,9 @@ impl SqrtInformation {
     pub fn push_variable(&mut self, dim: usize) -> usize {
         let position = self.rows.len();
         self.rows.push(BlockRow::empty(position, dim));
+        if let Some(nnz) = &mut self.nnz {
+            *nnz += dim * (dim + 1) / 2;
+        }
         let last = *self.scalar_offsets.last().unwrap();
         self.scalar_offsets.push(last + dim);
         if self.theta_index.len() + 1 == self.rows.len() {
@@ -186,7 +194,14 @@ impl SqrtInformation {
     }
     /// Structural nonzeros of R's upper triangle (scalar).
     pub fn nnz(&self) -> usize {
-        self.rows.iter().map(|r| r.nnz()).sum()
+        self.nnz.unwrap_or_else(|| self.rows.iter().map(|r| r.nnz()).sum())
+    }
+    /// Row `k`'s panel grew by `columns` scalar columns (fill-in): keep the nonzero count current.
+    pub(crate) fn note_fill(&mut self, k: usize, columns: usize) {
+        let d = self.rows[k].dim();
+        if let Some(nnz) = &mut self.nnz {
+            *nnz += d * columns;
+        }
     }
     /// ||e||² of eq. 8 accumulated over the rows eliminated since the last refactorization.
     pub fn residual_squared(&self) -> f64 {
