@@ -12,6 +12,11 @@
 
 use pyo3::prelude::*;
 
+/// mimalloc for the solver's allocations (batch steps free and rebuild R and the linearization:
+/// many small vectors, ~15% of a run with the system allocator).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 mod convert;
 mod dataset;
 mod errors;

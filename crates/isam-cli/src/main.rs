@@ -13,6 +13,11 @@ use isam::runner::{run_batch, run_incremental_with, IncrementalOptions};
 use isam::{BatchParams, IsamParams, Method};
 use std::io::IsTerminal;
 use std::path::PathBuf;
+
+/// mimalloc: a batch step frees the previous R and linearization (tens of thousands of small
+/// vectors) and allocates new ones; glibc's malloc spent ~15% of a run on that.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
