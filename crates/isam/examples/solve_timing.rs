@@ -10,22 +10,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let run = isam::runner::run_incremental(&dataset, &params, |_, _| {})?;
     let r = run.solver.sqrt_information();
     let mut theta = vec![0.0; r.dim()];
-    let reps = 500;
-    let t = std::time::Instant::now();
-    for _ in 0..reps {
-        r.back_substitute(&mut theta).map_err(|p| format!("{p:?}"))?;
+    // The fastest of 10 batches of 50 solves (the machine's noise only ever adds time).
+    let reps = 50;
+    let mut per = f64::INFINITY;
+    for _ in 0..10 {
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            r.back_substitute(&mut theta).map_err(|p| format!("{p:?}"))?;
+        }
+        per = per.min(t.elapsed().as_secs_f64() / reps as f64);
     }
-    let per = t.elapsed().as_secs_f64() / reps as f64;
     println!("R: n = {}, nnz = {}; back-substitution {:.1} us ({:.2} ns per nonzero)", r.dim(), r.nnz(), per * 1e6, per * 1e9 / r.nnz() as f64);
     // Calibration: one dense dot product over as many scalars as R has nonzeros.
     let a: Vec<f64> = (0..r.nnz()).map(|i| (i % 7) as f64).collect();
     let b: Vec<f64> = (0..r.nnz()).map(|i| (i % 5) as f64).collect();
-    let t = std::time::Instant::now();
     let mut s = 0.0;
-    for _ in 0..reps {
-        s += a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+    let mut dense = f64::INFINITY;
+    for _ in 0..10 {
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            s += a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+        }
+        dense = dense.min(t.elapsed().as_secs_f64() / reps as f64);
     }
-    let dense = t.elapsed().as_secs_f64() / reps as f64;
     println!("dense dot over nnz(R) scalars: {:.1} us ({:.2} ns per scalar), ratio sparse/dense {:.1} [{s}]", dense * 1e6, dense * 1e9 / r.nnz() as f64, per / dense);
     println!("incremental run: {:.3} s, givens {:.3} s, solve {:.3} s", run.stats.total_seconds, run.stats.phase_seconds.givens, run.stats.phase_seconds.solve);
     Ok(())

@@ -106,6 +106,34 @@ fn numeric(
     factors: &[PlacedRows<'_>],
     damping: Option<Damping>,
 ) -> Result<SqrtInformation, SingularPivot> {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::has_avx2_fma() {
+        // SAFETY: the CPU has the features.
+        return unsafe { numeric_avx2(dims, patterns, factors, damping) };
+    }
+    numeric_generic(dims, patterns, factors, damping)
+}
+
+/// [`numeric`] compiled for AVX2 + FMA (see `simd`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn numeric_avx2(
+    dims: &[usize],
+    patterns: Vec<Vec<usize>>,
+    factors: &[PlacedRows<'_>],
+    damping: Option<Damping>,
+) -> Result<SqrtInformation, SingularPivot> {
+    numeric_generic(dims, patterns, factors, damping)
+}
+
+/// The portable build of [`numeric`].
+#[inline(always)]
+pub(super) fn numeric_generic(
+    dims: &[usize],
+    patterns: Vec<Vec<usize>>,
+    factors: &[PlacedRows<'_>],
+    damping: Option<Damping>,
+) -> Result<SqrtInformation, SingularPivot> {
     let n_pos = dims.len();
     let mut rows: Vec<BlockRow> = patterns
         .into_iter()
@@ -271,7 +299,7 @@ fn numeric(
 /// dst -= Σ_r panel(r, column) · panel(r, s0..s1) over the `d` scalar rows of a row-major panel of
 /// width `w`: one row of the Schur complement update H_IJ -= R_KIᵀ R_KJ, fused over r so that dst is
 /// traversed once (vectorized for the common dimensions).
-#[inline]
+#[inline(always)]
 fn schur_update(dst: &mut [f64], panel: &[f64], w: usize, d: usize, column: usize, s0: usize, s1: usize) {
     #[inline(always)]
     fn fused<const D: usize>(dst: &mut [f64], panel: &[f64], w: usize, column: usize, s0: usize, s1: usize) {

@@ -29,7 +29,7 @@ pub fn rotation(alpha: f64, beta: f64) -> (f64, f64) {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn rotate(a: &mut [f64], b: &mut [f64], c: f64, s: f64) {
     for (x, y) in a.iter_mut().zip(b.iter_mut()) {
         let xa = *x;
@@ -118,6 +118,24 @@ impl SqrtInformation {
     /// union of its pattern and the pending pattern (fill-in), the pending rows are laid out on that
     /// pattern, and the rotations run in place on R's panel and the pending rows.
     pub fn add_rows(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::has_avx2_fma() {
+            // SAFETY: the CPU has the features.
+            return unsafe { self.add_rows_avx2(new, ws) };
+        }
+        self.add_rows_generic(new, ws)
+    }
+
+    /// [`SqrtInformation::add_rows`] compiled for AVX2 + FMA (see `simd`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn add_rows_avx2(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
+        self.add_rows_generic(new, ws)
+    }
+
+    /// The portable build of [`SqrtInformation::add_rows`].
+    #[inline(always)]
+    pub(super) fn add_rows_generic(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
         let r = new.rows;
         if r == 0 {
             return 0;

@@ -15,12 +15,14 @@
 //! - [`solve`]: back-substitution Rθ = d and forward substitution Rᵀy = b.
 //! - [`schedule`]: a two-thread split of the back-substitution along the elimination tree.
 //! - [`reconstruct`]: dense R, RᵀR and Rᵀd, the test oracle.
+//! - `simd`: the kernels above compiled for AVX2 + FMA as well, chosen at run time.
 
 pub mod cholesky;
 pub mod givens;
 pub mod qr;
 pub mod reconstruct;
 pub mod schedule;
+mod simd;
 pub mod solve;
 
 /// One block row of R: the variable at position `cols[0]` and its blocks to the right.
@@ -66,11 +68,17 @@ impl BlockRow {
     }
 }
 
+/// The θ index of one row: the scalar position in θ of each off-diagonal panel column. Panics on a
+/// row whose blocks do not fit R's dimensions (the back-substitution reads θ through this index
+/// without bounds checks).
 fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u32>) {
     index.clear();
+    let n = *scalar_offsets.last().unwrap_or(&0);
     for (b, &p) in row.cols.iter().enumerate().skip(1) {
         let o = scalar_offsets[p];
-        index.extend((0..(row.offsets[b + 1] - row.offsets[b])).map(|c| (o + c) as u32));
+        let dim = row.offsets[b + 1] - row.offsets[b];
+        assert!(o + dim <= n && n <= u32::MAX as usize, "block row pattern out of R's range");
+        index.extend((0..dim).map(|c| (o + c) as u32));
     }
 }
 

@@ -71,10 +71,50 @@ impl SqrtInformation {
     pub fn back_substitute_from(&self, theta: &mut [f64], first: usize, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         debug_assert_eq!(theta.len(), self.dim());
         let view = ThetaView::new(theta);
+        // SAFETY: one thread, rows in descending order.
+        unsafe { self.solve_rows((first.min(self.len())..self.len()).rev(), view, scale) }
+    }
+
+    /// Solve the given block rows in order ([`SqrtInformation::solve_row`] for each), with the
+    /// AVX2 + FMA build of the kernel when the CPU has it (see `simd`).
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_row`], for every row in turn.
+    unsafe fn solve_rows(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::has_avx2_fma() {
+            return self.solve_rows_avx2(rows, view, scale);
+        }
+        self.solve_rows_generic(rows, view, scale)
+    }
+
+    /// Back-substitution of every row with the AVX2 build (`avx2`) or the portable one (tests).
+    #[cfg(test)]
+    pub(super) fn back_substitute_with(&self, theta: &mut [f64], avx2: bool) -> Result<(), SingularPivot> {
+        let view = ThetaView::new(theta);
+        let rows = (0..self.len()).rev();
+        // SAFETY: one thread, rows in descending order; the AVX2 build only when the CPU has it.
+        unsafe {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 && super::simd::has_avx2_fma() {
+                return self.solve_rows_avx2(rows, view, None);
+            }
+            let _ = avx2;
+            self.solve_rows_generic(rows, view, None)
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn solve_rows_avx2(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+        self.solve_rows_generic(rows, view, scale)
+    }
+
+    #[inline(always)]
+    unsafe fn solve_rows_generic(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let mut gathered = Vec::new();
-        for k in (first.min(self.len())..self.len()).rev() {
-            // SAFETY: one thread, rows in descending order.
-            unsafe { self.solve_row(k, view, &mut gathered, scale)? };
+        for k in rows {
+            self.solve_row(k, view, &mut gathered, scale)?;
         }
         Ok(())
     }
@@ -94,19 +134,12 @@ impl SqrtInformation {
     /// The top rows sequentially, then the two independent subtrees of the elimination tree on two
     /// threads (rows only read θ of their ancestors, which are in the top part or their own subtree).
     fn back_substitute_split(&self, split: &super::schedule::Split, view: ThetaView) -> Result<(), SingularPivot> {
-        let mut gathered = Vec::new();
-        for &k in &split.top {
-            // SAFETY: sequential; rows in descending order.
-            unsafe { self.solve_row(k, view, &mut gathered, None)? };
-        }
+        // SAFETY: sequential; rows in descending order.
+        unsafe { self.solve_rows(split.top.iter().copied(), view, None)? };
         let run = |rows: &[usize]| -> Result<(), SingularPivot> {
-            let mut gathered = Vec::new();
-            for &k in rows {
-                // SAFETY: the two subtrees write disjoint rows and read only their own rows and the
-                // top part, which is complete; see `Split`.
-                unsafe { self.solve_row(k, view, &mut gathered, None)? };
-            }
-            Ok(())
+            // SAFETY: the two subtrees write disjoint rows and read only their own rows and the
+            // top part, which is complete; see `Split`.
+            unsafe { self.solve_rows(rows.iter().copied(), view, None) }
         };
         let (a, b) = rayon::join(|| run(&split.first), || run(&split.second));
         a.and(b)
@@ -117,7 +150,7 @@ impl SqrtInformation {
     /// # Safety
     /// θ of the blocks in row `k`'s pattern must be final, and no other thread may access θ of row
     /// `k` or write θ of its pattern concurrently.
-    #[inline]
+    #[inline(always)]
     unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let row = self.row(k);
         let d = row.dim();
@@ -233,25 +266,34 @@ impl SqrtInformation {
 }
 
 /// out[i] = Σ_j panel(i, d + j) · θ[index[j]] for the D rows of a block row, two accumulators each.
+///
+/// # Safety
+/// Every entry of `index` must be below θ's length (the θ index is built from R's own scalar
+/// offsets, see `fill_theta_index`, which checks it).
 #[inline(always)]
 unsafe fn indexed_dot<const D: usize>(values: &[f64], w: usize, d: usize, index: &[u32], theta: ThetaView, out: &mut [f64; 8]) {
     let wo = w - d;
-    assert_eq!(index.len(), wo, "θ index out of date");
-    let rows: [&[f64]; D] = std::array::from_fn(|i| &values[i * w + d..i * w + d + wo]);
+    assert!(index.len() == wo && values.len() >= D * w, "θ index out of date");
+    debug_assert!(index.iter().all(|&i| (i as usize) < theta.len));
+    let base = values.as_ptr().add(d);
+    let idx = index.as_ptr();
+    let th = theta.ptr as *const f64;
     let mut acc = [[0.0f64; 2]; D];
     let pairs = wo / 2;
     for c in 0..pairs {
         let j = 2 * c;
-        let (t0, t1) = (theta.get(index[j] as usize), theta.get(index[j + 1] as usize));
+        let t0 = *th.add(*idx.add(j) as usize);
+        let t1 = *th.add(*idx.add(j + 1) as usize);
         for i in 0..D {
-            acc[i][0] += rows[i][j] * t0;
-            acc[i][1] += rows[i][j + 1] * t1;
+            let r = base.add(i * w + j);
+            acc[i][0] += *r * t0;
+            acc[i][1] += *r.add(1) * t1;
         }
     }
     for i in 0..D {
         let mut t = acc[i][0] + acc[i][1];
         if wo % 2 == 1 {
-            t += rows[i][wo - 1] * theta.get(index[wo - 1] as usize);
+            t += *base.add(i * w + wo - 1) * *th.add(*idx.add(wo - 1) as usize);
         }
         out[i] = t;
     }
@@ -270,7 +312,7 @@ pub(crate) fn copy_small(dst: &mut [f64], src: &[f64]) {
 }
 
 /// Dot product with four independent accumulators (vectorizes; the hot loop of back-substitution).
-#[inline]
+#[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
