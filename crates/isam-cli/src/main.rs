@@ -15,7 +15,9 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 /// mimalloc: a batch step frees the previous R and linearization (tens of thousands of small
-/// vectors) and allocates new ones; glibc's malloc spent ~15% of a run on that.
+/// vectors) and allocates new ones; glibc's malloc spent ~15% of a run on that. Built with
+/// `no_thp`: with transparent huge pages the kernel spent ~8% of a run clearing 2 MiB pages for
+/// mimalloc's fresh arenas.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use std::process::ExitCode;

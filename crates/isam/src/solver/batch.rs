@@ -145,8 +145,11 @@ fn factor_with(
 pub(crate) fn add_column_norms(norms: &mut [f64], r: &SqrtInformation, positions: &[usize], lin: &Linearization) {
     for (&p, block) in positions.iter().zip(&lin.blocks) {
         let (o, d) = (r.scalar_offset(p), r.block_dim(p));
-        for (i, v) in block.iter().enumerate() {
-            norms[o + i % d] += v * v;
+        let column = &mut norms[o..o + d];
+        for row in block.chunks_exact(d) {
+            for (n, v) in column.iter_mut().zip(row) {
+                *n += v * v;
+            }
         }
     }
 }

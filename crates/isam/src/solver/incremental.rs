@@ -81,6 +81,18 @@ pub struct Isam {
     needs_batch: bool,
 }
 
+/// One pass for both: whether every entry is finite, and the largest |entry| (for
+/// `check_estimate_finite_with`); written so that it vectorizes.
+fn finite_and_largest(values: &[f64]) -> (bool, f64) {
+    let (mut finite, mut largest) = (true, 0.0f64);
+    for v in values {
+        let a = v.abs();
+        finite &= a <= f64::MAX;
+        largest = if a > largest { a } else { largest };
+    }
+    (finite, largest)
+}
+
 /// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
 const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-7;
 
@@ -339,11 +351,7 @@ impl Isam {
         self.scratch.extend_from_slice(&self.delta[offset..]);
         let scale = Some((self.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
         let solved = self.r.back_substitute_from(&mut self.delta, first, scale).is_ok();
-        let (mut finite, mut largest) = (true, 0.0f64);
-        for v in &self.delta[offset..] {
-            finite &= v.is_finite();
-            largest = largest.max(v.abs());
-        }
+        let (finite, largest) = finite_and_largest(&self.delta[offset..]);
         if !solved || !finite {
             self.delta[offset..].copy_from_slice(&self.scratch);
             self.check_pivots()?;
@@ -360,12 +368,7 @@ impl Isam {
         theta.resize(self.r.dim(), 0.0);
         let scale = Some((self.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
         let solved = self.r.back_substitute_checked(&mut theta, scale).is_ok();
-        // one pass for both: finiteness and the largest step (for check_estimate_finite)
-        let (mut finite, mut largest) = (true, 0.0f64);
-        for v in &theta {
-            finite &= v.is_finite();
-            largest = largest.max(v.abs());
-        }
+        let (finite, largest) = finite_and_largest(&theta);
         if !solved || !finite {
             self.scratch = theta;
             self.check_pivots()?;

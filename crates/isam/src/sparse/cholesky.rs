@@ -303,14 +303,17 @@ pub(super) fn numeric_generic(
 fn schur_update(dst: &mut [f64], panel: &[f64], w: usize, d: usize, column: usize, s0: usize, s1: usize) {
     #[inline(always)]
     fn fused<const D: usize>(dst: &mut [f64], panel: &[f64], w: usize, column: usize, s0: usize, s1: usize) {
+        let n = dst.len();
+        debug_assert_eq!(n, s1 - s0);
         let coef: [f64; D] = std::array::from_fn(|r| panel[r * w + column]);
-        let src: [&[f64]; D] = std::array::from_fn(|r| &panel[r * w + s0..r * w + s1]);
-        for (j, t) in dst.iter_mut().enumerate() {
+        // every source slice exactly as long as dst, so that the loop runs without bounds checks
+        let src: [&[f64]; D] = std::array::from_fn(|r| &panel[r * w + s0..][..n]);
+        for j in 0..n {
             let mut s = 0.0;
             for r in 0..D {
                 s += coef[r] * src[r][j];
             }
-            *t -= s;
+            dst[j] -= s;
         }
     }
     match d {
