@@ -6,6 +6,7 @@ For each dataset:
   * incremental (CLI defaults: full solution every step, batch step every 100, final batch step):
     `target/release/isam run FILE --stats s.json -q` REPS times under `/usr/bin/time -v`; median of
     the solver's own total_seconds (file reading excluded), max of "Maximum resident set size";
+    again with `--full-back-substitution` (all of R back-substituted every step, as iSAM 1.7);
   * batch: `--batch --method gn` (lm for victoriaPark, where GN diverges), same.
 
 Reported next to ours:
@@ -187,6 +188,7 @@ def main():
         path = os.path.join(ROOT, 'datasets', name + '.txt')
         log('%s' % name)
         inc = run_ours(path, [], reps)
+        full = run_ours(path, ['--full-back-substitution'], reps)
         bat = run_ours(path, ['--batch', '--method', method], reps)
         g_inc = g_nl = g_bat = None
         if use_gtsam and name in gtsam_sets:
@@ -203,6 +205,7 @@ def main():
             if res:
                 anchors.append((name, 'g2o batch ' + method.upper(), 'batch ' + method, res, bat))
         rows.append((name, 'incremental', inc, ISAM17_INCREMENTAL.get(name), g_inc, g_nl))
+        rows.append((name, 'incremental, full back-substitution', full, ISAM17_INCREMENTAL.get(name), None, None))
         rows.append((name, 'batch ' + method, bat, ISAM17_BATCH.get((name, method)), g_bat, None))
     load_after = uptime()
 
@@ -242,7 +245,10 @@ def main():
     notes = [
         'Ours: median of %d run(s) of `target/release/isam run FILE --stats s.json -q` (incremental: CLI defaults, '
         'full solution every step, batch step every 100, final batch step; batch: `--batch --method M`), the '
-        'solver\'s total_seconds (file reading excluded); peak RSS = max "Maximum resident set size" of '
+        'solver\'s total_seconds (file reading excluded). The default incremental run back-substitutes only the new '
+        'variables\' rows on steps whose new rows are exactly as many as the new unknowns (odometry to a new pose, '
+        'a first landmark sighting: the older variables\' least-squares values cannot move); "full back-substitution" '
+        'is `--full-back-substitution`, all of R every step as iSAM 1.7 does (same solution up to rounding); peak RSS = max "Maximum resident set size" of '
         '`/usr/bin/time -v` over the runs (whole process).' % reps,
         'iSAM 1.7 figures are CONSTANTS measured earlier on this kind of machine (Release build, medians of 3; '
         '/work/shared/anchors/README.md), not run by this script; GTSAM (and g2o) run in this script, %s.'

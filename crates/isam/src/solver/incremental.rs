@@ -7,7 +7,11 @@
 //! 2. new factors are linearized at x⁰ and their whitened rows eliminated into R and d by Givens
 //!    rotations (eqs. 10-11);
 //! 3. every `solve_every` steps the full solution δ = R⁻¹d is recovered by back-substitution
-//!    (eq. 9), and the estimate is x⁰ ⊕ δ;
+//!    (eq. 9), and the estimate is x⁰ ⊕ δ. When the rows added since the last solve are exactly as
+//!    many as the new variables' dimensions, the new variables absorb them (their block of the new
+//!    rows is square and nonsingular), the least-squares values of the older variables are those
+//!    of the previous solve, and only the new variables' rows, the bottom of R, are
+//!    back-substituted: R_SS δ_S = d_S ([`IsamParams::full_back_substitution`] turns this off);
 //! 4. every `reorder_every` steps a batch step instead: x⁰ ← estimate, every factor relinearized, the
 //!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).
 //!
