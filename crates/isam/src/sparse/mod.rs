@@ -172,6 +172,38 @@ impl SqrtInformation {
             None
         }
     }
+    /// Software prefetch of block row `k` into the cache: its whole panel, its part of d, its
+    /// pattern and its θ index (each a separate allocation). The back-substitution asks for the row
+    /// it will solve next while it solves the current one (a full back-substitution of Manhattan's
+    /// final R: 0.83 to 0.70 ns per nonzero).
+    #[inline(always)]
+    pub(crate) fn prefetch_row(&self, k: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            #[inline(always)]
+            fn lines<T>(data: &[T]) {
+                let start = data.as_ptr() as *const i8;
+                let bytes = std::mem::size_of_val(data);
+                let mut offset = 0;
+                while offset < bytes {
+                    // SAFETY: prefetching has no side effects; the address is inside the slice.
+                    unsafe { _mm_prefetch(start.add(offset), _MM_HINT_T0) };
+                    offset += 64;
+                }
+            }
+            let row = &self.rows[k];
+            lines(&row.values);
+            lines(&row.rhs);
+            lines(&row.cols);
+            lines(&row.offsets);
+            if let Some(index) = self.theta_index(k) {
+                lines(index);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = k;
+    }
     /// Number of block rows (variables).
     pub fn len(&self) -> usize {
         self.rows.len()

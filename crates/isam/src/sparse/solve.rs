@@ -113,11 +113,18 @@ impl SqrtInformation {
     #[inline(always)]
     unsafe fn solve_rows_generic(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let mut gathered = Vec::new();
-        for k in rows {
+        let mut rows = rows.peekable();
+        while let Some(k) = rows.next() {
+            // The rows live in separate allocations: ask for the next row's panel, rhs and θ index
+            // while this one is solved (they are usually not in L1).
+            if let Some(&next) = rows.peek() {
+                self.prefetch_row(next);
+            }
             self.solve_row(k, view, &mut gathered, scale)?;
         }
         Ok(())
     }
+
 
     /// Back-substitution split over two threads along the elimination tree when R is large and
     /// branched enough ([`super::schedule::Split`]); the same result, bit for bit, as
@@ -154,7 +161,9 @@ impl SqrtInformation {
     unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let row = self.row(k);
         let d = row.dim();
-        let w = row.width();
+        // the width from the panel's length: `row.width()` would read `offsets`, one more
+        // allocation to fetch per row
+        let w = if d == 0 { 0 } else { row.values.len() / d };
         let base = self.scalar_offset(k);
         let mut off = [0.0f64; 8];
         match (d, self.theta_index(k)) {
