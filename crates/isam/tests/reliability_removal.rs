@@ -142,3 +142,24 @@ fn removing_the_only_prior_is_reported_as_under_constrained() {
     isam.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), Gaussian::isotropic(3, 0.01).unwrap()).unwrap())).unwrap();
     assert!(isam.update().unwrap().batch);
 }
+
+/// An update that adds a pose and a factor and also applies a removal reports what was added, and
+/// the graph loses exactly the removed factor.
+#[test]
+fn removal_in_the_same_update_keeps_the_added_counts() {
+    let mut isam = Isam::new(IsamParams::default()).unwrap();
+    let (wrong, _) = build(&mut isam, true, true);
+    let factors_before = isam.graph().num_factors();
+    let variables_before = isam.graph().num_variables();
+    isam.remove_factor(wrong.unwrap()).unwrap();
+    isam.add_variable(Key::pose(40), Pose2::new(0.0, 0.0, 0.0)).unwrap();
+    let z = Pose2::new(1.0, 0.05, 0.3);
+    isam.add_factor(Box::new(BetweenPose2::new(Key::pose(39), Key::pose(40), z, odo()).unwrap())).unwrap();
+    let stats = isam.update().unwrap();
+    assert!(stats.batch && stats.solved);
+    assert_eq!((stats.new_variables, stats.new_factors), (1, 1));
+    assert_eq!(isam.graph().num_factors(), factors_before);
+    assert_eq!(isam.graph().num_variables(), variables_before + 1);
+    assert!(!isam.factor_ids().contains(&wrong.unwrap()));
+    assert!(!isam.has_pending_removals());
+}

@@ -187,11 +187,11 @@ impl Isam {
     fn update_inner(&mut self) -> Result<UpdateStats> {
         let t0 = Instant::now();
         let mut stats = UpdateStats { step: self.step, ..Default::default() };
+        // (counted before removals, which rebuild the graph and reset the pending counts)
+        stats.new_variables = self.graph.num_variables() - self.pending_variables;
+        stats.new_factors = self.graph.num_factors() - self.pending_factors;
         self.apply_removals()?;
-        let n_vars = self.graph.num_variables();
         let n_factors = self.graph.num_factors();
-        stats.new_variables = n_vars - self.pending_variables;
-        stats.new_factors = n_factors - self.pending_factors;
         // 1. New variables at the end of the ordering.
         let first_new = self.r.len();
         self.push_pending_variables();
@@ -257,10 +257,9 @@ impl Isam {
     fn batch_step_outer(&mut self) -> Result<UpdateStats> {
         let t0 = Instant::now();
         let mut stats = UpdateStats { step: self.step, ..Default::default() };
-        self.apply_removals()?;
-        let n_vars = self.graph.num_variables();
-        stats.new_variables = n_vars - self.pending_variables;
+        stats.new_variables = self.graph.num_variables() - self.pending_variables;
         stats.new_factors = self.graph.num_factors() - self.pending_factors;
+        self.apply_removals()?;
         self.push_pending_variables();
         self.batch_step_inner(&mut stats)?;
         self.pending_factors = self.graph.num_factors();

@@ -12,7 +12,6 @@ use super::Isam;
 use crate::error::{Error, Result};
 use crate::key::Key;
 use crate::ordering::Ordering;
-use crate::solver::system::FactorGraph;
 use crate::sparse::SqrtInformation;
 use std::collections::{BTreeSet, HashSet};
 
@@ -88,35 +87,24 @@ impl Isam {
         if self.pending_removals.is_empty() {
             return Ok(false);
         }
-        let removals = std::mem::take(&mut self.pending_removals);
+        // Everything that can fail comes first: an error leaves the solver and the queue as they
+        // were.
         let removed_vars: HashSet<usize> =
-            removals.variables.iter().filter_map(|&k| self.graph.index_of(k)).collect();
+            self.pending_removals.variables.iter().filter_map(|&k| self.graph.index_of(k)).collect();
         let estimate = self.estimate_vec()?;
         let keep_factor: Vec<bool> = (0..self.graph.num_factors())
             .map(|f| {
-                !removals.factors.contains(&self.factor_ids[f])
+                !self.pending_removals.factors.contains(&self.factor_ids[f])
                     && !self.graph.factor_variables(f).iter().any(|v| removed_vars.contains(v))
             })
             .collect();
-        let graph = std::mem::take(&mut self.graph);
-        let (keys, kinds, factors) = graph.into_parts();
-        let mut new_graph = FactorGraph::new();
-        let mut linpoint = Vec::with_capacity(keys.len());
-        for (v, (&key, &kind)) in keys.iter().zip(&kinds).enumerate() {
-            if !removed_vars.contains(&v) {
-                new_graph.add_variable(key, kind)?;
-                linpoint.push(estimate[v].clone());
-            }
-        }
-        let mut factor_ids = Vec::with_capacity(factors.len());
-        for (f, factor) in factors.into_iter().enumerate() {
-            if keep_factor[f] {
-                new_graph.add_factor(factor)?;
-                factor_ids.push(self.factor_ids[f]);
-            }
-        }
+        let keep_variable: Vec<bool> = (0..self.graph.num_variables()).map(|v| !removed_vars.contains(&v)).collect();
+        self.graph.retain(&keep_variable, &keep_factor)?;
+        self.pending_removals = PendingRemovals::default();
+        let linpoint: Vec<_> = estimate.into_iter().zip(&keep_variable).filter(|(_, &keep)| keep).map(|(x, _)| x).collect();
+        let factor_ids: Vec<FactorId> = self.factor_ids.iter().zip(&keep_factor).filter(|(_, &keep)| keep).map(|(&id, _)| id).collect();
+        let new_graph = &self.graph;
         let dims: Vec<usize> = (0..new_graph.num_variables()).map(|v| new_graph.kind(v).dim()).collect();
-        self.graph = new_graph;
         self.linpoint = linpoint;
         self.pending_linearizations.clear();
         self.factor_ids = factor_ids;

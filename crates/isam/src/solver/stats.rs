@@ -16,9 +16,9 @@ pub struct UpdateStats {
     pub givens_rotations: usize,
     /// Structural nonzeros of R after the step.
     pub nnz_r: usize,
-    /// Variables added.
+    /// Variables added since the previous update (counted before this update's removals).
     pub new_variables: usize,
-    /// Factors added.
+    /// Factors added since the previous update (counted before this update's removals).
     pub new_factors: usize,
     /// Seconds linearizing.
     pub seconds_linearize: f64,

@@ -154,10 +154,45 @@ impl FactorGraph {
         variables.dedup();
         Error::UnderConstrained { variables, detail }
     }
-    /// Take the graph apart: keys and kinds by variable index, factors by factor index (used to
-    /// rebuild a graph without removed factors or variables, and by checkpoints).
-    pub(crate) fn into_parts(self) -> (Vec<Key>, Vec<VariableKind>, Vec<Box<dyn Factor>>) {
-        (self.keys, self.kinds, self.factors)
+    /// Keep only the variables and factors marked `true` (by index; the survivors keep their
+    /// relative order and are renumbered). Every kept factor must use kept variables only: checked
+    /// before anything changes, so an error leaves the graph as it was.
+    pub(crate) fn retain(&mut self, keep_variable: &[bool], keep_factor: &[bool]) -> Result<()> {
+        if keep_variable.len() != self.keys.len() || keep_factor.len() != self.factors.len() {
+            return Err(Error::InvalidInput("retain: one flag per variable and per factor expected".into()));
+        }
+        for (f, vars) in self.factor_variables.iter().enumerate() {
+            if let (true, Some(&v)) = (keep_factor[f], vars.iter().find(|&&v| !keep_variable[v])) {
+                return Err(Error::InvalidInput(format!(
+                    "factor {} would keep the removed variable {}",
+                    self.factors[f].name(),
+                    self.keys[v]
+                )));
+            }
+        }
+        let mut new_index = vec![usize::MAX; self.keys.len()];
+        let mut next = 0;
+        for (v, &keep) in keep_variable.iter().enumerate() {
+            if keep {
+                new_index[v] = next;
+                next += 1;
+            }
+        }
+        let mut flags = keep_variable.iter();
+        self.keys.retain(|_| *flags.next().unwrap_or(&false));
+        let mut flags = keep_variable.iter();
+        self.kinds.retain(|_| *flags.next().unwrap_or(&false));
+        self.index = self.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        let mut flags = keep_factor.iter();
+        self.factors.retain(|_| *flags.next().unwrap_or(&false));
+        let mut flags = keep_factor.iter();
+        self.factor_variables.retain(|_| *flags.next().unwrap_or(&false));
+        for vars in &mut self.factor_variables {
+            for v in vars.iter_mut() {
+                *v = new_index[*v];
+            }
+        }
+        Ok(())
     }
     /// Factor patterns as variable-index slices.
     pub fn patterns(&self) -> impl Iterator<Item = &[usize]> + Clone {
@@ -170,3 +205,47 @@ pub(crate) fn placed_positions(graph: &FactorGraph, position: &[usize]) -> Vec<V
     (0..graph.num_factors()).map(|f| graph.factor_variables(f).iter().map(|&v| position[v]).collect()).collect()
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{BetweenPose2, Prior};
+    use crate::geometry::Pose2;
+    use crate::noise::Gaussian;
+
+    fn chain(n: u64) -> FactorGraph {
+        let mut g = FactorGraph::new();
+        let noise = Gaussian::isotropic(3, 0.1).unwrap();
+        for i in 0..n {
+            g.add_variable(Key::pose(i), VariableKind::Pose2).unwrap();
+        }
+        g.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
+        for i in 1..n {
+            g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 1), Key::pose(i), Pose2::new(1.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
+        }
+        g
+    }
+
+    #[test]
+    fn retain_renumbers_variables_and_factors() {
+        let mut g = chain(4);
+        // drop pose 1 and the two factors on it
+        g.retain(&[true, false, true, true], &[true, false, false, true]).unwrap();
+        assert_eq!(g.keys(), &[Key::pose(0), Key::pose(2), Key::pose(3)]);
+        assert_eq!(g.index_of(Key::pose(3)), Some(2));
+        assert_eq!(g.index_of(Key::pose(1)), None);
+        assert_eq!(g.num_factors(), 2);
+        assert_eq!(g.factor_variables(1), &[1, 2]);
+        assert_eq!(g.factor(1).keys(), &[Key::pose(2), Key::pose(3)]);
+    }
+
+    #[test]
+    fn retain_refuses_a_factor_on_a_removed_variable_and_changes_nothing() {
+        let mut g = chain(3);
+        let e = g.retain(&[true, false, true], &[true, true, true]).unwrap_err();
+        assert!(e.to_string().contains("x1"), "{e}");
+        assert_eq!(g.num_variables(), 3);
+        assert_eq!(g.num_factors(), 3);
+        assert_eq!(g.factor_variables(2), &[1, 2]);
+    }
+}
