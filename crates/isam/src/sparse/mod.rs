@@ -82,6 +82,9 @@ fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u3
     }
 }
 
+/// Cache lines prefetched per scalar row by [`SqrtInformation::prefetch_row`].
+const PREFETCH_LINES: usize = 2;
+
 /// R and d in block-row form, over variables at positions `0..len()`.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SqrtInformation {
@@ -172,10 +175,12 @@ impl SqrtInformation {
             None
         }
     }
-    /// Software prefetch of block row `k` into the cache: its whole panel, its part of d, its
-    /// pattern and its θ index (each a separate allocation). The back-substitution asks for the row
-    /// it will solve next while it solves the current one (a full back-substitution of Manhattan's
-    /// final R: 0.83 to 0.70 ns per nonzero).
+    /// Software prefetch of block row `k` into the cache: the start of each scalar row of its panel
+    /// (up to [`PREFETCH_LINES`] cache lines; the hardware prefetcher follows longer rows), its part
+    /// of d and the start of its θ index (each a separate allocation). The back-substitution asks
+    /// for the row it will solve next while it solves the current one (a full back-substitution of
+    /// the final R, ns per nonzero: Manhattan 0.87 to 0.70, Sphere2500 0.55 to 0.45; prefetching
+    /// whole panels made Sphere2500's wide rows slower).
     #[inline(always)]
     pub(crate) fn prefetch_row(&self, k: usize) {
         #[cfg(target_arch = "x86_64")]
@@ -184,7 +189,7 @@ impl SqrtInformation {
             #[inline(always)]
             fn lines<T>(data: &[T]) {
                 let start = data.as_ptr() as *const i8;
-                let bytes = std::mem::size_of_val(data);
+                let bytes = std::mem::size_of_val(data).min(PREFETCH_LINES * 64);
                 let mut offset = 0;
                 while offset < bytes {
                     // SAFETY: prefetching has no side effects; the address is inside the slice.
@@ -193,10 +198,14 @@ impl SqrtInformation {
                 }
             }
             let row = &self.rows[k];
-            lines(&row.values);
+            let d = row.rhs.len();
+            if d > 0 {
+                let w = row.values.len() / d;
+                for i in 0..d {
+                    lines(&row.values[i * w..(i + 1) * w]);
+                }
+            }
             lines(&row.rhs);
-            lines(&row.cols);
-            lines(&row.offsets);
             if let Some(index) = self.theta_index(k) {
                 lines(index);
             }
