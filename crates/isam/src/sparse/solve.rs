@@ -51,7 +51,8 @@ pub const PIVOT_TOLERANCE: f64 = 1e-12;
 
 impl SqrtInformation {
     /// Solve Rθ = d by back-substitution into `theta` (length n, scalar position order).
-    /// Returns the first singular pivot met instead of dividing by it.
+    /// Returns the first singular pivot met instead of dividing by it. Panics if `theta` does not
+    /// have length n (as do the other back-substitutions).
     pub fn back_substitute(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
         self.back_substitute_checked(theta, None)
     }
@@ -69,9 +70,10 @@ impl SqrtInformation {
     /// the suffix's own triangular system R_SS θ_S = d_S. Pivot checks as in
     /// [`SqrtInformation::back_substitute_checked`].
     pub fn back_substitute_from(&self, theta: &mut [f64], first: usize, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
-        debug_assert_eq!(theta.len(), self.dim());
+        // (checked in release too: the kernels read θ through R's index without bounds checks)
+        assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         let view = ThetaView::new(theta);
-        // SAFETY: one thread, rows in descending order.
+        // SAFETY: one thread, rows in descending order; θ has R's dimension.
         unsafe { self.solve_rows((first.min(self.len())..self.len()).rev(), view, scale) }
     }
 
@@ -132,6 +134,7 @@ impl SqrtInformation {
     /// per-step solves of 0.1-0.5 ms are too short to amortize waking a second thread), so the solvers
     /// use the sequential one; it pays for single solves of much larger systems.
     pub fn back_substitute_parallel(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
+        assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         match super::schedule::Split::find(self) {
             Some(split) => self.back_substitute_split(&split, ThetaView::new(theta)),
             None => self.back_substitute(theta),
