@@ -13,7 +13,8 @@
 use pyo3::prelude::*;
 
 /// mimalloc for the solver's allocations (batch steps free and rebuild R and the linearization:
-/// many small vectors, ~15% of a run with the system allocator).
+/// many small vectors, ~15% of a run with the system allocator). Unlike the CLI, built without
+/// `no_thp`: that would turn transparent huge pages off for the user's whole Python process.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

@@ -14,13 +14,14 @@ use isam::{BatchParams, IsamParams, Method};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
+use std::process::ExitCode;
+
 /// mimalloc: a batch step frees the previous R and linearization (tens of thousands of small
 /// vectors) and allocates new ones; glibc's malloc spent ~15% of a run on that. Built with
 /// `no_thp`: with transparent huge pages the kernel spent ~8% of a run clearing 2 MiB pages for
 /// mimalloc's fresh arenas.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
 #[command(name = "isam", version, about = "Incremental smoothing and mapping (Kaess et al., T-RO 2008)")]

@@ -51,7 +51,9 @@ pub struct RunStats {
     /// Givens rotations over the run.
     pub givens_rotations: usize,
     /// Incremental solves that back-substituted only the new variables' rows, the older variables
-    /// being determined as before (see [`IsamParams::full_back_substitution`]).
+    /// being determined as before (see [`IsamParams::full_back_substitution`]); over the solver's
+    /// whole life, like `givens_rotations` (a resumed run counts the steps before the checkpoint).
+    #[serde(default)]
     pub partial_solves: usize,
     /// The slowest step's seconds.
     pub max_step_seconds: f64,
@@ -265,7 +267,6 @@ pub fn run_incremental_with(
     let mut per_step = Vec::with_capacity(total + 1 - done);
     let mut phases = PhaseSeconds::default();
     let mut max_step = 0.0f64;
-    let mut partial_solves = 0;
     for range in steps.into_iter().skip(done) {
         let t0 = Instant::now();
         for entry in &dataset.entries[range] {
@@ -296,9 +297,6 @@ pub fn run_incremental_with(
         }
         let mut s = solver.update()?;
         s.seconds_total = t0.elapsed().as_secs_f64();
-        if s.solved && s.solved_rows < solver.sqrt_information().len() {
-            partial_solves += 1;
-        }
         max_step = max_step.max(s.seconds_total);
         phases.add(&s);
         progress(&s, total);
@@ -335,7 +333,7 @@ pub fn run_incremental_with(
     stats.steps = total;
     stats.batch_steps = solver.batch_steps();
     stats.givens_rotations = solver.total_givens_rotations();
-    stats.partial_solves = partial_solves;
+    stats.partial_solves = solver.partial_solves();
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
     Ok(IncrementalRun { solver, per_step, stats })

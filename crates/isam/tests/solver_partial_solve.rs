@@ -65,7 +65,6 @@ fn compare(name: &str, lines: usize, tolerance: f64, min_partial: usize) {
             }
         } else {
             assert_eq!(a.solved_rows, n - before.len(), "{name} step {i}: not only the new variables' rows solved");
-            assert!(a.solved_rows < n, "{name} step {i}: the shortcut was not taken");
             partial_steps += 1;
         }
         // The two solutions are the same up to rounding, after every step.
@@ -74,6 +73,8 @@ fn compare(name: &str, lines: usize, tolerance: f64, min_partial: usize) {
         assert!(d <= tolerance, "{name} step {i}: estimates differ by {d:e}");
     }
     assert!(partial_steps >= min_partial, "{name}: only {partial_steps} steps took the shortcut");
+    assert_eq!(shortcut.partial_solves(), partial_steps, "{name}: the solver's count");
+    assert_eq!(full.partial_solves(), 0, "{name}: the full solver's count");
     assert!(moving_full_steps * 2 > full_steps, "{name}: older variables moved on only {moving_full_steps} of {full_steps} non-absorbing steps");
     shortcut.finish().unwrap();
     full.finish().unwrap();
@@ -112,7 +113,7 @@ fn shortcut_accumulates_over_unsolved_steps() {
     let mut full = Isam::new(IsamParams { full_back_substitution: true, ..params }).unwrap();
     // nothing is solved before the first solve
     let mut since_solve_absorbed = false;
-    let mut partial = 0;
+    let (mut partial, mut full_solves) = (0, 0);
     for (i, range) in data.steps().into_iter().enumerate() {
         let (a, rows, dims) = feed(&mut shortcut, &data, range.clone());
         feed(&mut full, &data, range);
@@ -124,6 +125,7 @@ fn shortcut_accumulates_over_unsolved_steps() {
                 partial += 1;
             } else {
                 assert_eq!(a.solved_rows, n, "step {i}");
+                full_solves += 1;
             }
             since_solve_absorbed = true;
             let d = distance(&shortcut.estimate(), &full.estimate());
@@ -133,4 +135,37 @@ fn shortcut_accumulates_over_unsolved_steps() {
         }
     }
     assert!(partial > 5, "only {partial} shortcut solves");
+    assert!(full_solves > 5, "only {full_solves} full solves");
+}
+
+/// A checkpoint taken between solves, while only part of δ is current, resumes to the same bits as
+/// the uninterrupted run (the solved positions and the count are saved).
+#[test]
+fn checkpoint_between_solves_resumes_bit_for_bit() {
+    let data = dataset_prefix("manhattanOlson3500.txt", 700);
+    let params = IsamParams { solve_every: 3, reorder_every: 40, final_batch: true, ..IsamParams::default() };
+    let steps = data.steps();
+    let mut whole = Isam::new(params.clone()).unwrap();
+    let mut resumed: Option<Isam> = None;
+    let mut saved_unsolved = 0;
+    for (i, range) in steps.iter().enumerate() {
+        let (stats, _, _) = feed(&mut whole, &data, range.clone());
+        if let Some(r) = resumed.as_mut() {
+            feed(r, &data, range.clone());
+        } else if i > 100 && !stats.solved && saved_unsolved < 1 {
+            // a step without a solve: the next solve covers it
+            let bytes = whole.to_checkpoint_bytes().unwrap();
+            resumed = Some(Isam::from_checkpoint_bytes(&bytes).unwrap());
+            saved_unsolved += 1;
+        }
+    }
+    let mut resumed = resumed.expect("no unsolved step to save at");
+    whole.finish().unwrap();
+    resumed.finish().unwrap();
+    assert_eq!(whole.partial_solves(), resumed.partial_solves());
+    assert!(whole.partial_solves() > 0);
+    for (k, v) in whole.estimate().iter() {
+        let w = resumed.estimate_of(k).unwrap();
+        assert_eq!(format!("{v:?}"), format!("{w:?}"), "{k}");
+    }
 }

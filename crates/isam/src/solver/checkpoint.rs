@@ -79,6 +79,9 @@ struct SavedState {
     /// `solved`).
     #[serde(default)]
     solved_positions: Option<usize>,
+    /// Absent in files written before it existed: 0.
+    #[serde(default)]
+    partial_solves: usize,
     total_rotations: usize,
     batch_steps: usize,
     column_norms_squared: Vec<f64>,
@@ -305,6 +308,7 @@ impl Isam {
             step: self.step,
             solved: self.solved,
             solved_positions: Some(self.solved_positions),
+            partial_solves: self.partial_solves,
             total_rotations: self.total_rotations,
             batch_steps: self.batch_steps,
             column_norms_squared: self.column_norms_squared.clone(),
@@ -462,6 +466,7 @@ impl Isam {
             step: s.step,
             solved: s.solved,
             solved_positions,
+            partial_solves: s.partial_solves,
             total_rotations: s.total_rotations,
             batch_steps: s.batch_steps,
             column_norms_squared: s.column_norms_squared,

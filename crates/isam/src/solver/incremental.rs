@@ -7,11 +7,12 @@
 //! 2. new factors are linearized at x⁰ and their whitened rows eliminated into R and d by Givens
 //!    rotations (eqs. 10-11);
 //! 3. every `solve_every` steps the full solution δ = R⁻¹d is recovered by back-substitution
-//!    (eq. 9), and the estimate is x⁰ ⊕ δ. When the rows added since the last solve are exactly as
-//!    many as the new variables' dimensions, the new variables absorb them (their block of the new
-//!    rows is square and nonsingular), the least-squares values of the older variables are those
-//!    of the previous solve, and only the new variables' rows, the bottom of R, are
-//!    back-substituted: R_SS δ_S = d_S ([`IsamParams::full_back_substitution`] turns this off);
+//!    (eq. 9), and the estimate is x⁰ ⊕ δ. When every step since the last solve added exactly as
+//!    many rows as its new variables' dimensions, the new variables absorb those rows (their block
+//!    of the new rows is square; if it is singular, so is R, and the pivot check of the solve
+//!    reports it), the least-squares values of the older variables are those of the previous solve,
+//!    and only the new variables' rows, the bottom of R, are back-substituted: R_SS δ_S = d_S
+//!    ([`IsamParams::full_back_substitution`] turns this off);
 //! 4. every `reorder_every` steps a batch step instead: x⁰ ← estimate, every factor relinearized, the
 //!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).
 //!
@@ -63,8 +64,11 @@ pub struct Isam {
     /// δ of the positions before this one is the least-squares solution of the current R and d
     /// (exactly, up to rounding): every step since the last solve added exactly as many rows as its
     /// new variables' dimensions, which those variables absorb (see
-    /// [`IsamParams::full_back_substitution`]). The next solve back-substitutes from here on.
+    /// [`IsamParams::full_back_substitution`]). The next solve back-substitutes from here on; 0
+    /// forces a full solve (after a step that was not absorbed, a failed update, a removal).
     solved_positions: usize,
+    /// Solves that back-substituted only part of R (see `solved_positions`).
+    partial_solves: usize,
     total_rotations: usize,
     batch_steps: usize,
     /// Squared column norms of A, (AᵀA)_ii, by scalar position: the scale against which a pivot of R
@@ -117,6 +121,7 @@ impl Isam {
             step: 0,
             solved: true,
             solved_positions: 0,
+            partial_solves: 0,
             total_rotations: 0,
             batch_steps: 0,
             column_norms_squared: Vec::new(),
@@ -343,6 +348,9 @@ impl Isam {
             self.solve_suffix(first)?;
         }
         self.solved_positions = self.r.len();
+        if first > 0 {
+            self.partial_solves += 1;
+        }
         Ok(self.r.len() - first)
     }
 
@@ -525,6 +533,12 @@ impl Isam {
     /// Batch steps performed.
     pub fn batch_steps(&self) -> usize {
         self.batch_steps
+    }
+
+    /// Solves over the whole run that back-substituted only the rows of new variables (the older
+    /// variables being determined as before; see [`IsamParams::full_back_substitution`]).
+    pub fn partial_solves(&self) -> usize {
+        self.partial_solves
     }
 
     /// Givens rotations applied over the whole run.

@@ -128,12 +128,13 @@ pub struct IsamParams {
     pub final_batch: bool,
     /// Keep this many of the most recent poses last in batch orderings. Default 1.
     pub keep_last_poses: usize,
-    /// Back-substitute every row of R at every solve. Default false: when all rows added since the
-    /// last solve are exactly as many as the new variables' dimensions (odometry to a new pose, the
-    /// first sighting of a landmark), the new variables absorb them exactly and the least-squares
-    /// values of the older variables cannot have changed, so only the new variables' rows (the
-    /// bottom of R) are back-substituted. The solution is the same up to rounding; this flag gives
-    /// iSAM 1.7's full back-substitution, for comparison.
+    /// Back-substitute every row of R at every solve. Default false: when every step since the last
+    /// solve added exactly as many rows as its new variables' dimensions (odometry to a new pose,
+    /// the first sighting of a landmark), the new variables absorb those rows exactly and the
+    /// least-squares values of the older variables cannot have changed, so only the new variables'
+    /// rows (the bottom of R) are back-substituted, and only their pivots are checked. When both
+    /// succeed the solution is the same up to rounding; this flag gives iSAM 1.7's full
+    /// back-substitution, for comparison.
     #[serde(default)]
     pub full_back_substitution: bool,
 }

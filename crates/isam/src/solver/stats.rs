@@ -11,6 +11,7 @@ pub struct UpdateStats {
     pub solved: bool,
     /// Block rows of R back-substituted for it: all of them, only the new variables' (see
     /// [`crate::IsamParams::full_back_substitution`]), or 0 without a solve.
+    #[serde(default)]
     pub solved_rows: usize,
     /// Givens rotations applied (0 in batch steps).
     pub givens_rotations: usize,

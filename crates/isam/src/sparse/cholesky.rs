@@ -115,6 +115,9 @@ fn numeric(
 }
 
 /// [`numeric`] compiled for AVX2 + FMA (see `simd`).
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn numeric_avx2(

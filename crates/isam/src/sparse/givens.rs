@@ -127,6 +127,9 @@ impl SqrtInformation {
     }
 
     /// [`SqrtInformation::add_rows`] compiled for AVX2 + FMA (see `simd`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn add_rows_avx2(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {

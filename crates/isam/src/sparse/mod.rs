@@ -76,8 +76,10 @@ fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u3
     let n = *scalar_offsets.last().unwrap_or(&0);
     for (b, &p) in row.cols.iter().enumerate().skip(1) {
         let o = scalar_offsets[p];
-        let dim = row.offsets[b + 1] - row.offsets[b];
-        assert!(o + dim <= n && n <= u32::MAX as usize, "block row pattern out of R's range");
+        let dim = row.offsets[b + 1].checked_sub(row.offsets[b]);
+        let end = dim.and_then(|dim| o.checked_add(dim));
+        assert!(end.is_some_and(|e| e <= n) && n <= u32::MAX as usize, "block row pattern out of R's range");
+        let dim = dim.unwrap_or(0);
         index.extend((0..dim).map(|c| (o + c) as u32));
     }
 }
@@ -125,7 +127,24 @@ impl SqrtInformation {
         r
     }
     /// Build from complete block rows (position `k` must be `rows[k]`).
+    ///
+    /// # Panics
+    /// If a row's pattern is malformed: `cols[0]` is not its own position, the positions are not
+    /// ascending or not below `rows.len()`, `offsets` does not start at 0, does not grow by each
+    /// block's dimension (the dimension of its position's own row), or `values` / `rhs` do not
+    /// have the sizes the offsets give.
     pub fn from_rows(rows: Vec<BlockRow>) -> SqrtInformation {
+        for (k, row) in rows.iter().enumerate() {
+            let d = row.rhs.len();
+            let pattern_ok = row.cols.first() == Some(&k)
+                && row.cols.windows(2).all(|w| w[0] < w[1])
+                && row.cols.last().is_some_and(|&c| c < rows.len())
+                && row.offsets.len() == row.cols.len() + 1
+                && row.offsets[0] == 0
+                && row.cols.iter().enumerate().all(|(b, &c)| row.offsets[b + 1].checked_sub(row.offsets[b]) == Some(rows[c].rhs.len()))
+                && row.offsets.last().and_then(|w| w.checked_mul(d)) == Some(row.values.len());
+            assert!(pattern_ok, "block row {k} of R is malformed (pattern, offsets or sizes)");
+        }
         let mut scalar_offsets = Vec::with_capacity(rows.len() + 1);
         scalar_offsets.push(0);
         for row in &rows {
@@ -261,5 +280,51 @@ impl SqrtInformation {
     }
     pub(crate) fn add_residual(&mut self, r2: f64) {
         self.residual_squared += r2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_rows() -> Vec<BlockRow> {
+        vec![
+            BlockRow { cols: vec![0, 1], offsets: vec![0, 2, 4], values: vec![1.0, 0.5, 0.2, 0.1, 0.0, 1.0, 0.3, 0.4], rhs: vec![1.0, 2.0] },
+            BlockRow { cols: vec![1], offsets: vec![0, 2], values: vec![2.0, 0.1, 0.0, 3.0], rhs: vec![1.0, 1.0] },
+        ]
+    }
+
+    #[test]
+    fn from_rows_accepts_a_well_formed_r_and_counts_its_nonzeros() {
+        let r = SqrtInformation::from_rows(two_rows());
+        assert_eq!((r.len(), r.dim()), (2, 4));
+        assert_eq!(r.nnz(), 3 + 4 + 3);
+        let mut theta = vec![0.0; 4];
+        r.back_substitute(&mut theta).unwrap();
+        assert!(theta.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    #[should_panic(expected = "block row 0 of R is malformed")]
+    fn from_rows_refuses_a_block_left_of_the_diagonal() {
+        let mut rows = two_rows();
+        rows[0].cols = vec![1, 0];
+        SqrtInformation::from_rows(rows);
+    }
+
+    #[test]
+    #[should_panic(expected = "block row 1 of R is malformed")]
+    fn from_rows_refuses_offsets_that_do_not_match_the_dimensions() {
+        let mut rows = two_rows();
+        rows[1].offsets = vec![0, 3];
+        SqrtInformation::from_rows(rows);
+    }
+
+    #[test]
+    #[should_panic(expected = "one entry per scalar column")]
+    fn back_substitution_refuses_a_short_theta() {
+        let r = SqrtInformation::from_rows(two_rows());
+        let mut theta = vec![0.0; 3];
+        let _ = r.back_substitute(&mut theta);
     }
 }

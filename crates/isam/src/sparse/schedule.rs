@@ -82,7 +82,7 @@ impl Split {
                 }
                 let saved = a.min(b);
                 if saved * 4 >= total_nnz {
-                    return Some(Split::build(n, &parent, &candidates, &bins));
+                    return Split::build(r, &parent, &candidates, &bins);
                 }
                 if sum - weight[candidates[0]] > weight[candidates[0]] {
                     return None; // balanced already but small: nothing better below
@@ -100,7 +100,11 @@ impl Split {
         }
     }
 
-    fn build(n: usize, parent: &[usize], subtree_roots: &[usize], bins: &[u8]) -> Split {
+    /// The split for the chosen subtree roots, or `None` if some row of R has a block outside its
+    /// ancestors (R's rows, which are public data, need not come from a factorization): the two
+    /// threads could then touch the same θ.
+    fn build(r: &SqrtInformation, parent: &[usize], subtree_roots: &[usize], bins: &[u8]) -> Option<Split> {
+        let n = r.len();
         // bin of every row: inherited from the parent, descending (parents have larger positions)
         const TOP: u8 = 2;
         let mut bin = vec![TOP; n];
@@ -121,6 +125,16 @@ impl Split {
                 _ => split.top.push(k),
             }
         }
-        split
+        // Every block of a row must be solved before the row and not by the other thread: a top row
+        // reads top rows only, a subtree row its own subtree or the top.
+        for k in 0..n {
+            for &j in &r.row(k).cols[1..] {
+                let ok = j > k && (bin[j] == TOP || bin[j] == bin[k]) && (bin[k] != TOP || bin[j] == TOP);
+                if !ok {
+                    return None;
+                }
+            }
+        }
+        Some(split)
     }
 }

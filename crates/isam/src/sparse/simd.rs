@@ -67,7 +67,8 @@ mod tests {
     #[test]
     fn avx2_builds_equal_portable_builds_bit_for_bit() {
         if !super::has_avx2_fma() {
-            return; // nothing to compare on this CPU
+            eprintln!("skipped: this CPU has no AVX2 + FMA, so only the portable build runs");
+            return;
         }
         let mut rng = Lcg(42);
         let n = 300;

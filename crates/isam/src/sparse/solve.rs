@@ -93,6 +93,7 @@ impl SqrtInformation {
     /// Back-substitution of every row with the AVX2 build (`avx2`) or the portable one (tests).
     #[cfg(test)]
     pub(super) fn back_substitute_with(&self, theta: &mut [f64], avx2: bool) -> Result<(), SingularPivot> {
+        assert_eq!(theta.len(), self.dim());
         let view = ThetaView::new(theta);
         let rows = (0..self.len()).rev();
         // SAFETY: one thread, rows in descending order; the AVX2 build only when the CPU has it.
@@ -106,12 +107,20 @@ impl SqrtInformation {
         }
     }
 
+    /// [`SqrtInformation::solve_rows`] compiled for AVX2 + FMA.
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_rows`], and the CPU must have AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn solve_rows_avx2(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         self.solve_rows_generic(rows, view, scale)
     }
 
+    /// The portable build of [`SqrtInformation::solve_rows`].
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_rows`].
     #[inline(always)]
     unsafe fn solve_rows_generic(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let mut gathered = Vec::new();
@@ -280,8 +289,9 @@ impl SqrtInformation {
 /// out[i] = Σ_j panel(i, d + j) · θ[index[j]] for the D rows of a block row, two accumulators each.
 ///
 /// # Safety
-/// Every entry of `index` must be below θ's length (the θ index is built from R's own scalar
-/// offsets, see `fill_theta_index`, which checks it).
+/// Every entry of `index` must be below θ's length: the θ index is built from R's own scalar
+/// offsets by `fill_theta_index`, which checks that they lie below R's dimension, and the public
+/// back-substitutions assert that θ has that length before calling in.
 #[inline(always)]
 unsafe fn indexed_dot<const D: usize>(values: &[f64], w: usize, d: usize, index: &[u32], theta: ThetaView, out: &mut [f64; 8]) {
     let wo = w - d;
