@@ -65,6 +65,8 @@ pub struct Workspace {
     union_cols: Vec<usize>,
     union_offsets: Vec<usize>,
     relayout: Vec<f64>,
+    /// The copy plan of the current re-layout ([`spans`]).
+    spans: Vec<(usize, usize, usize)>,
 }
 
 /// Merge two ascending block patterns with their scalar offsets into `cols`/`offsets`.
@@ -94,10 +96,12 @@ fn merge_patterns(a_cols: &[usize], a_offsets: &[usize], b_cols: &[usize], b_off
     }
 }
 
-/// Copy the blocks of a row laid out by (`from_cols`, `from_offsets`) into the layout
-/// (`to_cols`, `to_offsets`), whose pattern contains the source's; other entries are left as they are.
-#[allow(clippy::too_many_arguments)]
-fn scatter_row(src: &[f64], from_cols: &[usize], from_offsets: &[usize], dst: &mut [f64], to_cols: &[usize], to_offsets: &[usize]) {
+/// How to copy a row laid out by (`from_cols`, `from_offsets`) into the layout (`to_cols`,
+/// `to_offsets`), whose pattern contains the source's: spans (source start, destination start,
+/// length) of consecutive blocks that stay consecutive, found once per block row and then applied
+/// to each of its scalar rows by [`copy_spans`].
+fn spans(from_cols: &[usize], from_offsets: &[usize], to_cols: &[usize], to_offsets: &[usize], out: &mut Vec<(usize, usize, usize)>) {
+    out.clear();
     let mut u = 0;
     for (b, &p) in from_cols.iter().enumerate() {
         while to_cols[u] != p {
@@ -105,7 +109,18 @@ fn scatter_row(src: &[f64], from_cols: &[usize], from_offsets: &[usize], dst: &m
         }
         let (s0, s1) = (from_offsets[b], from_offsets[b + 1]);
         let d0 = to_offsets[u];
-        copy_small(&mut dst[d0..d0 + (s1 - s0)], &src[s0..s1]);
+        match out.last_mut() {
+            Some((s, d, len)) if *s + *len == s0 && *d + *len == d0 => *len += s1 - s0,
+            _ => out.push((s0, d0, s1 - s0)),
+        }
+    }
+}
+
+/// Copy `src` into `dst` by [`spans`]; other entries of `dst` are left as they are.
+#[inline]
+fn copy_spans(src: &[f64], dst: &mut [f64], spans: &[(usize, usize, usize)]) {
+    for &(s, d, len) in spans {
+        copy_small(&mut dst[d..d + len], &src[s..s + len]);
     }
 }
 
@@ -187,8 +202,9 @@ impl SqrtInformation {
                 let w = row.width();
                 ws.relayout.clear();
                 ws.relayout.resize(dk * uw, 0.0);
+                spans(&row.cols, &row.offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
                 for i in 0..dk {
-                    scatter_row(&row.values[i * w..(i + 1) * w], &row.cols, &row.offsets, &mut ws.relayout[i * uw..(i + 1) * uw], &ws.union_cols, &ws.union_offsets);
+                    copy_spans(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
                 }
                 std::mem::swap(&mut row.values, &mut ws.relayout);
                 row.cols.clear();
@@ -201,9 +217,10 @@ impl SqrtInformation {
             if ws.pending_cols.len() != ws.union_cols.len() {
                 ws.spare.clear();
                 ws.spare.resize(r * uw, 0.0);
+                spans(&ws.pending_cols, &ws.pending_offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
                 for i in 0..r {
                     let src = &ws.pending[i * stride + column_offset..i * stride + column_offset + *ws.pending_offsets.last().unwrap_or(&0)];
-                    scatter_row(src, &ws.pending_cols, &ws.pending_offsets, &mut ws.spare[i * uw..(i + 1) * uw], &ws.union_cols, &ws.union_offsets);
+                    copy_spans(src, &mut ws.spare[i * uw..(i + 1) * uw], &ws.spans);
                 }
                 std::mem::swap(&mut ws.pending, &mut ws.spare);
                 stride = uw;
