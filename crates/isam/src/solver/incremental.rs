@@ -256,7 +256,11 @@ impl Isam {
     /// A batch step now (relinearize, reorder, refactor, solve), outside the step schedule. Any
     /// pending variables and factors are included.
     pub fn batch_step(&mut self) -> Result<UpdateStats> {
-        self.batch_step_outer().map_err(|e| self.explain_under_constrained(e))
+        self.batch_step_outer().map_err(|e| {
+            // variables it pushed into R are not counted by any step: the next solve is full
+            self.solved_positions = 0;
+            self.explain_under_constrained(e)
+        })
     }
 
     fn batch_step_outer(&mut self) -> Result<UpdateStats> {
