@@ -207,6 +207,11 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
     let t_read = std::time::Instant::now();
     let dataset = io::read(&args.file, format).map_err(|e| e.to_string())?;
     let read_seconds = t_read.elapsed().as_secs_f64();
+    let mut resume = resume;
+    if let (Some(solver), true) = (resume.as_mut(), args.full_back_substitution) {
+        // the one parameter a resumed run may change: it affects speed, not the solution
+        solver.set_full_back_substitution(true);
+    }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
     }

@@ -57,3 +57,32 @@ fn sigkill_leaves_a_readable_checkpoint_and_resume_completes() {
     assert!(resumed_any, "no run lived long enough to write a checkpoint");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `isam resume --full-back-substitution` switches the solve mode of the checkpointed solver: the
+/// same solution (to rounding), and no partial solves after the checkpoint.
+#[test]
+fn resume_can_switch_to_full_back_substitution() {
+    let bin = env!("CARGO_BIN_EXE_isam");
+    let dir = std::env::temp_dir().join(format!("isam-resume-full-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (ckpt, whole, resumed) = (dir.join("m.ckpt"), dir.join("whole.json"), dir.join("resumed.json"));
+    let status = Command::new(bin)
+        .args(["run", "-q", "--checkpoint-every", "1000", "--checkpoint"])
+        .arg(&ckpt)
+        .arg("--stats")
+        .arg(&whole)
+        .arg(dataset())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = Command::new(bin).args(["resume", "-q", "--full-back-substitution", "--stats"]).arg(&resumed).arg(&ckpt).arg(dataset()).output().unwrap();
+    assert!(out.status.success(), "resume failed: {}", String::from_utf8_lossy(&out.stderr));
+    let read = |p: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
+    let (a, b) = (read(&whole), read(&resumed));
+    let (ca, cb) = (a["chi2"].as_f64().unwrap(), b["chi2"].as_f64().unwrap());
+    assert!((ca - cb).abs() <= 1e-12 * ca, "chi2 {ca} against {cb}");
+    // the checkpoint (at step 3000 of 3500) carries the partial solves before it, and none follow
+    let (pa, pb) = (a["partial_solves"].as_u64().unwrap(), b["partial_solves"].as_u64().unwrap());
+    assert!(pb > 0 && pb < pa, "partial solves {pb} after resume, {pa} uninterrupted");
+    std::fs::remove_dir_all(&dir).ok();
+}

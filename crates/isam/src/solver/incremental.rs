@@ -139,6 +139,12 @@ impl Isam {
         &self.params
     }
 
+    /// Switch [`IsamParams::full_back_substitution`] at any time (e.g. for a resumed run): it changes
+    /// how much of R the solves back-substitute, not the solution. Takes effect at the next solve.
+    pub fn set_full_back_substitution(&mut self, full: bool) {
+        self.params.full_back_substitution = full;
+    }
+
     /// Add a variable with its initial value; it enters R at the next [`Isam::update`].
     pub fn add_variable(&mut self, key: Key, initial: impl Into<Variable>) -> Result<()> {
         let value = initial.into();
