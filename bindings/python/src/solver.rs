@@ -256,6 +256,11 @@ impl Isam {
     fn total_givens_rotations(&self) -> usize {
         self.inner.total_givens_rotations()
     }
+    /// Solves that back-substituted only the new variables' rows (see `full_back_substitution`).
+    #[getter]
+    fn partial_solves(&self) -> usize {
+        self.inner.partial_solves()
+    }
     /// Structural nonzeros of R.
     #[getter]
     fn nnz_r(&self) -> usize {

@@ -185,3 +185,5 @@ def test_full_back_substitution_gives_the_same_solution(datasets):
     assert (rows < full_rows).sum() > 5000 and (rows <= full_rows).all()
     assert np.abs(default.poses() - full.poses()).max() < 1e-8
     assert default.stats["chi2"] == pytest.approx(full.stats["chi2"], rel=1e-10)
+    assert default.solver.partial_solves == default.stats["partial_solves"] == (rows < full_rows).sum()
+    assert full.solver.partial_solves == 0
