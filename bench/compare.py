@@ -80,7 +80,7 @@ def uptime():
 
 
 def run_ours(path, extra, reps):
-    """REPS runs of the CLI; returns the stats of the median run plus median seconds and max RSS."""
+    """REPS runs of the CLI; returns the first run's stats plus median/min/max seconds and max RSS."""
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = os.path.join(tmp, 's.json')
@@ -97,11 +97,16 @@ def run_ours(path, extra, reps):
             log('  ours %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
                 % (os.path.basename(path), ' '.join(extra) or 'incremental', r + 1, s['total_seconds'], s['chi2'],
                    s['rss_mb']))
-    times = sorted(s['total_seconds'] for s in runs)
+    return summarize(runs, 'total_seconds', 'rss_mb')
+
+
+def summarize(runs, seconds_key, rss_key):
+    """The first run's figures, with median/min/max of runs[*][seconds_key] and max of rss_key."""
+    times = sorted(r[seconds_key] for r in runs)
     out = dict(runs[0])
     out['median_s'] = statistics.median(times)
     out['min_s'], out['max_s'] = times[0], times[-1]
-    out['rss_mb'] = max(s['rss_mb'] for s in runs)
+    out[rss_key] = max(r[rss_key] for r in runs)
     return out
 
 
@@ -121,11 +126,7 @@ def run_anchor(script, args, reps):
         log('  %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
             % (script, ' '.join(args[1:]), r + 1, res['solve_s'], res.get('chi2_isam', res['chi2']),
                res['peak_rss_mb']))
-    times = sorted(r['solve_s'] for r in runs)
-    out = dict(runs[0])
-    out['median_s'] = statistics.median(times)
-    out['min_s'], out['max_s'] = times[0], times[-1]
-    out['peak_rss_mb'] = max(r['peak_rss_mb'] for r in runs)
+    out = summarize(runs, 'solve_s', 'peak_rss_mb')
     out['reps'] = reps
     return out
 

@@ -170,50 +170,33 @@ impl RunResult {
     fn per_step<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let s = &self.per_step;
+        // one numpy column per field; counts as int64
         macro_rules! col {
-            ($name:ident, usize) => {
+            ($name:ident $(as $t:ty)?) => {
                 d.set_item(
                     stringify!($name),
                     s.iter()
-                        .map(|x| x.$name as i64)
-                        .collect::<Vec<_>>()
-                        .into_pyarray(py),
-                )?
-            };
-            ($name:ident, bool) => {
-                d.set_item(
-                    stringify!($name),
-                    s.iter()
-                        .map(|x| x.$name)
-                        .collect::<Vec<_>>()
-                        .into_pyarray(py),
-                )?
-            };
-            ($name:ident, f64) => {
-                d.set_item(
-                    stringify!($name),
-                    s.iter()
-                        .map(|x| x.$name)
+                        .map(|x| x.$name $(as $t)?)
                         .collect::<Vec<_>>()
                         .into_pyarray(py),
                 )?
             };
         }
         // Keep in sync with isam::UpdateStats (the test suite compares the keys with Isam.update()).
-        col!(step, usize);
-        col!(batch, bool);
-        col!(solved, bool);
-        col!(solved_rows, usize);
-        col!(givens_rotations, usize);
-        col!(nnz_r, usize);
-        col!(new_variables, usize);
-        col!(new_factors, usize);
-        col!(seconds_linearize, f64);
-        col!(seconds_givens, f64);
-        col!(seconds_ordering, f64);
-        col!(seconds_factor, f64);
-        col!(seconds_solve, f64);
-        col!(seconds_total, f64);
+        col!(step as i64);
+        col!(batch);
+        col!(solved);
+        col!(solved_rows as i64);
+        col!(givens_rotations as i64);
+        col!(nnz_r as i64);
+        col!(new_variables as i64);
+        col!(new_factors as i64);
+        col!(seconds_linearize);
+        col!(seconds_givens);
+        col!(seconds_ordering);
+        col!(seconds_factor);
+        col!(seconds_solve);
+        col!(seconds_total);
         Ok(d)
     }
     /// The batch optimizer's statistics (Rust `BatchStats`), None for incremental runs.

@@ -24,6 +24,11 @@ pub enum AnyFactor {
     Bearing2(f::Bearing2),
 }
 
+/// The initializer of the factor subclass `subclass` over the base [`Factor`] holding `inner`.
+fn with_base<T: pyo3::PyClass<BaseType = Factor>>(inner: AnyFactor, subclass: T) -> PyClassInitializer<T> {
+    PyClassInitializer::from(Factor { inner }).add_subclass(subclass)
+}
+
 impl AnyFactor {
     pub fn as_dyn(&self) -> &dyn isam::factors::Factor {
         match self {
@@ -246,10 +251,7 @@ impl PriorFactor {
         noise: &Gaussian,
     ) -> PyResult<PyClassInitializer<Self>> {
         let f = f::Prior::new(crate::convert::key(key)?, variable(value)?, noise_of(noise)).py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::Prior(f),
-        })
-        .add_subclass(PriorFactor))
+        Ok(with_base(AnyFactor::Prior(f), PriorFactor))
     }
 }
 
@@ -268,10 +270,7 @@ impl BetweenFactorPose2 {
     ) -> PyResult<PyClassInitializer<Self>> {
         let f =
             f::BetweenPose2::new(key(key1)?, key(key2)?, measured.inner, noise_of(noise)).py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::BetweenPose2(f),
-        })
-        .add_subclass(BetweenFactorPose2))
+        Ok(with_base(AnyFactor::BetweenPose2(f), BetweenFactorPose2))
     }
 }
 
@@ -290,10 +289,7 @@ impl BetweenFactorPose3 {
     ) -> PyResult<PyClassInitializer<Self>> {
         let f =
             f::BetweenPose3::new(key(key1)?, key(key2)?, measured.inner, noise_of(noise)).py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::BetweenPose3(f),
-        })
-        .add_subclass(BetweenFactorPose3))
+        Ok(with_base(AnyFactor::BetweenPose3(f), BetweenFactorPose3))
     }
 }
 
@@ -323,10 +319,7 @@ impl PosePoint2Factor {
             noise_of(noise),
         )
         .py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::PosePoint2(f),
-        })
-        .add_subclass(PosePoint2Factor))
+        Ok(with_base(AnyFactor::PosePoint2(f), PosePoint2Factor))
     }
 }
 
@@ -356,10 +349,7 @@ impl PosePoint3Factor {
             noise_of(noise),
         )
         .py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::PosePoint3(f),
-        })
-        .add_subclass(PosePoint3Factor))
+        Ok(with_base(AnyFactor::PosePoint3(f), PosePoint3Factor))
     }
 }
 
@@ -385,10 +375,7 @@ impl RangeBearingFactor2 {
             noise_of(noise),
         )
         .py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::RangeBearing2(f),
-        })
-        .add_subclass(RangeBearingFactor2))
+        Ok(with_base(AnyFactor::RangeBearing2(f), RangeBearingFactor2))
     }
 }
 
@@ -406,10 +393,7 @@ impl BearingFactor2 {
         noise: &Gaussian,
     ) -> PyResult<PyClassInitializer<Self>> {
         let f = f::Bearing2::new(key(pose_key)?, key(point_key)?, bearing, noise_of(noise)).py()?;
-        Ok(PyClassInitializer::from(Factor {
-            inner: AnyFactor::Bearing2(f),
-        })
-        .add_subclass(BearingFactor2))
+        Ok(with_base(AnyFactor::Bearing2(f), BearingFactor2))
     }
 }
 

@@ -412,22 +412,14 @@ impl Isam {
         let ordering = Ordering::from_order(s.order).map_err(|e| bad(e.to_string()))?;
         let dims: Vec<usize> = ordering.order.iter().map(|&v| graph.kind(v).dim()).collect();
         for (k, row) in s.rows.iter().enumerate() {
-            let ok = row.cols.first() == Some(&k)
-                && row.cols.windows(2).all(|w| w[0] < w[1])
-                && row.cols.last().is_some_and(|&c| c < dims.len())
-                && row.offsets.len() == row.cols.len() + 1
-                && row.offsets[0] == 0
-                && row.cols.iter().enumerate().all(|(b, &c)| row.offsets[b + 1].checked_sub(row.offsets[b]) == Some(dims[c]))
-                && row.rhs.len() == dims[k]
-                && row.offsets.last().and_then(|w| w.checked_mul(dims[k])) == Some(row.values.len());
-            if !ok {
+            if !row.fits(k, &dims) {
                 return Err(bad(format!("block row {k} of R does not match the variables")));
             }
             if row.values.iter().chain(&row.rhs).any(|v| !v.is_finite()) {
                 return Err(bad(format!("block row {k} of R has a non-finite entry")));
             }
         }
-        let mut r = SqrtInformation::from_rows(s.rows);
+        let mut r = SqrtInformation::from_checked_rows(s.rows);
         r.add_residual(s.residual_squared);
         if s.delta.len() != r.dim() || s.column_norms_squared.len() != r.dim() {
             return Err(bad("δ or the column norms do not match the dimension of R"));

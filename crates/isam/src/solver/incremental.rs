@@ -375,12 +375,18 @@ impl Isam {
         let (finite, largest) = finite_and_largest(&self.delta[offset..]);
         if !solved || !finite {
             self.delta[offset..].copy_from_slice(&self.scratch);
-            self.check_pivots()?;
-            return Err(Error::Numerical("back-substitution produced a non-finite solution".into()));
+            return self.solve_failed();
         }
         self.solved = true;
         // the other positions' δ passed this check when they were solved
         self.check_estimate_finite_with(largest)
+    }
+
+    /// The error of a failed back-substitution (δ already restored): an under-constrained system if
+    /// a pivot is negligible, else a non-finite solution.
+    fn solve_failed(&self) -> Result<()> {
+        self.check_pivots()?;
+        Err(Error::Numerical("back-substitution produced a non-finite solution".into()))
     }
 
     fn solve_all(&mut self) -> Result<()> {
@@ -392,9 +398,7 @@ impl Isam {
         let (finite, largest) = finite_and_largest(&theta);
         if !solved || !finite {
             self.scratch = theta;
-            self.check_pivots()?;
-            // not a negligible pivot: a non-finite solution
-            return Err(Error::Numerical("back-substitution produced a non-finite solution".into()));
+            return self.solve_failed();
         }
         self.scratch = std::mem::replace(&mut self.delta, theta);
         self.solved = true;

@@ -292,7 +292,7 @@ pub(super) fn numeric_generic(
             }
         }
     }
-    let mut r = SqrtInformation::from_rows(rows);
+    let mut r = SqrtInformation::from_checked_rows(rows);
     if damping.is_none() {
         r.add_residual((b_squared - d_squared).max(0.0));
     }

@@ -238,9 +238,7 @@ impl SqrtInformation {
                     let pending_row = &mut ws.pending[i * stride + column_offset + c..i * stride + column_offset + uw];
                     rotate(&mut row.values[c * uw + c..(c + 1) * uw], pending_row, cs, sn);
                     pending_row[0] = 0.0;
-                    let (x, y) = (row.rhs[c], ws.pending_rhs[i]);
-                    row.rhs[c] = cs * x - sn * y;
-                    ws.pending_rhs[i] = sn * x + cs * y;
+                    rotate(&mut row.rhs[c..=c], &mut ws.pending_rhs[i..=i], cs, sn);
                     rotations += 1;
                 }
             }

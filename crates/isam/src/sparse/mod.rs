@@ -61,6 +61,19 @@ impl BlockRow {
     pub fn find(&self, position: usize) -> Option<usize> {
         self.cols.binary_search(&position).ok()
     }
+    /// Whether this row is well formed as block row `k` of an R whose positions have dimensions
+    /// `dims`: `cols[0] == k`, ascending positions below `dims.len()`, offsets from 0 growing by
+    /// each block's dimension, and `values` / `rhs` of the sizes these give.
+    pub fn fits(&self, k: usize, dims: &[usize]) -> bool {
+        self.cols.first() == Some(&k)
+            && self.cols.windows(2).all(|w| w[0] < w[1])
+            && self.cols.last().is_some_and(|&c| c < dims.len())
+            && self.offsets.len() == self.cols.len() + 1
+            && self.offsets[0] == 0
+            && self.cols.iter().enumerate().all(|(b, &c)| self.offsets[b + 1].checked_sub(self.offsets[b]) == Some(dims[c]))
+            && self.rhs.len() == dims[k]
+            && self.offsets.last().and_then(|w| w.checked_mul(dims[k])) == Some(self.values.len())
+    }
     /// Structural nonzeros of this row in R's upper triangle.
     pub fn nnz(&self) -> usize {
         let d = self.dim();
@@ -129,22 +142,18 @@ impl SqrtInformation {
     /// Build from complete block rows (position `k` must be `rows[k]`).
     ///
     /// # Panics
-    /// If a row's pattern is malformed: `cols[0]` is not its own position, the positions are not
-    /// ascending or not below `rows.len()`, `offsets` does not start at 0, does not grow by each
-    /// block's dimension (the dimension of its position's own row), or `values` / `rhs` do not
-    /// have the sizes the offsets give.
+    /// If a row is malformed ([`BlockRow::fits`], with each position's dimension that of its own
+    /// row's `rhs`).
     pub fn from_rows(rows: Vec<BlockRow>) -> SqrtInformation {
+        let dims: Vec<usize> = rows.iter().map(|r| r.rhs.len()).collect();
         for (k, row) in rows.iter().enumerate() {
-            let d = row.rhs.len();
-            let pattern_ok = row.cols.first() == Some(&k)
-                && row.cols.windows(2).all(|w| w[0] < w[1])
-                && row.cols.last().is_some_and(|&c| c < rows.len())
-                && row.offsets.len() == row.cols.len() + 1
-                && row.offsets[0] == 0
-                && row.cols.iter().enumerate().all(|(b, &c)| row.offsets[b + 1].checked_sub(row.offsets[b]) == Some(rows[c].rhs.len()))
-                && row.offsets.last().and_then(|w| w.checked_mul(d)) == Some(row.values.len());
-            assert!(pattern_ok, "block row {k} of R is malformed (pattern, offsets or sizes)");
+            assert!(row.fits(k, &dims), "block row {k} of R is malformed (pattern, offsets or sizes)");
         }
+        SqrtInformation::from_checked_rows(rows)
+    }
+
+    /// [`SqrtInformation::from_rows`] for rows that fit by construction (the batch factorizations).
+    pub(crate) fn from_checked_rows(rows: Vec<BlockRow>) -> SqrtInformation {
         let mut scalar_offsets = Vec::with_capacity(rows.len() + 1);
         scalar_offsets.push(0);
         for row in &rows {
