@@ -74,10 +74,10 @@ pub fn from_dmatrix<'py>(
 /// A variable value from Python: `Pose2`, `Pose3`, or an array-like of 2 (Point2) or 3 (Point3) numbers.
 pub fn variable(obj: &Bound<'_, PyAny>) -> PyResult<Variable> {
     if let Ok(p) = obj.cast::<Pose2>() {
-        return Ok(Variable::Pose2(p.get().inner));
+        return Ok(Variable::new(p.get().inner));
     }
     if let Ok(p) = obj.cast::<Pose3>() {
-        return Ok(Variable::Pose3(p.get().inner));
+        return Ok(Variable::new(p.get().inner));
     }
     let v =
         vector(obj, None, "value").map_err(|_| {
@@ -87,8 +87,8 @@ pub fn variable(obj: &Bound<'_, PyAny>) -> PyResult<Variable> {
         ))
         })?;
     let value = match v.len() {
-        2 => Variable::Point2(Point2::new(v[0], v[1])),
-        3 => Variable::Point3(Point3::new(v[0], v[1], v[2])),
+        2 => Variable::new(Point2::new(v[0], v[1])),
+        3 => Variable::new(Point3::new(v[0], v[1], v[2])),
         n => {
             return Err(invalid(format!(
                 "a point must have 2 or 3 coordinates, got {n}"
@@ -103,11 +103,13 @@ pub fn variable(obj: &Bound<'_, PyAny>) -> PyResult<Variable> {
 
 /// A variable value as a Python object (`Pose2`, `Pose3`, or a numpy array for points).
 pub fn variable_to_py<'py>(py: Python<'py>, v: &Variable) -> PyResult<Bound<'py, PyAny>> {
-    Ok(match v {
-        Variable::Pose2(p) => Bound::new(py, Pose2 { inner: *p })?.into_any(),
-        Variable::Pose3(p) => Bound::new(py, Pose3 { inner: *p })?.into_any(),
-        Variable::Point2(p) => array1(py, vec![p.x, p.y]),
-        Variable::Point3(p) => array1(py, vec![p.x, p.y, p.z]),
+    // poses as their classes; points, and any other kind, as an array of plain coordinates
+    Ok(if let Some(p) = v.as_pose2() {
+        Bound::new(py, Pose2 { inner: *p })?.into_any()
+    } else if let Some(p) = v.as_pose3() {
+        Bound::new(py, Pose3 { inner: *p })?.into_any()
+    } else {
+        array1(py, v.coordinates())
     })
 }
 

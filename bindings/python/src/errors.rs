@@ -114,7 +114,7 @@ pub fn to_py(e: isam::Error) -> PyErr {
             isam::Error::Key { key, .. } => with_attrs::<VariableError>(
                 py,
                 message,
-                &[("key", obj(key.into_pyobject(py).expect("str").into_any()))],
+                &[("key", obj(key.to_string().into_pyobject(py).expect("str").into_any()))],
             ),
             isam::Error::UnderConstrained { variables, detail } => {
                 with_attrs::<UnderConstrainedError>(
@@ -123,7 +123,7 @@ pub fn to_py(e: isam::Error) -> PyErr {
                     &[
                         (
                             "variables",
-                            obj(variables.into_pyobject(py).expect("list").into_any()),
+                            obj(variables.iter().map(|k| k.to_string()).collect::<Vec<_>>().into_pyobject(py).expect("list").into_any()),
                         ),
                         (
                             "detail",

@@ -4,7 +4,7 @@ use crate::convert::{array1, key, variable, variable_to_py, vector};
 use crate::errors::{invalid, IntoPyResult};
 use crate::geometry::{Pose2, Pose3};
 use crate::noise::Gaussian;
-use isam::factors::{self as f, Measurement};
+use isam::factors::{self as f};
 use isam::geometry::{Point2, Point3};
 use isam::Variable;
 use pyo3::exceptions::PyTypeError;
@@ -143,8 +143,7 @@ impl Factor {
             .iter()
             .map(|k| {
                 let v = d.get_item(k.0)?.ok_or_else(|| {
-                    crate::errors::to_py(isam::Error::Key {
-                        key: k.to_string(),
+                    crate::errors::to_py(isam::Error::Key { key: *k,
                         message: "has no value in the given values".into(),
                     })
                 })?;
@@ -181,17 +180,14 @@ impl Factor {
     /// factors, (bearing, range) for RangeBearingFactor2, the bearing for BearingFactor2.
     #[getter]
     fn measured<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(match self.inner.as_dyn().measurement() {
-            Some(Measurement::Prior(v)) => variable_to_py(py, &v)?,
-            Some(Measurement::BetweenPose2(p)) => variable_to_py(py, &Variable::Pose2(p))?,
-            Some(Measurement::BetweenPose3(p)) => variable_to_py(py, &Variable::Pose3(p))?,
-            Some(Measurement::PosePoint2(p)) => variable_to_py(py, &Variable::Point2(p))?,
-            Some(Measurement::PosePoint3(p)) => variable_to_py(py, &Variable::Point3(p))?,
-            Some(Measurement::RangeBearing2 { bearing, range }) => {
-                (bearing, range).into_pyobject(py)?.into_any()
-            }
-            Some(Measurement::Bearing2(b)) => b.into_pyobject(py)?.into_any(),
-            None => py.None().into_bound(py),
+        Ok(match &self.inner {
+            AnyFactor::Prior(x) => variable_to_py(py, x.value())?,
+            AnyFactor::BetweenPose2(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
+            AnyFactor::BetweenPose3(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
+            AnyFactor::PosePoint2(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
+            AnyFactor::PosePoint3(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
+            AnyFactor::RangeBearing2(x) => (x.bearing(), x.range()).into_pyobject(py)?.into_any(),
+            AnyFactor::Bearing2(x) => x.bearing().into_pyobject(py)?.into_any(),
         })
     }
     /// The unwhitened error h(x) - z at `values` (a dict holding every key of the factor).

@@ -9,7 +9,8 @@ use crate::errors::IntoPyResult;
 use crate::factors::extract;
 use crate::params::{from_kwargs, params_dict, to_py};
 use isam::sparse::SqrtInformation;
-use isam::{BatchParams, IsamParams, Values, VariableKind};
+use isam::covariance::Covariances;
+use isam::{BatchParams, IsamParams, Values};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -81,7 +82,7 @@ fn pair<'py>(py: Python<'py>, (a, b): (Vec<i64>, Vec<i64>)) -> PyResult<Bound<'p
 fn dimension_of(values: &Values) -> usize {
     if values
         .iter()
-        .any(|(_, v)| matches!(v.kind(), VariableKind::Pose3 | VariableKind::Point3))
+        .any(|(_, v)| v.is::<isam::geometry::Pose3>() || v.is::<isam::geometry::Point3>())
     {
         3
     } else {
@@ -301,7 +302,7 @@ impl Isam {
         key: &Bound<'_, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let k = crate::convert::key(key)?;
-        let m = py.detach(|| self.inner.marginal_covariance(k)).py()?;
+        let m = py.detach(|| Covariances::of(&self.inner).and_then(|mut c| c.marginal(k))).py()?;
         from_dmatrix(py, &m)
     }
     /// Marginal covariances of several variables (all when `keys` is None) as a dict key -> (d, d),
@@ -314,7 +315,7 @@ impl Isam {
     ) -> PyResult<Bound<'py, PyDict>> {
         let out: Vec<(u64, nalgebra::DMatrix<f64>)> = py
             .detach(|| -> isam::Result<_> {
-                let mut c = self.inner.covariances()?;
+                let mut c = Covariances::of(&self.inner)?;
                 match keys {
                     Some(ks) => ks
                         .into_iter()
@@ -346,8 +347,7 @@ impl Isam {
         let ks: Vec<isam::Key> = keys.into_iter().map(isam::Key).collect();
         let m = py
             .detach(|| {
-                self.inner
-                    .covariances()
+                Covariances::of(&self.inner)
                     .and_then(|mut c| c.joint_marginal(&ks))
             })
             .py()?;
@@ -362,7 +362,7 @@ impl Isam {
     ) -> PyResult<Bound<'py, PyAny>> {
         let (a, b) = (crate::convert::key(a)?, crate::convert::key(b)?);
         let m = py
-            .detach(|| self.inner.covariances().and_then(|mut c| c.entry(a, b)))
+            .detach(|| Covariances::of(&self.inner).and_then(|mut c| c.entry(a, b)))
             .py()?;
         from_dmatrix(py, &m)
     }
@@ -484,11 +484,6 @@ pub fn conservative_landmark_covariance<'py>(
     let cov = crate::convert::matrix(pose_covariance, "pose_covariance")?;
     let pose = variable(pose)?;
     let f = extract(factor)?;
-    let fd = f.as_dyn();
-    let m = fd
-        .measurement()
-        .ok_or_else(|| crate::errors::invalid("the factor has no measurement"))?;
-    let out =
-        isam::covariance::conservative_landmark_covariance(&cov, &pose, &m, fd.noise()).py()?;
+    let out = isam::covariance::conservative_landmark_covariance(&cov, &pose, f.as_dyn()).py()?;
     from_dmatrix(py, &out)
 }

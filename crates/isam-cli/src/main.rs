@@ -252,7 +252,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         if !args.quiet {
             report::print_batch(&run);
         }
-        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), &dataset, &run.values, &run.stats)?;
+        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.graph.factors(), &run.values, &run.stats)?;
         let covariances = covariance::compute(args.covariances, &run.sqrt_information, &run.ordering, &run.keys)?;
         covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {
@@ -290,7 +290,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         if !args.quiet {
             report::print_incremental(&run);
         }
-        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), &dataset, &values, &run.stats)?;
+        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.solver.graph().factors(), &values, &run.stats)?;
         if let Some(path) = &args.per_step {
             report::write_per_step(path, &run.per_step)?;
         }

@@ -46,12 +46,8 @@ where
     let mut poses: Vec<(u64, (f64, f64))> = Vec::new();
     let mut landmarks: Vec<(f64, f64)> = Vec::new();
     for (key, value) in values.iter() {
-        let xy = match value {
-            Variable::Pose2(p) => (p.x(), p.y()),
-            Variable::Pose3(p) => (p.translation.x, p.translation.y),
-            Variable::Point2(p) => (p.x, p.y),
-            Variable::Point3(p) => (p.x, p.y),
-        };
+        // the first two plain coordinates: x, y of every built-in kind (user kinds are not drawn)
+        let Some(xy) = planar_position(value) else { continue };
         if key.is_pose() {
             poses.push((key.index(), xy));
         } else {
@@ -131,18 +127,24 @@ where
     Ok(())
 }
 
+/// The x-y position of a variable of a built-in kind (poses and points), `None` for other kinds.
+fn planar_position(value: &Variable) -> Option<(f64, f64)> {
+    let built_in = value.as_pose2().is_some() || value.as_pose3().is_some() || value.as_point2().is_some() || value.as_point3().is_some();
+    let c = value.coordinates();
+    (built_in && c.len() >= 2).then(|| (c[0], c[1]))
+}
+
 /// The 3-sigma ellipse of a variable's x-y marginal, rotated into the world frame for poses (their
 /// tangent translation is in the body frame).
 fn ellipse(value: Option<&Variable>, cov: &DMatrix<f64>) -> Option<Vec<(f64, f64)>> {
     let value = value?;
-    let (center, rotation) = match value {
-        Variable::Pose2(p) => ((p.x(), p.y()), p.rotation.matrix()),
-        Variable::Point2(p) => ((p.x, p.y), nalgebra::Matrix2::identity()),
-        Variable::Pose3(p) => {
-            let r = p.rotation.matrix();
-            ((p.translation.x, p.translation.y), r.fixed_view::<2, 2>(0, 0).into_owned())
-        }
-        Variable::Point3(p) => ((p.x, p.y), nalgebra::Matrix2::identity()),
+    let center = planar_position(value)?;
+    let rotation = if let Some(p) = value.as_pose2() {
+        p.rotation.matrix()
+    } else if let Some(p) = value.as_pose3() {
+        p.rotation.matrix().fixed_view::<2, 2>(0, 0).into_owned()
+    } else {
+        nalgebra::Matrix2::identity()
     };
     if cov.nrows() < 2 {
         return None;

@@ -1,7 +1,8 @@
 //! Human summaries on stdout and the machine-readable outputs (`--stats`, `--per-step`, `--output`,
 //! `--trajectory`).
 
-use isam::io::{self, Dataset};
+use isam::factors::Factor;
+use isam::io;
 use isam::runner::{BatchRun, IncrementalRun, RunStats};
 use isam::solver::UpdateStats;
 use isam::Values;
@@ -70,7 +71,7 @@ pub fn write_outputs(
     output: &Option<PathBuf>,
     trajectory: &Option<PathBuf>,
     kitti: bool,
-    dataset: &Dataset,
+    factors: &[Box<dyn Factor>],
     values: &Values,
     stats: &RunStats,
 ) -> Result<(), String> {
@@ -80,7 +81,10 @@ pub fn write_outputs(
         writeln!(f).and_then(|_| f.flush()).map_err(|e| format!("{}: {e}", path.display()))?;
     }
     if let Some(path) = output {
-        io::write_g2o(path, &dataset.entries, values).map_err(|e| e.to_string())?;
+        // the solver's own graph and estimate: g2o, or a graph file (every kind) for .json
+        let is_graph = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let written = if is_graph { io::write_graph(path, factors, values) } else { io::write_g2o(path, factors, values) };
+        written.map_err(|e| e.to_string())?;
     }
     if let Some(path) = trajectory {
         if kitti {

@@ -135,7 +135,7 @@ fn bench_dataset(c: &mut Criterion, p: &Prepared) {
         let solver = &p.batch;
         g.bench_function("covariances_all_marginals", |b| {
             b.iter(|| {
-                let mut cov = solver.covariances().expect("covariances");
+                let mut cov = isam::covariance::Covariances::of(solver).expect("covariances");
                 black_box(cov.all_marginals().len())
             })
         });

@@ -74,11 +74,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             run_seconds
         );
         // (a) last pose block column.
-        let (ta, (last, column)) = median_of(5, || solver.last_pose_column().unwrap());
+        let (ta, (last, column)) = median_of(5, || isam::covariance::Covariances::last_pose_column(solver).unwrap());
         println!("  (a) last pose {last} block column (eqs. 14-17): {:.3} ms", ta * 1e3);
         // (b) all pose marginals.
         let (tb, (pose_marginals, stats)) = median_of(5, || {
-            let mut cov = solver.covariances().unwrap();
+            let mut cov = isam::covariance::Covariances::of(solver).unwrap();
             cov.compute_all_rows();
             let m: Vec<_> = poses.iter().map(|&k| cov.marginal(k).unwrap()).collect();
             (m, cov.stats())
@@ -96,12 +96,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut tc = None;
         if !landmarks.is_empty() {
             let (t, (joint, stats)) = median_of(5, || {
-                let mut cov = solver.covariances().unwrap();
+                let mut cov = isam::covariance::Covariances::of(solver).unwrap();
                 let j = cov.joint_marginal(&joint_keys).unwrap();
                 (j, cov.ancestor_rows(&joint_keys).unwrap())
             });
             let (tp, joint_primed) = median_of(5, || {
-                let mut cov = solver.covariances().unwrap();
+                let mut cov = isam::covariance::Covariances::of(solver).unwrap();
                 cov.joint_marginal_recursive(&joint_keys).unwrap()
             });
             let diff = (&joint - &joint_primed).abs().max() / joint.abs().max();
@@ -123,7 +123,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let full = covariance::full_inversion_marginals(r);
             let tf = t.elapsed().as_secs_f64();
             let cov = {
-                let mut c = solver.covariances()?;
+                let mut c = isam::covariance::Covariances::of(solver)?;
                 c.all_marginals()
             };
             let err = full.iter().zip(&cov).map(|(a, b)| (a - b).abs().max() / b.abs().max()).fold(0.0f64, f64::max);
@@ -135,7 +135,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(dir) = &export {
             let base = |suffix: &str| dir.join(format!("{name}_{suffix}"));
             covariance::export_linear_system(&base("system.txt"), solver)?;
-            let mut cov = solver.covariances()?;
+            let mut cov = isam::covariance::Covariances::of(solver)?;
             let all = cov.all_marginals();
             let mut w = std::io::BufWriter::new(std::fs::File::create(base("ours_marginals.txt"))?);
             for v in 0..r.len() {

@@ -3,6 +3,7 @@
 //! Errors name what is wrong and, where it applies, where: the file and line of a dataset record,
 //! the variables of an under-constrained system, the parameter that is out of range.
 
+use crate::key::Key;
 use std::path::PathBuf;
 
 /// Everything that can go wrong in the library.
@@ -41,22 +42,35 @@ pub enum Error {
     /// A key that is not (or already) in the problem.
     #[error("variable {key}: {message}")]
     Key {
-        /// The variable's key, displayed as `x12` / `l5`.
-        key: String,
+        /// The variable's key (displayed as `x12` / `l5`).
+        key: Key,
         /// What is wrong with it.
         message: String,
     },
     /// The linear system is rank deficient: the listed variables are not determined by the factors.
-    #[error("under-constrained system: the variables {variables:?} are not determined by the measurements ({detail})")]
+    #[error("under-constrained system: the variables {} are not determined by the measurements ({detail})", quoted(variables))]
     UnderConstrained {
-        /// Keys of the variables involved, displayed as `x12` / `l5`.
-        variables: Vec<String>,
+        /// Keys of the variables involved (displayed as `x12` / `l5`).
+        variables: Vec<Key>,
         /// What was detected (which pivot vanished, which component lacks a prior...).
         detail: String,
     },
     /// The numerical solution became non-finite.
     #[error("numerical failure: {0}")]
     Numerical(String),
+}
+
+impl Error {
+    /// [`Error::Key`] for `key` with `message`.
+    pub fn key(key: Key, message: impl Into<String>) -> Error {
+        Error::Key { key, message: message.into() }
+    }
+}
+
+/// `["x1", "l2"]`: keys as a quoted list, for messages.
+fn quoted(keys: &[Key]) -> String {
+    let items: Vec<String> = keys.iter().map(|k| format!("\"{k}\"")).collect();
+    format!("[{}]", items.join(", "))
 }
 
 /// The library's result type.

@@ -31,9 +31,9 @@ pub struct TrajectoryError {
 
 fn planar(v: &Variable) -> Option<crate::geometry::Pose3> {
     use crate::geometry::{Point3, Pose3, Rot3};
-    match v {
-        Variable::Pose2(p) => Some(Pose3::new(Rot3::from_ypr(p.theta(), 0.0, 0.0), Point3::new(p.x(), p.y(), 0.0))),
-        Variable::Pose3(p) => Some(p.clone()),
+    match (v.as_pose2(), v.as_pose3()) {
+        (Some(p), _) => Some(Pose3::new(Rot3::from_ypr(p.theta(), 0.0, 0.0), Point3::new(p.x(), p.y(), 0.0))),
+        (_, Some(p)) => Some(*p),
         _ => None,
     }
 }

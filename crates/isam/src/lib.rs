@@ -16,7 +16,9 @@
 //! - [`geometry`]: Rot2, Pose2, Point2, Rot3, Pose3, Point3 with analytic Jacobians.
 //! - [`noise`]: Gaussian noise as upper-triangular square-root information.
 //! - [`factors`]: the [`factors::Factor`] trait and the built-in measurement models.
-//! - [`values`]: variables and their values; [`key`]: variable keys.
+//! - [`values`]: the [`Manifold`] trait of variable types, variables and their values; [`key`]:
+//!   variable keys.
+//! - [`registry`]: the kinds of variables and factors by name, with their (de)serialization.
 //! - [`sparse`]: block-row R and d, Givens updates, batch Cholesky, triangular solves.
 //! - [`ordering`]: block COLAMD.
 //! - [`solver`]: batch Gauss-Newton / Levenberg-Marquardt / dog leg, and the incremental [`Isam`].
@@ -47,6 +49,7 @@ pub mod io;
 pub mod key;
 pub mod noise;
 pub mod ordering;
+pub mod registry;
 pub mod solver;
 pub mod sparse;
 pub mod runner;
@@ -56,4 +59,4 @@ pub mod covariance;
 pub use error::{Error, Result};
 pub use key::Key;
 pub use solver::{BatchParams, BatchResult, FactorId, Factorization, Isam, IsamParams, Method, UpdateStats};
-pub use values::{Values, Variable, VariableKind};
+pub use values::{Manifold, Values, Variable, VariableKind};

@@ -116,6 +116,8 @@ pub struct BatchRun {
     pub ordering: crate::ordering::Ordering,
     /// Variable keys by index (the ordering's variable indices).
     pub keys: Vec<crate::key::Key>,
+    /// The problem solved (its factors, for writers).
+    pub graph: FactorGraph,
     /// The optimizer's statistics.
     pub batch: BatchStats,
     /// Summary statistics.
@@ -193,6 +195,7 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
         sqrt_information: result.sqrt_information,
         ordering: result.ordering,
         keys: graph.keys().to_vec(),
+        graph,
         batch: result.stats,
         stats,
     })
@@ -284,7 +287,7 @@ pub fn run_incremental_with(
                     with_line(
                         dataset,
                         entry.line,
-                        Error::Key { key: key.to_string(), message: "cannot be initialized: no vertex value and the measurement does not determine it".into() },
+                        Error::Key { key: key, message: "cannot be initialized: no vertex value and the measurement does not determine it".into() },
                     )
                 })?;
                 solver.add_variable(key, value).map_err(|e| with_line(dataset, entry.line, e))?;

@@ -13,13 +13,21 @@
 mod solver_oracle;
 
 use isam::covariance::{self, conservative_landmark_covariance, CovarianceSelection, Covariances};
-use isam::factors::{BetweenPose2, BetweenPose3, Factor, Measurement, PosePoint2, PosePoint3, Prior, RangeBearing2};
+use isam::factors::{Bearing2, BetweenPose2, BetweenPose3, Factor, PosePoint2, PosePoint3, Prior, RangeBearing2};
 use isam::geometry::{Point2, Point3, Pose2, Pose3, Rot3};
 use isam::noise::Gaussian;
 use isam::sparse::SqrtInformation;
 use isam::{Isam, IsamParams, Key, Variable};
 use nalgebra::DMatrix;
 use solver_oracle::*;
+
+/// A simulated landmark measurement, before it becomes a factor.
+#[derive(Clone, Debug)]
+enum Measurement {
+    PosePoint2(Point2),
+    PosePoint3(Point3),
+    RangeBearing2 { bearing: f64, range: f64 },
+}
 
 const TOL: f64 = 1e-9;
 
@@ -270,7 +278,7 @@ fn manhattan_prefix_matches_dense_inverse() {
         assert!(n > 900);
         // The last pose is last in the ordering after a batch step: eq. 17 applies directly.
         if params.final_batch {
-            let (key, col) = run.solver.last_pose_column().unwrap();
+            let (key, col) = isam::covariance::Covariances::last_pose_column(&run.solver).unwrap();
             assert_eq!(key, Key::pose(299));
             assert_eq!(col.position(), run.solver.sqrt_information().len() - 1);
         }
@@ -293,7 +301,7 @@ fn write_covariances_format() {
         let f: Vec<f64> = line.split(' ').map(|x| x.parse().unwrap()).collect();
         assert_eq!(f.len(), 10);
         assert_eq!(f[0] as usize, v);
-        let m = isam.marginal_covariance(Key::pose(v as u64)).unwrap();
+        let m = isam::covariance::Covariances::of(isam).and_then(|mut c| c.marginal(Key::pose(v as u64))).unwrap();
         for i in 0..3 {
             for j in 0..3 {
                 assert_eq!(f[1 + 3 * i + j], m[(i, j)], "x{v} ({i},{j})");
@@ -355,7 +363,7 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
                 let init = if i == 0 {
                     isam.add_variable(key, new_truth).unwrap();
                     isam.add_factor(Box::new(Prior::new(key, new_truth, Gaussian::isotropic(6, 0.01).unwrap()).unwrap())).unwrap();
-                    Variable::Pose3(new_truth)
+                    Variable::new(new_truth)
                 } else {
                     let prev = isam.estimate_of(Key::pose(i - 1)).unwrap();
                     let init = prev.as_pose3().unwrap().compose(&step);
@@ -368,7 +376,7 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
                         let jt = pose_value(&isam, Key::pose(j));
                         isam.add_factor(Box::new(BetweenPose3::new(Key::pose(j), key, jt.as_pose3().unwrap().between(&init), noise).unwrap())).unwrap();
                     }
-                    Variable::Pose3(init)
+                    Variable::new(init)
                 };
                 truth3 = new_truth;
                 init
@@ -378,14 +386,14 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
                 let init = if i == 0 {
                     isam.add_variable(key, new_truth).unwrap();
                     isam.add_factor(Box::new(Prior::new(key, new_truth, Gaussian::isotropic(3, 0.01).unwrap()).unwrap())).unwrap();
-                    Variable::Pose2(new_truth)
+                    Variable::new(new_truth)
                 } else {
                     let prev = isam.estimate_of(Key::pose(i - 1)).unwrap();
                     let init = prev.as_pose2().unwrap().compose(&step);
                     isam.add_variable(key, init).unwrap();
                     let noise = Gaussian::from_sigmas(&[s, s, s * 0.5]).unwrap();
                     isam.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 1), key, step, noise).unwrap())).unwrap();
-                    Variable::Pose2(init)
+                    Variable::new(init)
                 };
                 truth2 = new_truth;
                 init
@@ -418,7 +426,6 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
                 Measurement::PosePoint2(z) => Box::new(PosePoint2::new(pose, lk, *z, n.clone()).unwrap()),
                 Measurement::PosePoint3(z) => Box::new(PosePoint3::new(pose, lk, *z, n.clone()).unwrap()),
                 Measurement::RangeBearing2 { bearing, range } => Box::new(RangeBearing2::new(pose, lk, *bearing, *range, n.clone()).unwrap()),
-                _ => unreachable!(),
             }
         };
         let kind_for = |rng: &mut Rng| if three_d { Kind::Cartesian3 } else if rng.chance(0.5) { Kind::Cartesian2 } else { Kind::RangeBearing };
@@ -441,10 +448,10 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
             let kind = kind_for(&mut rng);
             let (m, n) = observe(&mut rng, &lm, kind);
             // Initialize by back-projection from the new pose's linearization point.
-            let init: Variable = match (&pose_init, &m) {
-                (Variable::Pose2(x), Measurement::PosePoint2(z)) => Variable::Point2(x.transform_from(z)),
-                (Variable::Pose2(x), Measurement::RangeBearing2 { bearing, range }) => Variable::Point2(x.transform_from(&Point2::new(range * bearing.cos(), range * bearing.sin()))),
-                (Variable::Pose3(x), Measurement::PosePoint3(z)) => Variable::Point3(x.transform_from(z)),
+            let init: Variable = match (pose_init.as_pose2(), pose_init.as_pose3(), &m) {
+                (Some(x), _, Measurement::PosePoint2(z)) => Variable::new(x.transform_from(z)),
+                (Some(x), _, Measurement::RangeBearing2 { bearing, range }) => Variable::new(x.transform_from(&Point2::new(range * bearing.cos(), range * bearing.sin()))),
+                (_, Some(x), Measurement::PosePoint3(z)) => Variable::new(x.transform_from(z)),
                 _ => unreachable!(),
             };
             isam.add_variable(lk, init).unwrap();
@@ -454,13 +461,13 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
         }
         let stats = isam.update().unwrap();
         batch_step |= stats.batch;
-        let mut cov = isam.covariances().unwrap();
+        let mut cov = isam::covariance::Covariances::of(&isam).unwrap();
         // First observation: Σ̃ from the current exact pose marginal equals the exact landmark
         // marginal (the new factor adds no information on the pose), on steps that kept x⁰.
         let pose_cov = cov.marginal(key).unwrap();
         let scale_of = |m: &DMatrix<f64>| max_abs(m).max(1e-300);
         for (lk, m, n) in new_here {
-            let conservative = conservative_landmark_covariance(&pose_cov, &pose_value(&isam, key), &m, &n).unwrap();
+            let conservative = conservative_landmark_covariance(&pose_cov, &pose_value(&isam, key), to_factor(key, lk, &m, &n).as_ref()).unwrap();
             let exact = cov.marginal(lk).unwrap();
             let diff = &conservative - &exact;
             let scale = scale_of(&exact);
@@ -500,11 +507,14 @@ fn conservative_estimates_bound_the_exact_ones() {
 
 #[test]
 fn conservative_rejects_bearing_only_and_bad_shapes() {
-    let pose = Variable::Pose2(Pose2::new(0.0, 0.0, 0.0));
+    let pose = Variable::new(Pose2::new(0.0, 0.0, 0.0));
     let n1 = Gaussian::isotropic(1, 0.1).unwrap();
-    assert!(conservative_landmark_covariance(&DMatrix::identity(3, 3), &pose, &Measurement::Bearing2(0.1), &n1).is_err());
+    let (x0, l0) = (Key::pose(0), Key::landmark(0));
+    let bearing = Bearing2::new(x0, l0, 0.1, n1).unwrap();
+    assert!(conservative_landmark_covariance(&DMatrix::identity(3, 3), &pose, &bearing).is_err());
     let n2 = Gaussian::isotropic(2, 0.1).unwrap();
-    assert!(conservative_landmark_covariance(&DMatrix::identity(6, 6), &pose, &Measurement::PosePoint2(Point2::new(1.0, 0.0)), &n2).is_err());
+    let cartesian = PosePoint2::new(x0, l0, Point2::new(1.0, 0.0), n2).unwrap();
+    assert!(conservative_landmark_covariance(&DMatrix::identity(6, 6), &pose, &cartesian).is_err());
     // Numerical Jacobian of the back-projection against the analytic one, via a zero pose
     // covariance except one tangent direction at a time.
     let x = Pose2::new(0.3, -0.2, 0.7);
@@ -513,7 +523,8 @@ fn conservative_rejects_bearing_only_and_bad_shapes() {
         let mut pc = DMatrix::zeros(3, 3);
         pc[(c, c)] = 1.0;
         let tiny = Gaussian::isotropic(2, 1e-12).unwrap();
-        let s = conservative_landmark_covariance(&pc, &Variable::Pose2(x), &Measurement::PosePoint2(z), &tiny).unwrap();
+        let factor = PosePoint2::new(Key::pose(0), Key::landmark(0), z, tiny).unwrap();
+        let s = conservative_landmark_covariance(&pc, &Variable::new(x), &factor).unwrap();
         let h = 1e-6;
         let mut d = [0.0; 3];
         d[c] = h;

@@ -170,7 +170,7 @@ fn isam_pose2_chi2_is_isams() {
     let s = [[3.0, 0.5, 0.2], [0.0, 4.0, 0.7], [0.0, 0.0, 9.0]];
     let want: f64 = (0..3).map(|i| (0..3).map(|j| s[i][j] * e_isam[j]).sum::<f64>().powi(2)).sum();
     let f = d.entries[1].measurement.to_factor().unwrap();
-    let got = chi2(f.as_ref(), &[&Variable::Pose2(a), &Variable::Pose2(b)]).unwrap();
+    let got = chi2(f.as_ref(), &[&Variable::new(a), &Variable::new(b)]).unwrap();
     assert!((got - want).abs() < 1e-10 * want, "{got} vs {want}");
 }
 
@@ -216,7 +216,7 @@ fn round_trip(path: &str) {
     let d = io::read(Path::new(path), None).unwrap();
     let values = d.initial_values().unwrap();
     let mut buf = Vec::new();
-    io::write_g2o_to(&mut buf, &d.entries, &values).unwrap();
+    io::write_g2o_to(&mut buf, &d.factors().unwrap(), &values).unwrap();
     let text = String::from_utf8(buf).unwrap();
     let back = io::read_str(&text, "back.g2o", None).unwrap();
     assert_eq!(back.format, Format::G2o);
@@ -266,7 +266,7 @@ fn g2o_write_to_file_and_trajectories() {
     let dir = std::env::temp_dir().join(format!("isam_io_write_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let g = dir.join("sphere.g2o");
-    io::write_g2o(&g, &d.entries, &v).unwrap();
+    io::write_g2o(&g, &d.factors().unwrap(), &v).unwrap();
     let back = io::read(&g, None).unwrap();
     assert_eq!(back.entries.len(), d.entries.len());
     io::write_tum(&dir.join("t.tum"), &v).unwrap();
@@ -400,17 +400,17 @@ fn initialize_rules() {
     let z = Pose2::new(1.0, 0.0, std::f64::consts::FRAC_PI_2);
     let m = DatasetMeasurement::BetweenPose2 { from: Key::pose(0), to: Key::pose(1), measured: z, noise: isam::noise::Gaussian::unit(3) };
     let a = Pose2::new(1.0, 1.0, std::f64::consts::PI);
-    let known_a = |k: Key| if k == Key::pose(0) { Some(Variable::Pose2(a)) } else { None };
+    let known_a = |k: Key| if k == Key::pose(0) { Some(Variable::new(a)) } else { None };
     let (k, v) = m.initialize(&known_a).unwrap();
     assert_eq!(k, Key::pose(1));
     let b = *v.as_pose2().unwrap();
     assert!(a.between(&b).local(&z).iter().all(|x| x.abs() < 1e-12));
-    let known_b = |k: Key| if k == Key::pose(1) { Some(Variable::Pose2(b)) } else { None };
+    let known_b = |k: Key| if k == Key::pose(1) { Some(Variable::new(b)) } else { None };
     let (k, v) = m.initialize(&known_b).unwrap();
     assert_eq!(k, Key::pose(0));
     assert!(v.as_pose2().unwrap().local(&a).iter().all(|x| x.abs() < 1e-12));
     assert!(m.initialize(&|_| None).is_none());
-    assert!(m.initialize(&|k| Some(Variable::Pose2(Pose2::new(k.index() as f64, 0.0, 0.0)))).is_none());
+    assert!(m.initialize(&|k| Some(Variable::new(Pose2::new(k.index() as f64, 0.0, 0.0)))).is_none());
     let l = DatasetMeasurement::PosePoint2 {
         pose: Key::pose(0),
         landmark: Key::landmark(0),
@@ -453,7 +453,7 @@ fn isam_edge3_chi2_matches_isam_near_measurement() {
         let t = rel.translation - z.translation;
         let e = nalgebra::DVector::from_vec(vec![t.x, t.y, t.z, y - yz, p - pz, r - rz]);
         let want = (&m * e).norm_squared();
-        let got = chi2(f.as_ref(), &[&Variable::Pose3(a), &Variable::Pose3(b)]).unwrap();
+        let got = chi2(f.as_ref(), &[&Variable::new(a), &Variable::new(b)]).unwrap();
         assert!((got - want).abs() < 3e-3 * want, "case {k}: ours {got} vs iSAM {want}");
     }
 }

@@ -95,7 +95,7 @@ fn isam_text_and_its_g2o_conversion_give_the_same_chi2() {
     let dir = std::env::temp_dir().join(format!("isam_fig_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("manhattan.g2o");
-    io::write_g2o(&path, &d.entries, &run.values).unwrap();
+    io::write_g2o(&path, &d.factors().unwrap(), &run.values).unwrap();
     let back = io::read(&path, None).unwrap();
     assert_eq!(back.format, io::Format::G2o);
     // same problem: chi2 of the optimum evaluated in both

@@ -65,7 +65,7 @@ fn disconnected_component_without_prior_is_named() {
         let mut isam = Isam::new(IsamParams { reorder_every, ..IsamParams::default() }).unwrap();
         for i in 0..5u64 {
             isam.add_variable(Key::pose(i), Pose2::new(i as f64, 0.0, 0.0)).unwrap();
-            isam.add_variable(Key::pose(100 + i), Pose2::new(i as f64, 5.0, 0.0)).unwrap();
+            isam.add_variable(Key::pose(100 + i as u64), Pose2::new(i as f64, 5.0, 0.0)).unwrap();
         }
         isam.add_factor(prior(Key::pose(0), Pose2::new(0.0, 0.0, 0.0))).unwrap();
         for i in 1..5u64 {
@@ -77,9 +77,9 @@ fn disconnected_component_without_prior_is_named() {
             match r {
                 Err(Error::UnderConstrained { variables, detail }) => {
                     assert!(!variables.is_empty(), "{detail}");
-                    assert!(variables.iter().all(|v| v.starts_with("x10")), "reorder_every {reorder_every}: {variables:?} ({detail})");
+                    assert!(variables.iter().all(|v| v.to_string().starts_with("x10")), "reorder_every {reorder_every}: {variables:?} ({detail})");
                     for i in 0..5 {
-                        assert!(variables.contains(&format!("x10{i}")), "x10{i} not named: {variables:?}");
+                        assert!(variables.contains(&Key::pose(100 + i as u64)), "x10{i} not named: {variables:?}");
                     }
                     eprintln!("reorder_every {reorder_every}: {}", Error::UnderConstrained { variables, detail });
                 }

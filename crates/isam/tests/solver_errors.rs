@@ -24,7 +24,7 @@ fn under_constrained_variables(r: isam::Result<isam::UpdateStats>) -> Vec<String
     match r {
         Err(Error::UnderConstrained { variables, detail }) => {
             assert!(!variables.is_empty(), "no variable named ({detail})");
-            variables
+            variables.iter().map(|k| k.to_string()).collect()
         }
         other => panic!("expected Error::UnderConstrained, got {other:?}"),
     }

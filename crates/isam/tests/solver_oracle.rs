@@ -520,7 +520,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             if i == 0 {
                 let (n, l) = random_noise(&mut rng, 3, s.min(0.01));
                 let z = truth.retract(&sample(&mut rng, &l));
-                step.measurements.push(Meas::Prior(key, Variable::Pose2(z), n));
+                step.measurements.push(Meas::Prior(key, Variable::new(z), n));
             } else {
                 let between = |rng: &mut Rng, j: usize, step: &mut Step| {
                     let (n, l) = random_noise(rng, 3, s);
@@ -538,7 +538,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 }
             }
             inits.push(init);
-            step.variables.insert(0, (key, Variable::Pose2(init)));
+            step.variables.insert(0, (key, Variable::new(init)));
             // Observe existing nearby landmarks; maybe create a new one.
             let observe = |rng: &mut Rng, l: usize, lm: &Point2, step: &mut Step| -> Point2 {
                 let lk = Key::landmark(l as u64);
@@ -573,7 +573,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 if opts.dead_reckoning {
                     init = inits[i].transform_from(&z);
                 }
-                step.variables.push((lk, Variable::Point2(init)));
+                step.variables.push((lk, Variable::new(init)));
             }
             p.steps.push(step);
         }
@@ -597,7 +597,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             if i == 0 {
                 let (n, l) = random_noise(&mut rng, 6, s.min(0.01));
                 let z = truth.retract(&sample(&mut rng, &l));
-                step.measurements.push(Meas::Prior(key, Variable::Pose3(z), n));
+                step.measurements.push(Meas::Prior(key, Variable::new(z), n));
             } else {
                 let between = |rng: &mut Rng, j: usize, step: &mut Step| {
                     let (n, l) = random_noise(rng, 6, s);
@@ -615,7 +615,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 }
             }
             inits.push(init);
-            step.variables.insert(0, (key, Variable::Pose3(init)));
+            step.variables.insert(0, (key, Variable::new(init)));
             let observe = |rng: &mut Rng, l: usize, lm: &Point3, step: &mut Step| -> Point3 {
                 let q = truth.transform_to(lm);
                 let (n, lc) = random_noise(rng, 3, s);
@@ -640,7 +640,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 if opts.dead_reckoning {
                     init = inits[i].transform_from(&z);
                 }
-                step.variables.push((lk, Variable::Point3(init)));
+                step.variables.push((lk, Variable::new(init)));
             }
             p.steps.push(step);
         }

@@ -55,10 +55,10 @@ fn truth(i: u64) -> Pose2 {
 fn analytic_jacobian_matches_numerical() {
     let f = PositionFix { keys: [Key::pose(0)], measured: Point2::new(1.0, 2.0), noise: Gaussian::unit(2) };
     for pose in [Pose2::new(0.3, -1.0, 0.7), Pose2::new(-2.0, 5.0, std::f64::consts::PI)] {
-        let v = Variable::Pose2(pose);
+        let v = Variable::new(pose);
         let mut j = vec![vec![0.0; 6]];
         f.error(&[&v], Some(&mut j)).unwrap();
-        let numeric = numerical_jacobian_vec(|p: &Pose2| DVector::from_vec(f.error(&[&Variable::Pose2(*p)], None).unwrap()), &pose);
+        let numeric = numerical_jacobian_vec(|p: &Pose2| DVector::from_vec(f.error(&[&Variable::new(*p)], None).unwrap()), &pose);
         for r in 0..2 {
             for c in 0..3 {
                 assert!((numeric[(r, c)] - j[0][r * 3 + c]).abs() < 1e-7, "({r},{c}): {} vs {}", numeric[(r, c)], j[0][r * 3 + c]);
@@ -78,7 +78,7 @@ fn user_factor_anchors_incremental_and_batch_solves() {
     for i in 0..n {
         let guess = truth(i).retract_vec(&nalgebra::Vector3::new(0.3, -0.2, 0.05));
         solver.add_variable(Key::pose(i), guess).unwrap();
-        graph.add_variable(Key::pose(i), VariableKind::Pose2).unwrap();
+        graph.add_variable(Key::pose(i), VariableKind::of::<Pose2>()).unwrap();
         initial.insert(Key::pose(i), guess).unwrap();
         let (dx, dy) = offset(i);
         let t = truth(i);

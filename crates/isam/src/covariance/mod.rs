@@ -44,7 +44,7 @@
 //!
 //! # Validity
 //!
-//! A [`Covariances`] borrows R (`Isam::covariances(&self) -> Covariances<'_>`), so the borrow
+//! A [`Covariances`] borrows R ([`Covariances::of`] a solver, or [`Covariances::new`]), so the borrow
 //! checker guarantees that its cache never outlives the factor it was computed from: after the
 //! next [`crate::Isam::update`] (new rows, reordering, relinearization) a new object has to be
 //! created, and the results refer to the new ordering and linearization point.
@@ -62,6 +62,7 @@ pub use output::{export_linear_system, marginals, write_covariances, write_margi
 use crate::error::{Error, Result};
 use crate::key::Key;
 use crate::ordering::Ordering;
+use crate::solver::Isam;
 use crate::sparse::SqrtInformation;
 use nalgebra::DMatrix;
 use std::collections::HashMap;
@@ -114,7 +115,7 @@ enum Task {
 
 /// Exact marginal covariances from R by the recursion of eqs. 22-23, with a cache.
 ///
-/// Created by [`crate::Isam::covariances`] or [`Covariances::new`]; it borrows R, so it cannot be
+/// Created by [`Covariances::of`] (a solver) or [`Covariances::new`]; it borrows R, so it cannot be
 /// kept across a change of R (see the [module docs](self)). Queries take `&mut self` because they
 /// fill the cache; repeated and overlapping queries reuse earlier results.
 #[derive(Debug)]
@@ -155,7 +156,7 @@ impl<'a> Covariances<'a> {
                 let pivot = row.row(i)[i];
                 if pivot == 0.0 || !pivot.is_finite() {
                     return Err(Error::UnderConstrained {
-                        variables: vec![by_position[p].to_string()],
+                        variables: vec![by_position[p]],
                         detail: format!("R has a zero pivot (row {i} of its block): the covariance does not exist"),
                     });
                 }
@@ -180,7 +181,7 @@ impl<'a> Covariances<'a> {
 
     /// The position of `key` in R.
     pub fn position(&self, key: Key) -> Result<usize> {
-        self.position_of.get(&key).copied().ok_or_else(|| Error::Key { key: key.to_string(), message: "is not a variable of R".into() })
+        self.position_of.get(&key).copied().ok_or_else(|| Error::Key { key: key, message: "is not a variable of R".into() })
     }
 
     /// The key at `position`.
@@ -639,32 +640,20 @@ impl<'a> Covariances<'a> {
     }
 }
 
-impl crate::Isam {
-    /// Exact covariances of the current R (paper V-D). The object borrows the solver: after the
-    /// next update it must be created anew (its cache refers to this R, ordering and
-    /// linearization point).
-    pub fn covariances(&self) -> Result<Covariances<'_>> {
-        Covariances::new(self.sqrt_information(), self.ordering(), self.graph().keys())
+impl<'a> Covariances<'a> {
+    /// Exact covariances of a solver's current R (paper V-D), through its public R, ordering and
+    /// keys. The object borrows the solver: after the next update it must be created anew (its
+    /// cache refers to this R, ordering and linearization point).
+    pub fn of(solver: &'a Isam) -> Result<Covariances<'a>> {
+        Covariances::new(solver.sqrt_information(), solver.ordering(), solver.graph().keys())
     }
 
-    /// The marginal covariance of one variable (d x d, tangent order at the linearization point).
-    /// For several queries create one [`Covariances`] with [`crate::Isam::covariances`] instead.
-    pub fn marginal_covariance(&self, key: Key) -> Result<DMatrix<f64>> {
-        self.covariances()?.marginal(key)
-    }
-
-    /// The most recently added pose, the default variable of the last block column (the batch
-    /// ordering keeps it last).
-    pub fn last_pose_key(&self) -> Option<Key> {
-        let r = self.sqrt_information().len();
-        self.graph().keys()[..r.min(self.graph().num_variables())].iter().rev().copied().find(|k| k.is_pose())
-    }
-
-    /// The block column Σ_{·,p} of the most recent pose by eqs. 14-17, with the key of that pose.
-    pub fn last_pose_column(&self) -> Result<(Key, BlockColumn)> {
-        let key = self.last_pose_key().ok_or_else(|| Error::InvalidInput("there is no pose in R".into()))?;
+    /// The block column Σ_{·,p} of the solver's most recent pose ([`Isam::last_pose_key`]) by eqs.
+    /// 14-17, with the key of that pose.
+    pub fn last_pose_column(solver: &'a Isam) -> Result<(Key, BlockColumn)> {
+        let key = solver.last_pose_key().ok_or_else(|| Error::InvalidInput("there is no pose in R".into()))?;
         // Through `Covariances`, which refuses an R with a zero or non-finite pivot.
-        let column = self.covariances()?.block_column(key)?;
+        let column = Covariances::of(solver)?.block_column(key)?;
         Ok((key, column))
     }
 }

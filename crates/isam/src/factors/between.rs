@@ -6,12 +6,12 @@
 //! Pose3: e = (R_zᵀ (t_rel - t_z), Log(R_zᵀ R_rel)), tangent (v, ω):
 //!   J_b = [[R_zᵀ R_rel, 0], [0, Jr⁻¹(e_ω)]],  J_a = [[-R_zᵀ, R_zᵀ [t_rel]×], [0, -Jr⁻¹(e_ω) R_relᵀ]].
 
-use super::{check_noise_dim, kind_error, put, Factor, Measurement};
+use super::{check_noise_dim, put, record_keys, record_numbers, typed, Factor, MeasurementRecord, SaveFactor};
 use crate::error::Result;
 use crate::geometry::{LieGroup, Pose2, Pose3, Rot3};
 use crate::key::Key;
 use crate::noise::Gaussian;
-use crate::values::{Variable, VariableKind};
+use crate::values::{Manifold, Variable};
 use nalgebra::{Matrix3, Matrix6, Vector3};
 
 /// A measured planar pose of `b` in the frame of `a`.
@@ -46,16 +46,16 @@ impl Factor for BetweenPose2 {
         &self.noise
     }
     fn name(&self) -> &str {
-        "BetweenPose2"
+        Self::KIND
     }
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::BetweenPose2(self.measured))
+    fn is_relative(&self) -> bool {
+        true
     }
     fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let a = variables[0].as_pose2().ok_or_else(|| kind_error("BetweenPose2", 0, VariableKind::Pose2, variables[0]))?;
-        let b = variables[1].as_pose2().ok_or_else(|| kind_error("BetweenPose2", 1, VariableKind::Pose2, variables[1]))?;
+        let a = typed::<Pose2>(Self::KIND, 0, variables)?;
+        let b = typed::<Pose2>(Self::KIND, 1, variables)?;
         let rel = a.between(b);
-        let e = self.measured.local(&rel);
+        let e = LieGroup::local(&self.measured, &rel);
         if let Some(j) = jacobians {
             let rz_t = self.measured.rotation.matrix().transpose();
             let r_rel = rel.rotation.matrix();
@@ -71,6 +71,19 @@ impl Factor for BetweenPose2 {
             put(&mut j[1], &jb);
         }
         Ok(e)
+    }
+}
+
+impl SaveFactor for BetweenPose2 {
+    const KIND: &'static str = "BetweenPose2";
+    /// The measured pose's saved numbers ([`Manifold::to_saved`]).
+    fn measurement(&self) -> MeasurementRecord {
+        MeasurementRecord { numbers: self.measured.to_saved(), value: None }
+    }
+    fn from_measurement(keys: &[Key], m: &MeasurementRecord, noise: Gaussian) -> Result<Self> {
+        record_keys(Self::KIND, keys, 2)?;
+        let measured = Pose2::from_saved(record_numbers(Self::KIND, m, 4)?)?;
+        BetweenPose2::new(keys[0], keys[1], measured, noise)
     }
 }
 
@@ -110,16 +123,16 @@ impl Factor for BetweenPose3 {
         &self.noise
     }
     fn name(&self) -> &str {
-        "BetweenPose3"
+        Self::KIND
     }
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::BetweenPose3(self.measured.clone()))
+    fn is_relative(&self) -> bool {
+        true
     }
     fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let a = variables[0].as_pose3().ok_or_else(|| kind_error("BetweenPose3", 0, VariableKind::Pose3, variables[0]))?;
-        let b = variables[1].as_pose3().ok_or_else(|| kind_error("BetweenPose3", 1, VariableKind::Pose3, variables[1]))?;
+        let a = typed::<Pose3>(Self::KIND, 0, variables)?;
+        let b = typed::<Pose3>(Self::KIND, 1, variables)?;
         let rel = a.between(b);
-        let e = self.measured.local(&rel);
+        let e = LieGroup::local(&self.measured, &rel);
         if let Some(j) = jacobians {
             let rz_t = self.measured.rotation.matrix().transpose();
             let r_rel = rel.rotation.matrix();
@@ -138,6 +151,19 @@ impl Factor for BetweenPose3 {
     }
 }
 
+impl SaveFactor for BetweenPose3 {
+    const KIND: &'static str = "BetweenPose3";
+    /// The measured pose's saved numbers ([`Manifold::to_saved`]).
+    fn measurement(&self) -> MeasurementRecord {
+        MeasurementRecord { numbers: self.measured.to_saved(), value: None }
+    }
+    fn from_measurement(keys: &[Key], m: &MeasurementRecord, noise: Gaussian) -> Result<Self> {
+        record_keys(Self::KIND, keys, 2)?;
+        let measured = Pose3::from_saved(&m.numbers)?;
+        BetweenPose3::new(keys[0], keys[1], measured, noise)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,13 +176,13 @@ mod tests {
         let b = Pose2::new(-1.0, 3.0, 3.1);
         let z = a.between(&b);
         let f = BetweenPose2::new(Key::pose(0), Key::pose(1), z, Gaussian::unit(3)).unwrap();
-        let e = f.error(&[&Variable::Pose2(a), &Variable::Pose2(b)], None).unwrap();
+        let e = f.error(&[&Variable::from(a), &Variable::from(b)], None).unwrap();
         assert!(e.iter().all(|x| x.abs() < 1e-12));
         let f = BetweenPose2::new(Key::pose(0), Key::pose(1), Pose2::new(0.3, -0.2, 1.0), Gaussian::unit(3)).unwrap();
-        check_jacobians(&f, &[Variable::Pose2(a), Variable::Pose2(b)]);
+        check_jacobians(&f, &[Variable::from(a), Variable::from(b)]);
         // across the angle wrap: a at exactly pi
         let a = Pose2::new(0.0, 0.0, std::f64::consts::PI);
-        check_jacobians(&f, &[Variable::Pose2(a), Variable::Pose2(Pose2::new(0.5, 0.1, -3.0))]);
+        check_jacobians(&f, &[Variable::from(a), Variable::from(Pose2::new(0.5, 0.1, -3.0))]);
     }
 
     #[test]
@@ -165,6 +191,6 @@ mod tests {
         let b = Pose3::new(Rot3::from_ypr(1.3, -0.4, 0.6), Point3::new(-1.0, 0.5, 2.0));
         let z = Pose3::new(Rot3::from_ypr(0.9, -0.5, 0.8), Point3::new(-1.5, 0.3, -0.2));
         let f = BetweenPose3::new(Key::pose(0), Key::pose(1), z, Gaussian::unit(6)).unwrap();
-        check_jacobians(&f, &[Variable::Pose3(a), Variable::Pose3(b)]);
+        check_jacobians(&f, &[Variable::from(a), Variable::from(b)]);
     }
 }

@@ -5,18 +5,17 @@
 //!   Bearing:   e = wrap(atan2(q_y, q_x) - z_b),  d/dq = (-q_y, q_x) / |q|².
 //!   Range:     e = |q| - z_r,  d/dq = qᵀ / |q|.
 
-use super::{check_noise_dim, kind_error, put, Factor, Measurement};
+use super::{check_noise_dim, put, record_keys, record_numbers, typed, BackProjection, Factor, MeasurementRecord, SaveFactor};
+use nalgebra::DMatrix;
 use crate::error::{Error, Result};
 use crate::geometry::{wrap_angle, Point2, Point3, Pose2};
 use crate::key::Key;
 use crate::noise::Gaussian;
-use crate::values::{Variable, VariableKind};
+use crate::values::Variable;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, Vector3};
 
 fn pose2_point2<'a>(name: &str, v: &[&'a Variable]) -> Result<(&'a Pose2, &'a Point2)> {
-    let a = v[0].as_pose2().ok_or_else(|| kind_error(name, 0, VariableKind::Pose2, v[0]))?;
-    let l = v[1].as_point2().ok_or_else(|| kind_error(name, 1, VariableKind::Point2, v[1]))?;
-    Ok((a, l))
+    Ok((typed::<Pose2>(name, 0, v)?, typed::<Point2>(name, 1, v)?))
 }
 
 /// Landmark position q and its Jacobians (w.r.t. pose, landmark) in the frame of a planar pose.
@@ -28,7 +27,7 @@ fn local_point2(a: &Pose2, l: &Point2) -> (Point2, Matrix2x3<f64>, Matrix2<f64>)
 }
 
 macro_rules! factor_common {
-    ($name:literal) => {
+    () => {
         fn keys(&self) -> &[Key] {
             &self.keys
         }
@@ -36,10 +35,46 @@ macro_rules! factor_common {
             &self.noise
         }
         fn name(&self) -> &str {
-            $name
+            Self::KIND
+        }
+        fn is_relative(&self) -> bool {
+            true
         }
     };
 }
+
+/// The [`SaveFactor`] of a two-key landmark factor: its kind name, its measurement's numbers, and
+/// the constructor that takes them back.
+macro_rules! save_landmark_factor {
+    ($t:ident, $n:literal, |$f:ident| $numbers:expr, |$keys:ident, $z:ident, $noise:ident| $make:expr) => {
+        impl SaveFactor for $t {
+            const KIND: &'static str = stringify!($t);
+            fn measurement(&self) -> MeasurementRecord {
+                let $f = self;
+                MeasurementRecord { numbers: $numbers, value: None }
+            }
+            fn from_measurement($keys: &[Key], m: &MeasurementRecord, $noise: Gaussian) -> Result<Self> {
+                record_keys(Self::KIND, $keys, 2)?;
+                let $z = record_numbers(Self::KIND, m, $n)?;
+                $make
+            }
+        }
+    };
+}
+
+save_landmark_factor!(PosePoint2, 2, |f| vec![f.measured.x, f.measured.y], |keys, z, noise| PosePoint2::new(
+    keys[0],
+    keys[1],
+    Point2::new(z[0], z[1]),
+    noise
+));
+save_landmark_factor!(PosePoint3, 3, |f| vec![f.measured.x, f.measured.y, f.measured.z], |keys, z, noise| {
+    PosePoint3::new(keys[0], keys[1], Point3::new(z[0], z[1], z[2]), noise)
+});
+save_landmark_factor!(RangeBearing2, 2, |f| vec![f.bearing, f.range], |keys, z, noise| RangeBearing2::new(
+    keys[0], keys[1], z[0], z[1], noise
+));
+save_landmark_factor!(Bearing2, 1, |f| vec![f.bearing], |keys, z, noise| Bearing2::new(keys[0], keys[1], z[0], noise));
 
 /// The Cartesian position of landmark `l` measured in the frame of planar pose `a` (iSAM's LANDMARK).
 #[derive(Clone, Debug)]
@@ -62,12 +97,20 @@ impl PosePoint2 {
 }
 
 impl Factor for PosePoint2 {
-    factor_common!("PosePoint2");
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::PosePoint2(self.measured))
+    factor_common!();
+    /// l = R_a z + t_a: J̄ = [∂l/∂a, R_a].
+    fn back_projection(&self, pose: &Variable) -> Option<Result<BackProjection>> {
+        Some(typed::<Pose2>(Self::KIND, 0, &[pose]).map(|x| {
+            let (l, jt, jp) = x.transform_from_jacobians(&self.measured);
+            BackProjection {
+                landmark: l.into(),
+                pose_jacobian: DMatrix::from_iterator(2, 3, jt.iter().copied()),
+                measurement_jacobian: DMatrix::from_iterator(2, 2, jp.iter().copied()),
+            }
+        }))
     }
     fn error(&self, v: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let (a, l) = pose2_point2("PosePoint2", v)?;
+        let (a, l) = pose2_point2(Self::KIND, v)?;
         let (q, ja, jl) = local_point2(a, l);
         if let Some(j) = jacobians {
             put(&mut j[0], &ja);
@@ -98,13 +141,21 @@ impl PosePoint3 {
 }
 
 impl Factor for PosePoint3 {
-    factor_common!("PosePoint3");
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::PosePoint3(self.measured))
+    factor_common!();
+    /// l = R_a z + t_a: J̄ = [∂l/∂a, R_a].
+    fn back_projection(&self, pose: &Variable) -> Option<Result<BackProjection>> {
+        Some(typed::<crate::geometry::Pose3>(Self::KIND, 0, &[pose]).map(|x| {
+            let (l, jt, jp) = x.transform_from_jacobians(&self.measured);
+            BackProjection {
+                landmark: l.into(),
+                pose_jacobian: DMatrix::from_iterator(3, 6, jt.iter().copied()),
+                measurement_jacobian: DMatrix::from_iterator(3, 3, jp.iter().copied()),
+            }
+        }))
     }
     fn error(&self, v: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let a = v[0].as_pose3().ok_or_else(|| kind_error("PosePoint3", 0, VariableKind::Pose3, v[0]))?;
-        let l = v[1].as_point3().ok_or_else(|| kind_error("PosePoint3", 1, VariableKind::Point3, v[1]))?;
+        let a = typed::<crate::geometry::Pose3>(Self::KIND, 0, v)?;
+        let l = typed::<Point3>(Self::KIND, 1, v)?;
         let rt = a.rotation.matrix().transpose();
         let q: Vector3<f64> = rt * (l - a.translation);
         if let Some(j) = jacobians {
@@ -144,15 +195,34 @@ impl RangeBearing2 {
         }
         Ok(RangeBearing2 { keys: [pose, landmark], bearing: wrap_angle(bearing), range, noise })
     }
+    /// The measured bearing (rad, robot frame, wrapped to (-π, π]).
+    pub fn bearing(&self) -> f64 {
+        self.bearing
+    }
+    /// The measured range.
+    pub fn range(&self) -> f64 {
+        self.range
+    }
 }
 
 impl Factor for RangeBearing2 {
-    factor_common!("RangeBearing2");
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::RangeBearing2 { bearing: self.bearing, range: self.range })
+    factor_common!();
+    /// l = R_a (r cos b, r sin b) + t_a: J̄ = [∂l/∂a, R_a ∂z/∂(b, r)].
+    fn back_projection(&self, pose: &Variable) -> Option<Result<BackProjection>> {
+        Some(typed::<Pose2>(Self::KIND, 0, &[pose]).map(|x| {
+            let (s, c) = self.bearing.sin_cos();
+            let z = Point2::new(self.range * c, self.range * s);
+            let (l, jt, jp) = x.transform_from_jacobians(&z);
+            let dz = Matrix2::new(-self.range * s, c, self.range * c, s);
+            BackProjection {
+                landmark: l.into(),
+                pose_jacobian: DMatrix::from_iterator(2, 3, jt.iter().copied()),
+                measurement_jacobian: DMatrix::from_iterator(2, 2, (jp * dz).iter().copied()),
+            }
+        }))
     }
     fn error(&self, v: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let (a, l) = pose2_point2("RangeBearing2", v)?;
+        let (a, l) = pose2_point2(Self::KIND, v)?;
         let (q, ja, jl) = local_point2(a, l);
         let r2 = q.norm_squared();
         if r2 == 0.0 {
@@ -185,15 +255,16 @@ impl Bearing2 {
         }
         Ok(Bearing2 { keys: [pose, landmark], bearing: wrap_angle(bearing), noise })
     }
+    /// The measured bearing (rad, robot frame, wrapped to (-π, π]).
+    pub fn bearing(&self) -> f64 {
+        self.bearing
+    }
 }
 
 impl Factor for Bearing2 {
-    factor_common!("Bearing2");
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::Bearing2(self.bearing))
-    }
+    factor_common!();
     fn error(&self, v: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let (a, l) = pose2_point2("Bearing2", v)?;
+        let (a, l) = pose2_point2(Self::KIND, v)?;
         let (q, ja, jl) = local_point2(a, l);
         let r2 = q.norm_squared();
         if r2 == 0.0 {
@@ -216,21 +287,21 @@ mod tests {
 
     #[test]
     fn jacobians() {
-        let a = Variable::Pose2(Pose2::new(1.0, 2.0, 2.5));
-        let l = Variable::Point2(Point2::new(4.0, -1.0));
+        let a = Variable::from(Pose2::new(1.0, 2.0, 2.5));
+        let l = Variable::from(Point2::new(4.0, -1.0));
         let n2 = Gaussian::unit(2);
         check_jacobians(&PosePoint2::new(Key::pose(0), Key::landmark(0), Point2::new(1.0, 1.0), n2.clone()).unwrap(), &[a.clone(), l.clone()]);
         check_jacobians(&RangeBearing2::new(Key::pose(0), Key::landmark(0), 0.3, 2.0, n2).unwrap(), &[a.clone(), l.clone()]);
         check_jacobians(&Bearing2::new(Key::pose(0), Key::landmark(0), -0.3, Gaussian::unit(1)).unwrap(), &[a, l]);
-        let a3 = Variable::Pose3(Pose3::new(Rot3::from_ypr(0.4, -0.3, 0.2), Point3::new(1.0, 0.0, 2.0)));
-        let l3 = Variable::Point3(Point3::new(3.0, -1.0, 0.5));
+        let a3 = Variable::from(Pose3::new(Rot3::from_ypr(0.4, -0.3, 0.2), Point3::new(1.0, 0.0, 2.0)));
+        let l3 = Variable::from(Point3::new(3.0, -1.0, 0.5));
         check_jacobians(&PosePoint3::new(Key::pose(0), Key::landmark(0), Point3::new(1.0, 1.0, 0.0), Gaussian::unit(3)).unwrap(), &[a3, l3]);
     }
 
     #[test]
     fn coincident_landmark_is_an_error() {
-        let a = Variable::Pose2(Pose2::new(1.0, 2.0, 0.0));
-        let l = Variable::Point2(Point2::new(1.0, 2.0));
+        let a = Variable::from(Pose2::new(1.0, 2.0, 0.0));
+        let l = Variable::from(Point2::new(1.0, 2.0));
         let f = Bearing2::new(Key::pose(0), Key::landmark(0), 0.0, Gaussian::unit(1)).unwrap();
         assert!(f.error(&[&a, &l], None).is_err());
     }

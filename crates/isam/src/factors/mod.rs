@@ -21,11 +21,25 @@ pub use prior::Prior;
 use crate::error::{Error, Result};
 use crate::key::Key;
 use crate::noise::Gaussian;
-use crate::values::{Variable, VariableKind};
+use crate::values::{Manifold, Variable};
+use std::any::Any;
 use std::fmt::Debug;
 
+/// Gives the concrete type behind a `dyn` [`Factor`] (blanket-implemented for every type; see
+/// [`downcast`]).
+pub trait AsAny: Any {
+    /// `self` as [`Any`].
+    fn as_any(&self) -> &dyn Any;
+}
+
+impl<T: Any> AsAny for T {
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+}
+
 /// One term of the objective: a measurement function of some variables and its Gaussian noise.
-pub trait Factor: Debug + Send + Sync {
+pub trait Factor: AsAny + Debug + Send + Sync {
     /// The variables this factor depends on, in the order [`Factor::error`] receives them.
     fn keys(&self) -> &[Key];
     /// The noise model; its dimension is the factor's number of scalar rows.
@@ -34,12 +48,9 @@ pub trait Factor: Debug + Send + Sync {
     /// (one matrix per key, row-major `dim x variable.dim()`, pre-sized), fill it with d e / d δ_k for
     /// right perturbations x_k ⊕ δ_k. An error if a variable has the wrong kind.
     fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>>;
-    /// A short name for messages and files ("BetweenPose2", ...).
+    /// The factor's kind name, for messages and files ("BetweenPose2", ...). For a factor that can
+    /// be saved ([`SaveFactor`]) it is [`SaveFactor::KIND`].
     fn name(&self) -> &str;
-    /// The measurement, if this factor type has one the io writers know how to write.
-    fn measurement(&self) -> Option<Measurement> {
-        None
-    }
     /// Number of scalar rows.
     fn dim(&self) -> usize {
         self.noise().dim()
@@ -49,30 +60,86 @@ pub trait Factor: Debug + Send + Sync {
     fn robust_kernel(&self) -> Option<RobustKernel> {
         None
     }
+    /// Whether the factor is invariant under one rigid motion of all its variables (a relative
+    /// measurement: between, landmark observations); the solver uses it to recognise parts of the
+    /// graph that no prior anchors. Default `false` (nothing is assumed of user factors).
+    fn is_relative(&self) -> bool {
+        false
+    }
+    /// For a measurement of a landmark's position from a pose (keys: pose, landmark): the landmark
+    /// back-projected from the pose's value `pose` and the measurement, with the Jacobians of the
+    /// back-projection (paper eq. 18's J̄) with respect to the pose (right perturbation) and to the
+    /// measurement. `None` (the default) when the factor is no such measurement or does not
+    /// determine the landmark (a bearing alone); an error when `pose` has the wrong kind.
+    fn back_projection(&self, pose: &Variable) -> Option<Result<BackProjection>> {
+        let _ = pose;
+        None
+    }
+    /// The factor inside a wrapper (such as [`Robust`]), or `None` for a factor that wraps nothing.
+    fn inner(&self) -> Option<&dyn Factor> {
+        None
+    }
 }
 
-/// The measurement of a built-in factor, for writers (g2o) and inspection.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Measurement {
-    /// A prior on a variable.
-    Prior(Variable),
-    /// A relative planar pose.
-    BetweenPose2(crate::geometry::Pose2),
-    /// A relative pose in space.
-    BetweenPose3(crate::geometry::Pose3),
-    /// A landmark's position in the frame of a planar pose.
-    PosePoint2(crate::geometry::Point2),
-    /// A landmark's position in the frame of a pose in space.
-    PosePoint3(crate::geometry::Point3),
-    /// Bearing (rad) and range to a landmark, planar.
-    RangeBearing2 {
-        /// Bearing in the robot frame.
-        bearing: f64,
-        /// Range.
-        range: f64,
-    },
-    /// Bearing (rad) to a landmark, planar.
-    Bearing2(f64),
+/// A landmark back-projected from a pose and a measurement ([`Factor::back_projection`]).
+#[derive(Clone, Debug)]
+pub struct BackProjection {
+    /// The landmark's position.
+    pub landmark: Variable,
+    /// d landmark / d pose (right perturbation), `landmark dim x pose dim`.
+    pub pose_jacobian: nalgebra::DMatrix<f64>,
+    /// d landmark / d measurement, `landmark dim x measurement dim`.
+    pub measurement_jacobian: nalgebra::DMatrix<f64>,
+}
+
+/// The factor `factor` as a `F`, if it is one (a wrapper such as [`Robust`] is not looked through:
+/// see [`Factor::inner`]).
+pub fn downcast<F: Factor>(factor: &dyn Factor) -> Option<&F> {
+    <dyn Factor as AsAny>::as_any(factor).downcast_ref::<F>()
+}
+
+/// What a saved factor consists of besides its keys and noise model: its measurement as numbers,
+/// and a variable value where the measurement is one (a prior's value).
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct MeasurementRecord {
+    /// The measurement's numbers (Pose2: x y cos θ sin θ; points: coordinates; bearing/range...).
+    pub numbers: Vec<f64>,
+    /// A measured value of a variable kind (a prior's value).
+    pub value: Option<Variable>,
+}
+
+/// A factor type that can be saved and loaded (checkpoints, graph files): its stable kind name,
+/// its measurement as a [`MeasurementRecord`], and the way back. Register the type with
+/// [`crate::registry::register_factor`] to have it saved.
+pub trait SaveFactor: Factor + Sized {
+    /// The kind's stable name; [`Factor::name`] must return it.
+    const KIND: &'static str;
+    /// The measurement of this factor.
+    fn measurement(&self) -> MeasurementRecord;
+    /// The factor from its keys, its measurement and its noise model, validated as by its
+    /// constructor.
+    fn from_measurement(keys: &[Key], measurement: &MeasurementRecord, noise: Gaussian) -> Result<Self>;
+}
+
+/// The one variable value of a [`MeasurementRecord`] that `kind` needs.
+pub(crate) fn record_value<'a>(kind: &str, m: &'a MeasurementRecord) -> Result<&'a Variable> {
+    m.value.as_ref().ok_or_else(|| Error::InvalidInput(format!("a {kind} needs its measured value")))
+}
+
+/// Exactly `n` finite numbers of a [`MeasurementRecord`].
+pub(crate) fn record_numbers<'a>(kind: &str, m: &'a MeasurementRecord, n: usize) -> Result<&'a [f64]> {
+    if m.numbers.len() != n || m.numbers.iter().any(|x| !x.is_finite()) {
+        return Err(Error::InvalidInput(format!("a {kind} measurement needs {n} finite numbers, got {:?}", m.numbers)));
+    }
+    Ok(&m.numbers)
+}
+
+/// Exactly `n` keys.
+pub(crate) fn record_keys(kind: &str, keys: &[Key], n: usize) -> Result<()> {
+    if keys.len() != n {
+        return Err(Error::InvalidInput(format!("a {kind} needs {n} keys, got {}", keys.len())));
+    }
+    Ok(())
 }
 
 /// A factor linearized at a point: whitened Jacobian blocks and right-hand side (b = -S e).
@@ -147,12 +214,14 @@ fn check_error_len(factor: &dyn Factor, e: &[f64]) -> Result<()> {
     Ok(())
 }
 
-pub(crate) fn kind_error(factor: &str, index: usize, want: VariableKind, got: &Variable) -> Error {
-    Error::InvalidInput(format!(
-        "factor {factor}: variable {index} must be a {}, got a {}",
-        want.name(),
-        got.kind().name()
-    ))
+/// Variable `index` of factor `factor` as a `T`, or an error naming both kinds.
+pub(crate) fn typed<'a, T: Manifold>(factor: &str, index: usize, variables: &[&'a Variable]) -> Result<&'a T> {
+    let got = variables.get(index).ok_or_else(|| {
+        Error::InvalidInput(format!("factor {factor}: variable {index} is missing ({} given)", variables.len()))
+    })?;
+    got.get::<T>().ok_or_else(|| {
+        Error::InvalidInput(format!("factor {factor}: variable {index} must be a {}, got a {}", T::KIND, got.kind().name()))
+    })
 }
 
 pub(crate) fn check_noise_dim(factor: &str, noise: &Gaussian, want: usize) -> Result<()> {

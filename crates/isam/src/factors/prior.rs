@@ -1,18 +1,20 @@
 //! Prior factors: e(x) = local(p, x), the chart coordinates of x around the prior value p.
 //!
+//! J = d local(p, x ⊕ δ)/dδ is the variable kind's [`Manifold::local_jacobian`], so a prior works
+//! on every kind, built-in or not:
 //! Pose2: e = (R_p^T (t - t_p), wrap(θ - θ_p)), J = [[R_p^T R, 0], [0, 1]].
 //! Pose3: e = (R_p^T (t - t_p), Log(R_p^T R)), J = [[R_p^T R, 0], [0, Jr^{-1}(e_ω)]].
 //! Points: e = x - p, J = I.
 
-use super::{check_noise_dim, kind_error, put, Factor, Measurement};
-use crate::error::Result;
-use crate::geometry::{LieGroup, Rot3};
+use super::{check_noise_dim, record_keys, record_value, Factor, MeasurementRecord, SaveFactor};
+use crate::error::{Error, Result};
 use crate::key::Key;
 use crate::noise::Gaussian;
+#[cfg(doc)]
+use crate::values::Manifold;
 use crate::values::Variable;
-use nalgebra::{Matrix3, Matrix6};
 
-/// A prior on one variable of any built-in kind (the gauge of a SLAM problem, GPS, a fixed landmark).
+/// A prior on one variable of any kind (the gauge of a SLAM problem, GPS, a fixed landmark).
 #[derive(Clone, Debug)]
 pub struct Prior {
     keys: [Key; 1],
@@ -44,50 +46,34 @@ impl Factor for Prior {
         &self.noise
     }
     fn name(&self) -> &str {
-        "Prior"
-    }
-    fn measurement(&self) -> Option<Measurement> {
-        Some(Measurement::Prior(self.value.clone()))
+        Self::KIND
     }
     fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-        let x = variables[0];
-        match (&self.value, x) {
-            (Variable::Pose2(p), Variable::Pose2(v)) => {
-                let e = p.local(v);
-                if let Some(j) = jacobians {
-                    let r = (p.rotation.matrix().transpose() * v.rotation.matrix()).into_owned();
-                    let mut m = Matrix3::identity();
-                    m.fixed_view_mut::<2, 2>(0, 0).copy_from(&r);
-                    put(&mut j[0], &m);
-                }
-                Ok(e)
-            }
-            (Variable::Pose3(p), Variable::Pose3(v)) => {
-                let e = p.local(v);
-                if let Some(j) = jacobians {
-                    let rel = p.rotation.matrix().transpose() * v.rotation.matrix();
-                    let w = nalgebra::Vector3::new(e[3], e[4], e[5]);
-                    let mut m = Matrix6::zeros();
-                    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&rel);
-                    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&Rot3::right_jacobian_inverse(&w));
-                    put(&mut j[0], &m);
-                }
-                Ok(e)
-            }
-            (Variable::Point2(p), Variable::Point2(v)) => {
-                if let Some(j) = jacobians {
-                    put(&mut j[0], &nalgebra::Matrix2::identity());
-                }
-                Ok(vec![v.x - p.x, v.y - p.y])
-            }
-            (Variable::Point3(p), Variable::Point3(v)) => {
-                if let Some(j) = jacobians {
-                    put(&mut j[0], &Matrix3::identity());
-                }
-                Ok(vec![v.x - p.x, v.y - p.y, v.z - p.z])
-            }
-            _ => Err(kind_error("Prior", 0, self.value.kind(), x)),
+        let x = variables.first().ok_or_else(|| Error::InvalidInput("factor Prior: no variable given".into()))?;
+        if x.kind() != self.value.kind() {
+            return Err(Error::InvalidInput(format!(
+                "factor Prior: variable 0 must be a {}, got a {}",
+                self.value.kind().name(),
+                x.kind().name()
+            )));
         }
+        let e = self.value.local(x)?;
+        if let Some(j) = jacobians {
+            j[0].copy_from_slice(&self.value.local_jacobian(x)?);
+        }
+        Ok(e)
+    }
+}
+
+impl SaveFactor for Prior {
+    const KIND: &'static str = "Prior";
+    /// The prior value.
+    fn measurement(&self) -> MeasurementRecord {
+        MeasurementRecord { numbers: Vec::new(), value: Some(self.value.clone()) }
+    }
+    fn from_measurement(keys: &[Key], m: &MeasurementRecord, noise: Gaussian) -> Result<Self> {
+        record_keys(Self::KIND, keys, 1)?;
+        Prior::new(keys[0], record_value(Self::KIND, m)?.clone(), noise)
     }
 }
 
@@ -95,29 +81,29 @@ impl Factor for Prior {
 mod tests {
     use super::*;
     use crate::factors::test_support::check_jacobians;
-    use crate::geometry::{Point2, Point3, Pose2, Pose3};
+    use crate::geometry::{Point2, Point3, Pose2, Pose3, Rot3};
 
     #[test]
     fn jacobians() {
         let p2 = Pose2::new(1.0, -2.0, 3.0);
         let f = Prior::new(Key::pose(0), p2, Gaussian::unit(3)).unwrap();
-        check_jacobians(&f, &[Variable::Pose2(Pose2::new(1.5, -1.0, -3.0))]);
+        check_jacobians(&f, &[Variable::from(Pose2::new(1.5, -1.0, -3.0))]);
         let r = Rot3::from_ypr(0.3, -0.5, 1.1);
         let p3 = Pose3::new(r, Point3::new(1.0, 2.0, 3.0));
         let f = Prior::new(Key::pose(0), p3, Gaussian::unit(6)).unwrap();
         let v = Pose3::new(Rot3::from_ypr(-0.2, 0.4, 0.9), Point3::new(0.0, 1.0, -1.0));
-        check_jacobians(&f, &[Variable::Pose3(v)]);
+        check_jacobians(&f, &[Variable::from(v)]);
         let f = Prior::new(Key::landmark(0), Point2::new(1.0, 2.0), Gaussian::unit(2)).unwrap();
-        check_jacobians(&f, &[Variable::Point2(Point2::new(0.0, 3.0))]);
+        check_jacobians(&f, &[Variable::from(Point2::new(0.0, 3.0))]);
         let f = Prior::new(Key::landmark(0), Point3::new(1.0, 2.0, 3.0), Gaussian::unit(3)).unwrap();
-        check_jacobians(&f, &[Variable::Point3(Point3::new(0.0, 3.0, 1.0))]);
+        check_jacobians(&f, &[Variable::from(Point3::new(0.0, 3.0, 1.0))]);
     }
 
     #[test]
     fn wrong_kind_and_dimension_are_errors() {
         assert!(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), Gaussian::unit(2)).is_err());
         let f = Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), Gaussian::unit(3)).unwrap();
-        let p = Variable::Point2(Point2::new(0.0, 0.0));
+        let p = Variable::from(Point2::new(0.0, 0.0));
         assert!(f.error(&[&p], None).is_err());
     }
 }

@@ -16,7 +16,7 @@
 //!
 //! Wrap any factor: `Robust::new(Box::new(BetweenPose2::new(...)?), RobustKernel::Cauchy(1.0))?`.
 
-use super::{Factor, Measurement};
+use super::Factor;
 use crate::error::{Error, Result};
 use crate::key::Key;
 use crate::noise::Gaussian;
@@ -134,7 +134,7 @@ impl Robust {
         Ok(Robust { inner, kernel, name })
     }
     /// The wrapped factor.
-    pub fn inner(&self) -> &dyn Factor {
+    pub fn wrapped(&self) -> &dyn Factor {
         self.inner.as_ref()
     }
     /// The kernel.
@@ -157,8 +157,14 @@ impl Factor for Robust {
     fn name(&self) -> &str {
         &self.name
     }
-    fn measurement(&self) -> Option<Measurement> {
-        self.inner.measurement()
+    fn is_relative(&self) -> bool {
+        self.inner.is_relative()
+    }
+    fn back_projection(&self, pose: &Variable) -> Option<Result<super::BackProjection>> {
+        self.inner.back_projection(pose)
+    }
+    fn inner(&self) -> Option<&dyn Factor> {
+        Some(self.inner.as_ref())
     }
     fn robust_kernel(&self) -> Option<RobustKernel> {
         Some(self.kernel)

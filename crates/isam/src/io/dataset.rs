@@ -134,21 +134,21 @@ impl DatasetMeasurement {
                 Some(_) => None,
             },
             DatasetMeasurement::BetweenPose2 { from, to, measured, .. } => match (lookup(*from), lookup(*to)) {
-                (Some(Variable::Pose2(a)), None) => Some((*to, Variable::Pose2(a.compose(measured)))),
-                (None, Some(Variable::Pose2(b))) => Some((*from, Variable::Pose2(b.compose(&measured.inverse())))),
+                (Some(a), None) => Some((*to, a.get::<Pose2>()?.compose(measured).into())),
+                (None, Some(b)) => Some((*from, b.get::<Pose2>()?.compose(&measured.inverse()).into())),
                 _ => None,
             },
             DatasetMeasurement::BetweenPose3 { from, to, measured, .. } => match (lookup(*from), lookup(*to)) {
-                (Some(Variable::Pose3(a)), None) => Some((*to, Variable::Pose3(a.compose(measured)))),
-                (None, Some(Variable::Pose3(b))) => Some((*from, Variable::Pose3(b.compose(&measured.inverse())))),
+                (Some(a), None) => Some((*to, a.get::<Pose3>()?.compose(measured).into())),
+                (None, Some(b)) => Some((*from, b.get::<Pose3>()?.compose(&measured.inverse()).into())),
                 _ => None,
             },
             DatasetMeasurement::PosePoint2 { pose, landmark, measured, .. } => match (lookup(*pose), lookup(*landmark)) {
-                (Some(Variable::Pose2(a)), None) => Some((*landmark, Variable::Point2(a.transform_from(measured)))),
+                (Some(a), None) => Some((*landmark, a.get::<Pose2>()?.transform_from(measured).into())),
                 _ => None,
             },
             DatasetMeasurement::PosePoint3 { pose, landmark, measured, .. } => match (lookup(*pose), lookup(*landmark)) {
-                (Some(Variable::Pose3(a)), None) => Some((*landmark, Variable::Point3(a.transform_from(measured)))),
+                (Some(a), None) => Some((*landmark, a.get::<Pose3>()?.transform_from(measured).into())),
                 _ => None,
             },
         }
@@ -199,9 +199,9 @@ pub struct Dataset {
 
 fn pose_identity(dimension: usize) -> Variable {
     if dimension == 3 {
-        Variable::Pose3(Pose3::IDENTITY)
+        Variable::new(Pose3::IDENTITY)
     } else {
-        Variable::Pose2(Pose2::IDENTITY)
+        Variable::new(Pose2::IDENTITY)
     }
 }
 
@@ -211,6 +211,11 @@ pub(crate) fn scaled_identity(dim: usize, scale: f64) -> Result<Gaussian> {
 }
 
 impl Dataset {
+    /// The factor of every entry, in replay order (for writers: `write_g2o(path, &d.factors()?, &values)`).
+    pub fn factors(&self) -> Result<Vec<Box<dyn Factor>>> {
+        self.entries.iter().map(|e| e.measurement.to_factor()).collect()
+    }
+
     /// Entry ranges of the incremental steps: a step starts at each entry that introduces a pose key
     /// never seen in an earlier entry (landmark-only new keys do not start a step); the gauge prior
     /// belongs to step 0 with the first pose.

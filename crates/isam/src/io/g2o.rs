@@ -82,23 +82,23 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
             "VERTEX_SE2" => {
                 parsed.set_dimension(&r, 2)?;
                 let v = r.nums(1, 3)?;
-                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::Pose2(Pose2::new(v[0], v[1], v[2])))?;
+                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::new(Pose2::new(v[0], v[1], v[2])))?;
             }
             "VERTEX_XY" => {
                 parsed.set_dimension(&r, 2)?;
                 let v = r.nums(1, 2)?;
-                parsed.vertex(&r, Key::landmark(r.id(0)?), Variable::Point2(Point2::new(v[0], v[1])))?;
+                parsed.vertex(&r, Key::landmark(r.id(0)?), Variable::new(Point2::new(v[0], v[1])))?;
             }
             "VERTEX_SE3:QUAT" => {
                 parsed.set_dimension(&r, 3)?;
                 let v = r.nums(1, 7)?;
                 let pose = pose3(&r, &v)?;
-                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::Pose3(pose))?;
+                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::new(pose))?;
             }
             "VERTEX_TRACKXYZ" => {
                 parsed.set_dimension(&r, 3)?;
                 let v = r.nums(1, 3)?;
-                parsed.vertex(&r, Key::landmark(r.id(0)?), Variable::Point3(Point3::new(v[0], v[1], v[2])))?;
+                parsed.vertex(&r, Key::landmark(r.id(0)?), Variable::new(Point3::new(v[0], v[1], v[2])))?;
             }
             "EDGE_SE2" => {
                 parsed.set_dimension(&r, 2)?;

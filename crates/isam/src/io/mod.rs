@@ -13,10 +13,12 @@
 //! - [`g2o`]: `VERTEX_SE2`, `EDGE_SE2`, `VERTEX_XY`, `EDGE_SE2_XY`, `VERTEX_SE3:QUAT`,
 //!   `EDGE_SE3:QUAT`, `VERTEX_TRACKXYZ`, `EDGE_SE3_TRACKXYZ`, `FIX` (information).
 //! - [`toro`]: `VERTEX2`, `EDGE2`, `VERTEX3`, `EDGE3` (information).
-//! - [`writers`]: g2o output; [`trajectory`]: TUM and KITTI trajectories.
+//! - [`writers`]: g2o output; [`graph`]: graph files holding every registered kind (read and
+//!   write); [`trajectory`]: TUM and KITTI trajectories.
 
 pub mod dataset;
 pub mod g2o;
+pub mod graph;
 pub mod isam_text;
 mod lexer;
 pub mod toro;
@@ -25,6 +27,7 @@ pub mod writers;
 
 pub use dataset::{Dataset, DatasetMeasurement, Entry};
 pub use trajectory::{write_kitti, write_kitti_to, write_tum, write_tum_to};
+pub use graph::{read_graph, write_graph, Graph};
 pub use writers::{write_g2o, write_g2o_to};
 
 use crate::error::{Error, Result};

@@ -39,12 +39,12 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
             "VERTEX2" => {
                 parsed.set_dimension(&r, 2)?;
                 let v = r.nums(1, 3)?;
-                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::Pose2(Pose2::new(v[0], v[1], v[2])))?;
+                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::new(Pose2::new(v[0], v[1], v[2])))?;
             }
             "VERTEX3" => {
                 parsed.set_dimension(&r, 3)?;
                 let v = r.nums(1, 6)?;
-                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::Pose3(ypr_pose(&v)))?;
+                parsed.vertex(&r, Key::pose(r.id(0)?), Variable::new(ypr_pose(&v)))?;
             }
             "EDGE2" => {
                 parsed.set_dimension(&r, 2)?;

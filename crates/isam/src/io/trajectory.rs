@@ -10,7 +10,7 @@ use super::writers::{io_error, Num};
 use crate::error::Result;
 use crate::geometry::{Point3, Pose3, Rot3};
 use crate::key::Key;
-use crate::values::{Values, Variable};
+use crate::values::Values;
 use std::io::Write;
 use std::path::Path;
 
@@ -20,9 +20,10 @@ fn poses(values: &Values) -> Vec<(u64, Pose3)> {
     keys.sort_by_key(|k| k.index());
     keys.into_iter()
         .filter_map(|k| {
-            let pose = match values.get(k)? {
-                Variable::Pose2(p) => Pose3::new(Rot3::rz(p.theta()), Point3::new(p.x(), p.y(), 0.0)),
-                Variable::Pose3(p) => *p,
+            let v = values.get(k)?;
+            let pose = match (v.as_pose2(), v.as_pose3()) {
+                (Some(p), _) => Pose3::new(Rot3::rz(p.theta()), Point3::new(p.x(), p.y(), 0.0)),
+                (_, Some(p)) => *p,
                 _ => return None,
             };
             Some((k.index(), pose))

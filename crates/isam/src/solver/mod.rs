@@ -2,13 +2,18 @@
 //! III-IV), with their parameters and statistics.
 
 mod batch;
+mod checkpoint;
 mod incremental;
 mod params;
+mod removal;
+mod state;
 mod stats;
 mod system;
 
 pub use batch::{optimize, BatchResult};
-pub use incremental::{FactorId, Isam, CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
+pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
+pub use incremental::Isam;
+pub use removal::FactorId;
 pub use params::{BatchParams, Factorization, IsamParams, Method};
 pub use stats::{BatchStats, UpdateStats};
 pub use system::FactorGraph;

@@ -42,21 +42,21 @@ impl PendingRemovals {
 impl Isam {
     /// The handles of the current factors, by factor index (the order of [`Isam::graph`]).
     pub fn factor_ids(&self) -> &[FactorId] {
-        &self.factor_ids
+        &self.problem.factor_ids
     }
 
     /// The handle of the factor at `index` in [`Isam::graph`], if there is one.
     pub fn factor_id(&self, index: usize) -> Option<FactorId> {
-        self.factor_ids.get(index).copied()
+        self.problem.factor_ids.get(index).copied()
     }
 
     /// Queue the factor `id` for removal; it leaves the problem at the next update, which is then a
     /// batch step. An error if no current factor has this handle or it is already queued.
     pub fn remove_factor(&mut self, id: FactorId) -> Result<()> {
-        if !self.factor_ids.contains(&id) {
+        if !self.problem.factor_ids.contains(&id) {
             return Err(Error::InvalidInput(format!("{id} is not a factor of the problem (never added, or already removed)")));
         }
-        if !self.pending_removals.factors.insert(id) {
+        if !self.pending.removals.factors.insert(id) {
             return Err(Error::InvalidInput(format!("{id} is already queued for removal")));
         }
         Ok(())
@@ -66,57 +66,57 @@ impl Isam {
     /// update, which is then a batch step. Variables that only the removed factors constrained become
     /// under-constrained (reported by that update).
     pub fn remove_variable(&mut self, key: Key) -> Result<()> {
-        if self.graph.index_of(key).is_none() {
-            return Err(Error::Key { key: key.to_string(), message: "is not a variable of the problem".into() });
+        if self.problem.graph.index_of(key).is_none() {
+            return Err(Error::key(key, "is not a variable of the problem"));
         }
-        if self.pending_removals.variables.contains(&key) {
-            return Err(Error::Key { key: key.to_string(), message: "is already queued for removal".into() });
+        if self.pending.removals.variables.contains(&key) {
+            return Err(Error::key(key, "is already queued for removal"));
         }
-        self.pending_removals.variables.push(key);
+        self.pending.removals.variables.push(key);
         Ok(())
     }
 
     /// Whether removals are queued for the next update.
     pub fn has_pending_removals(&self) -> bool {
-        !self.pending_removals.is_empty()
+        !self.pending.removals.is_empty()
     }
 
     /// Rebuild the graph without the queued factors and variables. The estimate of the remaining
     /// variables is unchanged; R is left empty and the next batch step refactors it.
     pub(super) fn apply_removals(&mut self) -> Result<bool> {
-        if self.pending_removals.is_empty() {
+        if self.pending.removals.is_empty() {
             return Ok(false);
         }
         // Everything that can fail comes first: an error leaves the solver and the queue as they
         // were.
         let removed_vars: HashSet<usize> =
-            self.pending_removals.variables.iter().filter_map(|&k| self.graph.index_of(k)).collect();
+            self.pending.removals.variables.iter().filter_map(|&k| self.problem.graph.index_of(k)).collect();
         let estimate = self.estimate_vec()?;
-        let keep_factor: Vec<bool> = (0..self.graph.num_factors())
+        let keep_factor: Vec<bool> = (0..self.problem.graph.num_factors())
             .map(|f| {
-                !self.pending_removals.factors.contains(&self.factor_ids[f])
-                    && !self.graph.factor_variables(f).iter().any(|v| removed_vars.contains(v))
+                !self.pending.removals.factors.contains(&self.problem.factor_ids[f])
+                    && !self.problem.graph.factor_variables(f).iter().any(|v| removed_vars.contains(v))
             })
             .collect();
-        let keep_variable: Vec<bool> = (0..self.graph.num_variables()).map(|v| !removed_vars.contains(&v)).collect();
-        self.graph.retain(&keep_variable, &keep_factor)?;
-        self.pending_removals = PendingRemovals::default();
+        let keep_variable: Vec<bool> = (0..self.problem.graph.num_variables()).map(|v| !removed_vars.contains(&v)).collect();
+        self.problem.graph.retain(&keep_variable, &keep_factor)?;
+        self.pending.removals = PendingRemovals::default();
         let linpoint: Vec<_> = estimate.into_iter().zip(&keep_variable).filter(|(_, &keep)| keep).map(|(x, _)| x).collect();
-        let factor_ids: Vec<FactorId> = self.factor_ids.iter().zip(&keep_factor).filter(|(_, &keep)| keep).map(|(&id, _)| id).collect();
-        let new_graph = &self.graph;
+        let factor_ids: Vec<FactorId> = self.problem.factor_ids.iter().zip(&keep_factor).filter(|(_, &keep)| keep).map(|(&id, _)| id).collect();
+        let new_graph = &self.problem.graph;
         let dims: Vec<usize> = (0..new_graph.num_variables()).map(|v| new_graph.kind(v).dim()).collect();
-        self.linpoint = linpoint;
-        self.pending_linearizations.clear();
-        self.factor_ids = factor_ids;
-        self.r = SqrtInformation::with_dims(&dims);
-        self.ordering = Ordering::natural(dims.len());
-        self.delta = vec![0.0; self.r.dim()];
-        self.column_norms_squared = vec![0.0; self.r.dim()];
-        self.pending_variables = self.graph.num_variables();
-        self.pending_factors = 0;
-        self.solved = false;
-        self.solved_positions = 0;
-        self.needs_batch = true;
+        self.problem.linpoint = linpoint;
+        self.pending.linearizations.clear();
+        self.problem.factor_ids = factor_ids;
+        self.linear.r = SqrtInformation::with_dims(&dims);
+        self.linear.ordering = Ordering::natural(dims.len());
+        self.linear.delta = vec![0.0; self.linear.r.dim()];
+        self.linear.column_norms_squared = vec![0.0; self.linear.r.dim()];
+        self.pending.variables = self.problem.graph.num_variables();
+        self.pending.factors = 0;
+        self.linear.solved = false;
+        self.linear.solved_positions = 0;
+        self.pending.needs_batch = true;
         Ok(true)
     }
 }
@@ -127,7 +127,7 @@ impl Isam {
     /// measurement (invariant under a rigid motion of the whole component), which makes them
     /// certainly gauge free.
     fn unanchored_components(&self) -> (Vec<Key>, bool) {
-        let n = self.graph.num_variables();
+        let n = self.problem.graph.num_variables();
         let mut parent: Vec<usize> = (0..n).collect();
         fn find(parent: &mut [usize], mut v: usize) -> usize {
             while parent[v] != v {
@@ -137,8 +137,8 @@ impl Isam {
             v
         }
         let mut anchored = vec![false; n];
-        for f in 0..self.graph.num_factors() {
-            let vars = self.graph.factor_variables(f);
+        for f in 0..self.problem.graph.num_factors() {
+            let vars = self.problem.graph.factor_variables(f);
             if vars.len() == 1 {
                 anchored[vars[0]] = true;
             }
@@ -155,11 +155,11 @@ impl Isam {
             }
         }
         let free: Vec<bool> = (0..n).map(|v| !root_anchored[find(&mut parent, v)]).collect();
-        let certain = (0..self.graph.num_factors()).all(|f| {
-            let vars = self.graph.factor_variables(f);
-            !free[vars[0]] || matches!(self.graph.factor(f).measurement(), Some(m) if !matches!(m, crate::factors::Measurement::Prior(_)))
+        let certain = (0..self.problem.graph.num_factors()).all(|f| {
+            let vars = self.problem.graph.factor_variables(f);
+            !free[vars[0]] || self.problem.graph.factor(f).is_relative()
         });
-        let mut keys: Vec<Key> = (0..n).filter(|&v| free[v]).map(|v| self.graph.key(v)).collect();
+        let mut keys: Vec<Key> = (0..n).filter(|&v| free[v]).map(|v| self.problem.graph.key(v)).collect();
         keys.sort();
         (keys, certain)
     }
@@ -173,7 +173,7 @@ impl Isam {
             return Ok(());
         }
         Err(Error::UnderConstrained {
-            variables: free.iter().take(50).map(|k| k.to_string()).collect(),
+            variables: free.iter().take(50).copied().collect(),
             detail: format!(
                 "{} variable(s){} form parts of the graph that no prior anchors and whose measurements are all relative: the whole part can move freely (add a prior)",
                 free.len(),
@@ -192,8 +192,7 @@ impl Isam {
             return Error::UnderConstrained { variables, detail };
         }
         let total = free.len();
-        for k in free.iter().take(50) {
-            let k = k.to_string();
+        for &k in free.iter().take(50) {
             if !variables.contains(&k) {
                 variables.push(k);
             }

@@ -27,7 +27,7 @@ impl FactorGraph {
     /// Register a variable of `kind`; returns its index (an error if the key exists).
     pub fn add_variable(&mut self, key: Key, kind: VariableKind) -> Result<usize> {
         if self.index.contains_key(&key) {
-            return Err(Error::Key { key: key.to_string(), message: "is already a variable".into() });
+            return Err(Error::Key { key: key, message: "is already a variable".into() });
         }
         let i = self.keys.len();
         self.index.insert(key, i);
@@ -39,9 +39,7 @@ impl FactorGraph {
     pub fn add_factor(&mut self, factor: Box<dyn Factor>) -> Result<usize> {
         let mut vars = Vec::with_capacity(factor.keys().len());
         for &k in factor.keys() {
-            let v = *self.index.get(&k).ok_or_else(|| Error::Key {
-                key: k.to_string(),
-                message: format!("is used by factor {} but was never added as a variable", factor.name()),
+            let v = *self.index.get(&k).ok_or_else(|| Error::Key { key: k, message: format!("is used by factor {} but was never added as a variable", factor.name()),
             })?;
             if vars.contains(&v) {
                 return Err(Error::InvalidInput(format!("factor {} lists variable {k} twice", factor.name())));
@@ -83,6 +81,10 @@ impl FactorGraph {
     pub fn factor(&self, f: usize) -> &dyn Factor {
         self.factors[f].as_ref()
     }
+    /// All factors, by factor index.
+    pub fn factors(&self) -> &[Box<dyn Factor>] {
+        &self.factors
+    }
     /// Variable indices of factor `f`.
     pub fn factor_variables(&self, f: usize) -> &[usize] {
         &self.factor_variables[f]
@@ -117,7 +119,7 @@ impl FactorGraph {
             .map(|(&k, &kind)| {
                 let v = values.at(k)?;
                 if v.kind() != kind {
-                    return Err(Error::Key { key: k.to_string(), message: format!("is a {}, value given is a {}", kind.name(), v.kind().name()) });
+                    return Err(Error::Key { key: k, message: format!("is a {}, value given is a {}", kind.name(), v.kind().name()) });
                 }
                 Ok(v.clone())
             })
@@ -139,7 +141,7 @@ impl FactorGraph {
     /// The under-constrained error for a singular pivot at variable `index`, naming it and its
     /// neighbours in the graph.
     pub fn under_constrained(&self, index: usize, detail: String) -> Error {
-        let mut variables = vec![self.keys[index].to_string()];
+        let mut variables = vec![self.keys[index]];
         let mut connected = 0usize;
         for (f, vars) in self.factor_variables.iter().enumerate() {
             if vars.contains(&index) {
@@ -217,7 +219,7 @@ mod tests {
         let mut g = FactorGraph::new();
         let noise = Gaussian::isotropic(3, 0.1).unwrap();
         for i in 0..n {
-            g.add_variable(Key::pose(i), VariableKind::Pose2).unwrap();
+            g.add_variable(Key::pose(i), VariableKind::of::<Pose2>()).unwrap();
         }
         g.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
         for i in 1..n {

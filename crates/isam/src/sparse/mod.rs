@@ -165,6 +165,10 @@ impl SqrtInformation {
         r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
         r
     }
+    /// The block rows, giving up R (the inverse of [`SqrtInformation::from_rows`]).
+    pub(crate) fn into_rows(self) -> Vec<BlockRow> {
+        self.rows
+    }
     /// Extend R by an empty block row and column, d by zeros (paper III-B); returns the position.
     pub fn push_variable(&mut self, dim: usize) -> usize {
         let position = self.rows.len();
