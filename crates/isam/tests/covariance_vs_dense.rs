@@ -10,7 +10,7 @@
 //! Conservative estimates (eq. 18) must equal the exact marginal at a landmark's first observation
 //! and bound it from above (Σ̃ − Σ PSD) afterwards. A perturbed R must be caught.
 
-mod solver_oracle;
+mod support;
 
 use isam::covariance::{self, conservative_landmark_covariance, CovarianceSelection, Covariances};
 use isam::factors::{BetweenPose2, BetweenPose3, Factor, Measurement, PosePoint2, PosePoint3, Prior, RangeBearing2};
@@ -19,7 +19,7 @@ use isam::noise::Gaussian;
 use isam::sparse::SqrtInformation;
 use isam::{Isam, IsamParams, Key, Variable};
 use nalgebra::DMatrix;
-use solver_oracle::*;
+use support::*;
 
 const TOL: f64 = 1e-9;
 
@@ -31,15 +31,11 @@ struct Reference {
     from_a: DMatrix<f64>,
 }
 
-fn dense_inverse(m: DMatrix<f64>) -> DMatrix<f64> {
-    nalgebra::Cholesky::new(m).expect("information matrix is positive definite").inverse()
-}
-
 fn reference(isam: &Isam) -> Reference {
     let rd = isam.sqrt_information().to_dense();
-    let from_r = dense_inverse(rd.transpose() * &rd);
+    let from_r = dense_covariance(&(rd.transpose() * &rd)).expect("RᵀR is positive definite");
     let ne = independent_normal_equations(isam);
-    let from_a = dense_inverse(ne.ata);
+    let from_a = dense_covariance(&ne.ata).expect("AᵀA is positive definite");
     Reference { from_r, from_a }
 }
 
@@ -350,7 +346,7 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
         let pose_init: Variable = {
             // Odometry.
             if three_d {
-                let step = Pose3::new(Rot3::from_ypr(rng.range(-0.3, 0.3), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1)), Point3::new(1.0, rng.range(-0.2, 0.2), rng.range(-0.1, 0.1)));
+                let step = Pose3::new(Rot3::from_ypr(rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1)), Point3::new(1.0, rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1)));
                 let new_truth = truth3.compose(&step);
                 let init = if i == 0 {
                     isam.add_variable(key, new_truth).unwrap();
@@ -373,7 +369,7 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
                 truth3 = new_truth;
                 init
             } else {
-                let step = Pose2::new(1.0, rng.range(-0.2, 0.2), rng.range(-0.5, 0.5));
+                let step = Pose2::new(1.0, rng.uniform(-0.2, 0.2), rng.uniform(-0.5, 0.5));
                 let new_truth = truth2.compose(&step);
                 let init = if i == 0 {
                     isam.add_variable(key, new_truth).unwrap();
@@ -437,7 +433,7 @@ fn conservative_run(seed: u64, three_d: bool, reorder_every: usize) -> usize {
         let new_count = if rng.chance(0.6) { 1 + rng.below(2) } else { 0 };
         for _ in 0..new_count {
             let lk = Key::landmark(landmarks.len() as u64);
-            let lm: Vec<f64> = here.iter().enumerate().map(|(c, v)| v + if c == 0 { rng.range(0.5, 2.5) } else { rng.range(-2.0, 2.0) }).collect();
+            let lm: Vec<f64> = here.iter().enumerate().map(|(c, v)| v + if c == 0 { rng.uniform(0.5, 2.5) } else { rng.uniform(-2.0, 2.0) }).collect();
             let kind = kind_for(&mut rng);
             let (m, n) = observe(&mut rng, &lm, kind);
             // Initialize by back-projection from the new pose's linearization point.

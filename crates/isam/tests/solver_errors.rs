@@ -2,13 +2,13 @@
 //! `Error::UnderConstrained` naming the variable (no panic, no NaN in the estimate), and the solver
 //! recovers once the missing information is added.
 
-mod solver_oracle;
+mod support;
 
 use isam::factors::{Bearing2, BetweenPose2, Prior, RangeBearing2};
 use isam::geometry::{Point2, Pose2};
 use isam::noise::Gaussian;
 use isam::{Error, Isam, IsamParams, Key};
-use solver_oracle::check_all;
+use support::check_all;
 
 fn odo() -> Gaussian {
     Gaussian::from_sigmas(&[0.1, 0.1, 0.05]).unwrap()
@@ -127,8 +127,8 @@ fn bearing_only_landmark_from_two_poses_is_constrained() {
 /// Feed a random problem without its prior; `one_update`: everything in one update, else one
 /// update per step. Returns the solver and the outcome of each update ('u' under-constrained,
 /// 'O' Ok, 'E' another error).
-fn feed_gauge_free(seed: u64, one_update: bool, reorder_every: usize) -> (Isam, String, solver_oracle::Meas) {
-    use solver_oracle::{random_problem, GenOptions, Meas};
+fn feed_gauge_free(seed: u64, one_update: bool, reorder_every: usize) -> (Isam, String, support::Meas) {
+    use support::{random_problem, GenOptions, Meas};
     let three_d = seed % 2 == 1;
     let problem = random_problem(seed, &GenOptions { poses: 15, three_d, ..GenOptions::default() });
     let prior = problem.steps[0].measurements[0].clone();

@@ -6,22 +6,15 @@ use isam::geometry::{Point2, Pose2};
 use isam::noise::Gaussian;
 use isam::{Isam, IsamParams, Key};
 
-/// Deterministic noise (SplitMix64 → uniform in [-1, 1)).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
+mod support;
+use support::Rng;
 
 /// Run `steps` exploration steps; returns the Givens rotations and nnz(R) / dim(R) per step.
 fn explore(steps: usize, sightings: usize) -> (Vec<usize>, Vec<f64>, Isam) {
-    let mut rng = Rng(42);
+    // The seed of the former hand-written generator (SplitMix64 state 42): the same draws as
+    // before. The trajectory check below is sensitive to the noise draws (with `Rng::new(42)` the
+    // last pose ends 8% short, beyond the 5% allowed).
+    let mut rng = Rng::new(42 ^ 0x9E37_79B9_7F4A_7C15);
     let params = IsamParams { solve_every: 100, reorder_every: 0, final_batch: false, keep_last_poses: 1, ..IsamParams::default() };
     let mut isam = Isam::new(params).unwrap();
     let odo_noise = Gaussian::from_sigmas(&[0.05, 0.05, 0.01]).unwrap();
@@ -41,10 +34,10 @@ fn explore(steps: usize, sightings: usize) -> (Vec<usize>, Vec<f64>, Isam) {
         } else {
             // A straight-ish path: heading wiggles around 0.
             let heading = truth[i - 1].theta();
-            let step = Pose2::new(1.0, 0.0, -0.2 * heading + 0.05 * rng.next());
+            let step = Pose2::new(1.0, 0.0, -0.2 * heading + 0.05 * rng.uniform(-1.0, 1.0));
             let t = truth[i - 1].compose(&step);
             truth.push(t);
-            let z = step.compose(&Pose2::new(0.02 * rng.next(), 0.02 * rng.next(), 0.005 * rng.next()));
+            let z = step.compose(&Pose2::new(0.02 * rng.uniform(-1.0, 1.0), 0.02 * rng.uniform(-1.0, 1.0), 0.005 * rng.uniform(-1.0, 1.0)));
             // Dead reckoning on the previous estimate (pose i - 1 is up to date every 100 steps only,
             // which is fine for initialization).
             let prev = isam.estimate_of(Key::pose(i as u64 - 1)).unwrap();
@@ -61,7 +54,7 @@ fn explore(steps: usize, sightings: usize) -> (Vec<usize>, Vec<f64>, Isam) {
         let first = i.saturating_sub(sightings - 1);
         for l in first..=i {
             let q = t.transform_to(&landmarks[l]);
-            let z = Point2::new(q.x + 0.05 * rng.next(), q.y + 0.05 * rng.next());
+            let z = Point2::new(q.x + 0.05 * rng.uniform(-1.0, 1.0), q.y + 0.05 * rng.uniform(-1.0, 1.0));
             let lk = Key::landmark(l as u64);
             if l == i {
                 isam.add_variable(lk, estimate[i].transform_from(&z)).unwrap();

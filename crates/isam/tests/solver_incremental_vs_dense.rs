@@ -4,13 +4,13 @@
 //! x⁰ ⊕ (AᵀA)⁻¹Aᵀb. Also: incremental vs batch after `finish()`, and a prefix of the bundled
 //! datasets.
 
-mod solver_oracle;
+mod support;
 
 use isam::geometry::Pose2;
 use isam::solver::{optimize, BatchParams};
 use isam::{Isam, IsamParams, Key, Variable};
 use proptest::prelude::*;
-use solver_oracle::*;
+use support::*;
 
 const TOL_FACTOR: f64 = 1e-9;
 const TOL_SOLUTION: f64 = 1e-8;
@@ -150,6 +150,21 @@ fn finish_not_worse_than_batch_nonlinear() {
     }
 }
 
+/// The support module's generator and random problems are deterministic, and its normal samples
+/// have mean 0 and variance 1.
+#[test]
+fn support_rng_and_generator_are_deterministic() {
+    let a = random_problem(7, &GenOptions::default());
+    let b = random_problem(7, &GenOptions::default());
+    assert_eq!(a.num_measurements(), b.num_measurements());
+    assert_eq!(values_distance(&a.truth, &b.truth), 0.0);
+    let mut r = support::Rng::new(1);
+    let v: Vec<f64> = r.normals(10000);
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+    assert!(mean.abs() < 0.05 && (var - 1.0).abs() < 0.05, "{mean} {var}");
+}
+
 /// The oracle can fail: a deliberately perturbed R (or d) is detected.
 #[test]
 fn oracle_detects_perturbed_r() {
@@ -184,12 +199,6 @@ fn oracle_detects_perturbed_r() {
 
 // ---------------------------------------------------------------------------------------------
 // Prefixes of the bundled datasets.
-
-fn dataset_prefix(name: &str, lines: usize) -> String {
-    let path = format!("{}/../../datasets/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    text.lines().take(lines).collect::<Vec<_>>().join("\n")
-}
 
 fn run_dataset_prefix(name: &str, lines: usize) {
     let text = dataset_prefix(name, lines);

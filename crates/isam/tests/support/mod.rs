@@ -1,8 +1,18 @@
-//! Shared test oracle for the solver tests (included with `mod solver_oracle;` by the other
-//! `solver_*.rs` files; as a test target of its own it only runs the self-checks at the bottom).
+//! Shared support of the integration tests: pulled in with `mod support;` by each test file that
+//! needs it. As a directory module (`tests/support/mod.rs`) it is not a test target of its own, and
+//! it holds no `#[test]` functions, so nothing in here runs more than once.
 //!
-//! The oracle rebuilds the linear system A, b densely and checks the invariants of the paper
-//! (eq. 7-9): RᵀR = AᵀA, Rᵀd = Aᵀb, and R⁻¹d equals the dense least-squares solution.
+//! - [`Rng`]: the one seeded random generator of the tests (SplitMix64), so that proptest only
+//!   draws seeds and every random test is reproducible from its seed.
+//! - The dense oracle: the solver's linear system A, b rebuilt densely ([`dense_system`],
+//!   [`NormalEquations`]), the least-squares solution by a dense solve of AᵀA x = Aᵀb
+//!   ([`dense_solution`]), the dense covariance (AᵀA)⁻¹ ([`dense_covariance`]), and the checks of
+//!   the paper's invariants (eq. 7-9): RᵀR = AᵀA, Rᵀd = Aᵀb, and R⁻¹d equals the dense solution
+//!   ([`check_factor`], [`check_all`]).
+//! - Random SLAM problems ([`random_problem`]) and [`feed`], to drive `Isam` step by step.
+//!
+//! Variables are built with `.into()` and read with `as_pose2()` etc., not through `Variable`'s
+//! representation.
 
 #![allow(dead_code)]
 
@@ -11,14 +21,18 @@ use isam::sparse::SqrtInformation;
 use isam::{Isam, Values, Variable};
 use nalgebra::{DMatrix, DVector};
 
-/// A deterministic RNG (SplitMix64) with Gaussian samples, so that proptest only draws seeds.
+/// The one random generator of the integration tests: SplitMix64 (Steele, Lea, Flood 2014), a
+/// 64-bit state advanced by a Weyl sequence and scrambled by a fixed mix. Small, fast, and fully
+/// determined by its seed (the same draws on every platform and run); not for cryptography.
 #[derive(Clone, Debug)]
 pub struct Rng(u64);
 
 impl Rng {
+    /// A generator seeded with `seed` (any value, 0 included).
     pub fn new(seed: u64) -> Rng {
         Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
     }
+    /// The next 64 uniformly distributed bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
@@ -26,25 +40,30 @@ impl Rng {
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
     }
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
+    /// Uniform in [0, 1), with 53 random bits.
+    pub fn unit(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
     }
-    /// Uniform integer in [0, n).
+    /// Uniform integer in [0, n) (n > 0; the modulo bias is negligible for test sizes).
     pub fn below(&mut self, n: usize) -> usize {
+        assert!(n > 0, "Rng::below(0)");
         (self.next_u64() % n as u64) as usize
     }
+    /// True with probability `p`.
     pub fn chance(&mut self, p: f64) -> bool {
-        self.uniform() < p
+        self.unit() < p
     }
+    /// A standard normal sample (Box-Muller).
     pub fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
+        let u1 = self.unit().max(1e-300);
+        let u2 = self.unit();
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
+    /// `n` standard normal samples.
     pub fn normals(&mut self, n: usize) -> Vec<f64> {
         (0..n).map(|_| self.normal()).collect()
     }
@@ -270,6 +289,12 @@ pub fn dense_solution(ata: &DMatrix<f64>, atb: &DVector<f64>) -> Option<DVector<
     Some(chol.solve(atb))
 }
 
+/// The dense covariance Σ = (AᵀA)⁻¹ (inverse by Cholesky), in position order; None when AᵀA is not
+/// positive definite. With AᵀA = RᵀR this is also the reference for (RᵀR)⁻¹.
+pub fn dense_covariance(ata: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    Some(nalgebra::Cholesky::new(ata.clone())?.inverse())
+}
+
 /// The solver's δ recovered from its estimate: local(x⁰, estimate) per variable, in position order.
 pub fn estimate_delta(isam: &Isam) -> DVector<f64> {
     let graph = isam.graph();
@@ -304,17 +329,22 @@ pub fn retract_dense(isam: &Isam, delta: &DVector<f64>) -> Values {
     out
 }
 
-/// max over variables of |local(a_k, b_k)|∞.
-pub fn values_distance(a: &Values, b: &Values) -> f64 {
-    assert_eq!(a.len(), b.len());
+/// max over the variables of `before` of |local(before_k, after_k)|∞ (`after` may hold more).
+pub fn max_moved(before: &Values, after: &Values) -> f64 {
     let mut worst = 0.0f64;
-    for (k, va) in a.iter() {
-        let vb = b.at(k).unwrap();
+    for (k, va) in before.iter() {
+        let vb = after.at(k).unwrap_or_else(|_| panic!("{k} missing"));
         for x in va.local(vb).unwrap() {
             worst = worst.max(x.abs());
         }
     }
     worst
+}
+
+/// max over variables of |local(a_k, b_k)|∞; `a` and `b` hold the same variables.
+pub fn values_distance(a: &Values, b: &Values) -> f64 {
+    assert_eq!(a.len(), b.len());
+    max_moved(a, b)
 }
 
 /// All invariants after one update. `solved`: compare the estimate with the dense solution too.
@@ -383,6 +413,27 @@ pub fn check_all_with(
         }
     }
     Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// The bundled datasets.
+
+/// The repository's `datasets/` directory.
+pub fn datasets_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets")
+}
+
+/// A bundled dataset, read with the format detected from its name and contents.
+pub fn dataset(name: &str) -> isam::io::Dataset {
+    let path = datasets_dir().join(name);
+    isam::io::read(&path, None).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The first `lines` lines of a bundled dataset's text.
+pub fn dataset_prefix(name: &str, lines: usize) -> String {
+    let path = datasets_dir().join(name);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines().take(lines).collect::<Vec<_>>().join("\n")
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -459,10 +510,10 @@ impl Problem {
 pub fn random_noise(rng: &mut Rng, n: usize, sigma: f64) -> (Gaussian, DMatrix<f64>) {
     let cov = if rng.chance(0.5) {
         let m = DMatrix::from_fn(n, n, |_, _| rng.normal() * 0.5);
-        let diag = DMatrix::from_diagonal(&DVector::from_fn(n, |_, _| rng.range(0.5, 1.5)));
+        let diag = DMatrix::from_diagonal(&DVector::from_fn(n, |_, _| rng.uniform(0.5, 1.5)));
         (&m * m.transpose() + diag) * (sigma * sigma)
     } else {
-        DMatrix::from_diagonal(&DVector::from_fn(n, |_, _| (sigma * rng.range(0.5, 2.0)).powi(2)))
+        DMatrix::from_diagonal(&DVector::from_fn(n, |_, _| (sigma * rng.uniform(0.5, 2.0)).powi(2)))
     };
     let g = Gaussian::from_covariance(&cov).unwrap();
     let l = nalgebra::Cholesky::new(cov).unwrap().l();
@@ -510,9 +561,9 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             let mut step = Step::default();
             let key = Key::pose(i as u64);
             let truth = if i == 0 {
-                Pose2::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-3.0, 3.0))
+                Pose2::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0))
             } else {
-                poses[i - 1].compose(&Pose2::new(rng.range(0.7, 1.3), rng.range(-0.2, 0.2), rng.range(-0.5, 0.5)))
+                poses[i - 1].compose(&Pose2::new(rng.uniform(0.7, 1.3), rng.uniform(-0.2, 0.2), rng.uniform(-0.5, 0.5)))
             };
             poses.push(truth);
             p.truth.insert(key, truth).unwrap();
@@ -520,7 +571,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             if i == 0 {
                 let (n, l) = random_noise(&mut rng, 3, s.min(0.01));
                 let z = truth.retract(&sample(&mut rng, &l));
-                step.measurements.push(Meas::Prior(key, Variable::Pose2(z), n));
+                step.measurements.push(Meas::Prior(key, z.into(), n));
             } else {
                 let between = |rng: &mut Rng, j: usize, step: &mut Step| {
                     let (n, l) = random_noise(rng, 3, s);
@@ -538,7 +589,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 }
             }
             inits.push(init);
-            step.variables.insert(0, (key, Variable::Pose2(init)));
+            step.variables.insert(0, (key, init.into()));
             // Observe existing nearby landmarks; maybe create a new one.
             let observe = |rng: &mut Rng, l: usize, lm: &Point2, step: &mut Step| -> Point2 {
                 let lk = Key::landmark(l as u64);
@@ -564,7 +615,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             }
             if rng.chance(opts.new_landmark_probability) {
                 let l = landmarks.len();
-                let lm = truth.transform_from(&Point2::new(rng.range(0.8, 3.0), rng.range(-2.0, 2.0)));
+                let lm = truth.transform_from(&Point2::new(rng.uniform(0.8, 3.0), rng.uniform(-2.0, 2.0)));
                 landmarks.push(lm);
                 let lk = Key::landmark(l as u64);
                 p.truth.insert(lk, lm).unwrap();
@@ -573,7 +624,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 if opts.dead_reckoning {
                     init = inits[i].transform_from(&z);
                 }
-                step.variables.push((lk, Variable::Point2(init)));
+                step.variables.push((lk, init.into()));
             }
             p.steps.push(step);
         }
@@ -585,9 +636,9 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             let mut step = Step::default();
             let key = Key::pose(i as u64);
             let truth = if i == 0 {
-                Pose3::IDENTITY.retract(&[rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)])
+                Pose3::IDENTITY.retract(&[rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)])
             } else {
-                let d = Pose3::IDENTITY.retract(&[rng.range(0.7, 1.3), rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), rng.range(-0.1, 0.1), rng.range(-0.1, 0.1), rng.range(-0.4, 0.4)]);
+                let d = Pose3::IDENTITY.retract(&[rng.uniform(0.7, 1.3), rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-0.4, 0.4)]);
                 poses[i - 1].compose(&d)
             };
             poses.push(truth);
@@ -597,7 +648,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             if i == 0 {
                 let (n, l) = random_noise(&mut rng, 6, s.min(0.01));
                 let z = truth.retract(&sample(&mut rng, &l));
-                step.measurements.push(Meas::Prior(key, Variable::Pose3(z), n));
+                step.measurements.push(Meas::Prior(key, z.into(), n));
             } else {
                 let between = |rng: &mut Rng, j: usize, step: &mut Step| {
                     let (n, l) = random_noise(rng, 6, s);
@@ -615,7 +666,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 }
             }
             inits.push(init);
-            step.variables.insert(0, (key, Variable::Pose3(init)));
+            step.variables.insert(0, (key, init.into()));
             let observe = |rng: &mut Rng, l: usize, lm: &Point3, step: &mut Step| -> Point3 {
                 let q = truth.transform_to(lm);
                 let (n, lc) = random_noise(rng, 3, s);
@@ -631,7 +682,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
             }
             if rng.chance(opts.new_landmark_probability) {
                 let l = landmarks.len();
-                let lm = truth.transform_from(&Point3::new(rng.range(0.8, 3.0), rng.range(-2.0, 2.0), rng.range(-1.0, 1.0)));
+                let lm = truth.transform_from(&Point3::new(rng.uniform(0.8, 3.0), rng.uniform(-2.0, 2.0), rng.uniform(-1.0, 1.0)));
                 landmarks.push(lm);
                 let lk = Key::landmark(l as u64);
                 p.truth.insert(lk, lm).unwrap();
@@ -640,7 +691,7 @@ pub fn random_problem(seed: u64, opts: &GenOptions) -> Problem {
                 if opts.dead_reckoning {
                     init = inits[i].transform_from(&z);
                 }
-                step.variables.push((lk, Variable::Point3(init)));
+                step.variables.push((lk, init.into()));
             }
             p.steps.push(step);
         }
@@ -657,17 +708,4 @@ pub fn feed(isam: &mut Isam, step: &Step) -> isam::Result<isam::UpdateStats> {
         isam.add_factor(m.factor())?;
     }
     isam.update()
-}
-
-#[test]
-fn oracle_rng_and_generator_are_deterministic() {
-    let a = random_problem(7, &GenOptions::default());
-    let b = random_problem(7, &GenOptions::default());
-    assert_eq!(a.num_measurements(), b.num_measurements());
-    assert_eq!(values_distance(&a.truth, &b.truth), 0.0);
-    let mut r = Rng::new(1);
-    let v: Vec<f64> = r.normals(10000);
-    let mean = v.iter().sum::<f64>() / v.len() as f64;
-    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
-    assert!(mean.abs() < 0.05 && (var - 1.0).abs() < 0.05, "{mean} {var}");
 }
