@@ -4,12 +4,9 @@
 use isam::io;
 use isam::runner::{run_batch, run_incremental};
 use isam::{BatchParams, IsamParams, Method};
-use std::path::PathBuf;
 
-fn dataset(name: &str) -> io::Dataset {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../datasets").join(name);
-    io::read(&path, None).expect("bundled dataset reads")
-}
+mod support;
+use support::dataset;
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
@@ -40,7 +37,7 @@ fn spheres_batch_within_one_percent_of_isam17() {
     assert!(rel(run.stats.normalized_chi2, 1.01406) < 1e-2, "{}", run.stats.normalized_chi2);
     let run = run_batch(&dataset("sphere2500.txt"), &BatchParams::default()).unwrap();
     assert!(rel(run.stats.chi2, 14642.4) < 1e-2, "{}", run.stats.chi2);
-    let truth = isam::runner::ground_truth(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../datasets/groundtruth/sphere2500_groundtruth.txt")).unwrap();
+    let truth = isam::runner::ground_truth(&support::datasets_dir().join("groundtruth/sphere2500_groundtruth.txt")).unwrap();
     let err = isam::evaluation::trajectory_error(&run.values, &truth, isam::evaluation::Alignment::None).unwrap();
     assert_eq!(err.poses, 2500);
     // dead reckoning is far worse than the optimum

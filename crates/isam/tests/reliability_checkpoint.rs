@@ -3,17 +3,14 @@
 
 use isam::factors::{BetweenPose2, Factor, Prior, RobustKernel};
 use isam::geometry::Pose2;
-use isam::io;
 use isam::noise::Gaussian;
 use isam::runner::{run_incremental_with, IncrementalOptions};
 use isam::values::Variable;
 use isam::{Error, Isam, IsamParams, Key};
 use std::path::{Path, PathBuf};
 
-fn dataset(name: &str) -> io::Dataset {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets").join(name);
-    io::read(&path, None).unwrap()
-}
+mod support;
+use support::dataset;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("isam-ckpt-{}", std::process::id()));

@@ -6,6 +6,8 @@ use isam::geometry::{Point2, Pose2};
 use isam::noise::Gaussian;
 use isam::{Isam, IsamParams, Key};
 
+mod support;
+
 fn odo() -> Gaussian {
     Gaussian::from_sigmas(&[0.1, 0.1, 0.05]).unwrap()
 }
@@ -59,15 +61,7 @@ fn converge(isam: &mut Isam) {
 }
 
 fn max_difference(a: &Isam, b: &Isam) -> f64 {
-    let eb = b.estimate();
-    let mut worst = 0.0f64;
-    assert_eq!(a.estimate().len(), eb.len());
-    for (k, v) in a.estimate().iter() {
-        let w = eb.get(k).unwrap_or_else(|| panic!("{k} missing"));
-        let d = v.local(w).unwrap();
-        worst = worst.max(d.iter().fold(0.0f64, |m, x| m.max(x.abs())));
-    }
-    worst
+    support::values_distance(&a.estimate(), &b.estimate())
 }
 
 #[test]

@@ -4,13 +4,12 @@
 //! steps whose new rows are as many as their new unknowns, and on the other steps the older
 //! variables do move (so skipping them there would be caught).
 
-use isam::{Isam, IsamParams, Key, UpdateStats, Values};
+use isam::{Isam, IsamParams, Key, UpdateStats};
+
+mod support;
 
 fn dataset_prefix(name: &str, lines: usize) -> isam::io::Dataset {
-    let path = format!("{}/../../datasets/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let text = text.lines().take(lines).collect::<Vec<_>>().join("\n");
-    isam::io::read_str(&text, name, None).unwrap()
+    isam::io::read_str(&support::dataset_prefix(name, lines), name, None).unwrap()
 }
 
 /// Add one step's variables and factors, then update.
@@ -30,15 +29,7 @@ fn feed(isam: &mut Isam, data: &isam::io::Dataset, range: std::ops::Range<usize>
     (isam.update().unwrap(), rows, dims)
 }
 
-/// max over the variables of `before` of |local(before_k, after_k)|∞.
-fn moved(before: &Values, after: &Values) -> f64 {
-    before.iter().map(|(k, v)| v.local(after.at(k).unwrap()).unwrap().iter().fold(0.0f64, |a, x| a.max(x.abs()))).fold(0.0, f64::max)
-}
-
-fn distance(a: &Values, b: &Values) -> f64 {
-    assert_eq!(a.len(), b.len());
-    moved(a, b)
-}
+use support::{max_moved as moved, values_distance as distance};
 
 /// `tolerance`: on the estimates, absolute (rounding differences are amplified by the
 /// relinearizations of the batch steps, most on the badly conditioned Victoria Park).
