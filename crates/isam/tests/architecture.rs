@@ -18,21 +18,25 @@ use std::path::{Path, PathBuf};
 /// The intended layers of the top-level modules, bottom up. A module may import only modules of a
 /// strictly lower layer. Modules listed here need not exist yet (`registry`).
 const LAYERS: &[(&str, usize)] = &[
-    ("error", 0),
-    ("key", 1),
-    ("geometry", 1),
-    ("sparse", 1),
-    ("ordering", 2),
-    ("noise", 2),
-    ("values", 2),
-    ("factors", 3),
-    ("registry", 4),
-    ("solver", 5),
-    ("io", 6),
-    ("covariance", 6),
-    ("evaluation", 6),
-    ("runner", 7),
+    ("key", 0),
+    ("error", 1),
+    ("geometry", 2),
+    ("sparse", 2),
+    ("ordering", 3),
+    ("noise", 3),
+    ("values", 3),
+    ("factors", 4),
+    ("registry", 5),
+    ("solver", 6),
+    ("io", 7),
+    ("covariance", 7),
+    ("evaluation", 7),
+    ("runner", 8),
 ];
+
+/// Modules held to a stricter rule than their layer: the only modules they may import. `sparse`
+/// holds rows, columns and numbers only (architecture issue).
+const ONLY: &[(&str, &[&str])] = &[("sparse", &["error"])];
 
 fn layer(module: &str) -> Option<usize> {
     LAYERS.iter().find(|(m, _)| *m == module).map(|&(_, l)| l)
@@ -476,6 +480,17 @@ fn module_graph_has_no_cycle() {
 }
 
 #[test]
+fn sparse_imports_only_error() {
+    let (scan, _) = scan_crate();
+    let graph = scan.graph();
+    for (module, allowed) in ONLY {
+        let deps = graph.get(*module).cloned().unwrap_or_default();
+        let extra: Vec<&String> = deps.iter().filter(|d| !allowed.contains(&d.as_str())).collect();
+        assert!(extra.is_empty(), "{module} may import only {allowed:?}, but imports {extra:?}");
+    }
+}
+
+#[test]
 fn modules_import_only_lower_layers() {
     let (scan, _) = scan_crate();
     let v = layer_violations(&scan);
@@ -537,8 +552,8 @@ fn reexports_resolve_to_their_module() {
 #[test]
 fn checks_catch_a_cycle_and_an_upward_import() {
     let files: Vec<(String, String)> = [
-        ("error.rs", "use crate::Key;\n"),          // error (0) -> key (1): up, and a circle
-        ("key.rs", "use crate::error::Error;\n"),   // key (1) -> error (0): fine
+        ("error.rs", "use crate::Key;\n"),          // error (1) -> key (0): fine
+        ("key.rs", "use crate::error::Error;\n"),   // key (0) -> error (1): up, and a circle
         ("sparse/mod.rs", "mod chol;\n"),
         ("sparse/chol.rs", "\n\nfn f(l: &crate::factors::Linearization) {}\n"), // up
         ("factors/mod.rs", "use crate::{error, key::Key};\n"),                    // fine
@@ -553,7 +568,7 @@ fn checks_catch_a_cycle_and_an_upward_import() {
     assert!(scan.unresolved.is_empty(), "{:?}", scan.unresolved);
     let v = layer_violations(&scan);
     assert_eq!(v.len(), 2, "{v:?}");
-    assert!(v[0].starts_with("src/error.rs:1: crate::Key"), "{}", v[0]);
+    assert!(v[0].starts_with("src/key.rs:1: crate::error::Error"), "{}", v[0]);
     assert!(v[1].starts_with("src/sparse/chol.rs:3: crate::factors::Linearization"), "{}", v[1]);
     assert_eq!(cycles(&scan.graph()), vec![vec!["error".to_string(), "key".into(), "error".into()]]);
     // A longer circle, and a graph without one.

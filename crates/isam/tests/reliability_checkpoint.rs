@@ -115,7 +115,7 @@ fn user_defined_factor_cannot_be_saved_and_damaged_files_are_errors() {
     assert!(text.starts_with(&format!("{}\nversion {}\n", isam::solver::CHECKPOINT_MAGIC, isam::solver::CHECKPOINT_VERSION)));
     isam.add_factor(Box::new(MyFactor { keys: [Key::pose(1)], noise: Gaussian::unit(1) })).unwrap();
     let e = isam.save(scratch("user.ckpt")).unwrap_err().to_string();
-    assert!(e.contains("MyGps") && e.contains("user-defined"), "{e}");
+    assert!(e.contains("MyGps") && e.contains("not registered") && e.contains("register_factor"), "{e}");
     eprintln!("user-defined factor: {e}");
     // truncated at every 97th byte, bad magic, future version, edited sizes: errors, no panic
     for cut in (0..good.len()).step_by(97) {

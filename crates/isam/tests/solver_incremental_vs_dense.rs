@@ -87,7 +87,8 @@ fn incremental_then_batch(problem: &Problem, reorder_every: usize) -> (Isam, f64
             break;
         }
     }
-    assert!(inc <= one_step * (1.0 + 1e-9), "further batch steps increased chi2: {one_step} -> {inc}");
+    // (an absolute floor: a noise-free problem ends at chi2 ~1e-25, where only rounding moves it)
+    assert!(inc <= one_step * (1.0 + 1e-9) + 1e-18, "further batch steps increased chi2: {one_step} -> {inc}");
     let (graph, initial) = problem.graph_and_initial();
     let bp = BatchParams { max_iterations: 50, relative_tolerance: 1e-12, step_tolerance: 1e-12, ..BatchParams::default() };
     let batch = optimize(&graph, &initial, &bp).unwrap();

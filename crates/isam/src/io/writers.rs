@@ -119,7 +119,6 @@ fn write_g2o_inner<W: Write>(w: &mut W, factors: &[Box<dyn Factor>], values: &Va
         writeln!(w, "PARAMS_SE3OFFSET 0 0 0 0 0 0 0 1").map_err(&io)?;
     }
     for key in keys {
-        let id = ids.id(key)?;
         let Some(value) = values.get(key) else { continue };
         let tag = if value.is::<Pose2>() {
             "VERTEX_SE2"
@@ -132,6 +131,7 @@ fn write_g2o_inner<W: Write>(w: &mut W, factors: &[Box<dyn Factor>], values: &Va
         } else {
             return Err(cannot_hold("variable", value.kind().name(), &[key]));
         };
+        let id = ids.id(key)?;
         writeln!(w, "{tag} {id} {}", join(&value.coordinates())).map_err(&io)?;
     }
     for f in plain {
