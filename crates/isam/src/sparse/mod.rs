@@ -13,7 +13,6 @@
 //! - [`cholesky`]: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A), the default.
 //! - [`qr`]: batch factorization by Givens QR of A into an empty R (selectable, slower).
 //! - [`solve`]: back-substitution Rθ = d and forward substitution Rᵀy = b.
-//! - [`schedule`]: a two-thread split of the back-substitution along the elimination tree.
 //! - [`reconstruct`]: dense R, RᵀR and Rᵀd, the test oracle.
 //! - `simd`: the kernels above compiled for AVX2 + FMA as well, chosen at run time.
 
@@ -21,7 +20,6 @@ pub mod cholesky;
 pub mod givens;
 pub mod qr;
 pub mod reconstruct;
-pub mod schedule;
 mod simd;
 pub mod solve;
 

@@ -18,16 +18,13 @@ pub struct SingularPivot {
     pub pivot: f64,
 }
 
-/// A raw view of θ shared by the threads of a split back-substitution (they write disjoint rows).
+/// A raw view of θ for the back-substitution kernels (reads through R's θ index, writes of the
+/// row being solved).
 #[derive(Clone, Copy)]
 struct ThetaView {
     ptr: *mut f64,
     len: usize,
 }
-
-// SAFETY: access is coordinated by the schedule (disjoint writes, reads of completed entries).
-unsafe impl Send for ThetaView {}
-unsafe impl Sync for ThetaView {}
 
 impl ThetaView {
     fn new(theta: &mut [f64]) -> ThetaView {
@@ -137,38 +134,10 @@ impl SqrtInformation {
     }
 
 
-    /// Back-substitution split over two threads along the elimination tree when R is large and
-    /// branched enough ([`super::schedule::Split`]); the same result, bit for bit, as
-    /// [`SqrtInformation::back_substitute`]. Measured on the bundled datasets it is *slower* (the
-    /// per-step solves of 0.1-0.5 ms are too short to amortize waking a second thread), so the solvers
-    /// use the sequential one; it pays for single solves of much larger systems.
-    pub fn back_substitute_parallel(&self, theta: &mut [f64]) -> Result<(), SingularPivot> {
-        assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
-        match super::schedule::Split::find(self) {
-            Some(split) => self.back_substitute_split(&split, ThetaView::new(theta)),
-            None => self.back_substitute(theta),
-        }
-    }
-
-    /// The top rows sequentially, then the two independent subtrees of the elimination tree on two
-    /// threads (rows only read θ of their ancestors, which are in the top part or their own subtree).
-    fn back_substitute_split(&self, split: &super::schedule::Split, view: ThetaView) -> Result<(), SingularPivot> {
-        // SAFETY: sequential; rows in descending order.
-        unsafe { self.solve_rows(split.top.iter().copied(), view, None)? };
-        let run = |rows: &[usize]| -> Result<(), SingularPivot> {
-            // SAFETY: the two subtrees write disjoint rows and read only their own rows and the
-            // top part, which is complete; see `Split`.
-            unsafe { self.solve_rows(rows.iter().copied(), view, None) }
-        };
-        let (a, b) = rayon::join(|| run(&split.first), || run(&split.second));
-        a.and(b)
-    }
-
     /// Solve block row `k` of Rθ = d given θ of every block to its right.
     ///
     /// # Safety
-    /// θ of the blocks in row `k`'s pattern must be final, and no other thread may access θ of row
-    /// `k` or write θ of its pattern concurrently.
+    /// θ of the blocks in row `k`'s pattern must be final.
     #[inline(always)]
     unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let row = self.row(k);
