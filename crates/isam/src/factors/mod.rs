@@ -142,16 +142,9 @@ pub(crate) fn record_keys(kind: &str, keys: &[Key], n: usize) -> Result<()> {
     Ok(())
 }
 
-/// A factor linearized at a point: whitened Jacobian blocks and right-hand side (b = -S e).
-#[derive(Clone, Debug)]
-pub struct Linearization {
-    /// Number of rows.
-    pub rows: usize,
-    /// Per key, the whitened block S J_k, row-major `rows x d_k`.
-    pub blocks: Vec<Vec<f64>>,
-    /// The whitened negative error -S e(x⁰).
-    pub rhs: Vec<f64>,
-}
+/// A factor linearized at a point: whitened Jacobian blocks and right-hand side (b = -S e). The
+/// type lives in [`crate::sparse`] (rows and numbers only, so that sparse imports nothing above it).
+pub use crate::sparse::LinearizedRows as Linearization;
 
 /// Linearize a factor at `variables`: whitened Jacobians and -S e. Non-finite results are an error.
 pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Linearization> {

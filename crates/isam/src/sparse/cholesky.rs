@@ -12,8 +12,7 @@
 //! for all pairs I ≤ J of the row's off-diagonal blocks. With g = Aᵀb this yields Rᵀd = Aᵀb.
 
 use super::solve::{SingularPivot, PIVOT_TOLERANCE};
-use super::{BlockRow, SqrtInformation};
-use crate::factors::Linearization;
+use super::{BlockRow, LinearizedRows, SqrtInformation};
 
 /// One linearized factor placed in the ordering: the position of each of its blocks.
 #[derive(Clone, Copy, Debug)]
@@ -21,7 +20,7 @@ pub struct PlacedRows<'a> {
     /// Position of each Jacobian block of `linearization`.
     pub positions: &'a [usize],
     /// Whitened Jacobian blocks and rhs.
-    pub linearization: &'a Linearization,
+    pub linearization: &'a LinearizedRows,
 }
 
 /// Levenberg-Marquardt damping added to the normal equations: H_ii += λ · clamp(H_ii, min, max).

@@ -23,6 +23,18 @@ pub mod reconstruct;
 mod simd;
 pub mod solve;
 
+/// Measurement rows linearized at a point, the input of the factorizations: a factor's whitened
+/// Jacobian blocks and right-hand side (b = -S e). Re-exported as `factors::Linearization`.
+#[derive(Clone, Debug)]
+pub struct LinearizedRows {
+    /// Number of rows.
+    pub rows: usize,
+    /// Per key, the whitened block S J_k, row-major `rows x d_k`.
+    pub blocks: Vec<Vec<f64>>,
+    /// The whitened negative error -S e(x⁰).
+    pub rhs: Vec<f64>,
+}
+
 /// One block row of R: the variable at position `cols[0]` and its blocks to the right.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BlockRow {

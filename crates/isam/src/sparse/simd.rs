@@ -25,8 +25,7 @@ pub(crate) fn has_avx2_fma() -> bool {
 mod tests {
     use super::super::cholesky::{numeric_avx2, numeric_generic, symbolic, PlacedRows};
     use super::super::givens::{NewRows, Workspace};
-    use super::super::SqrtInformation;
-    use crate::factors::Linearization;
+    use super::super::{LinearizedRows as Linearization, SqrtInformation};
 
     /// A small deterministic generator (no dependency on the test crates' RNG).
     struct Lcg(u64);
