@@ -583,7 +583,7 @@ fn checks_catch_a_cycle_and_an_upward_import() {
     assert_eq!(cycles(&g(&[("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")])), vec![vec!["a".to_string(), "b".into(), "c".into(), "a".into()]]);
     assert!(cycles(&g(&[("a", "b"), ("b", "c"), ("a", "c")])).is_empty());
     // A module missing from the table is seen as such.
-    assert_eq!(layer("registry"), Some(4));
+    assert_eq!(layer("registry"), Some(5));
     assert_eq!(layer("nonexistent"), None);
-    assert!(format_graph(&scan).contains("  sparse [1] -> [factors]"));
+    assert!(format_graph(&scan).contains("  sparse [2] -> [factors]"));
 }

@@ -240,7 +240,8 @@ fn a_user_variable_solves_in_batch_like_dense_gauss_newton() {
     }
     let dense = dense_gauss_newton(&graph, &initial);
     for method in [Method::GaussNewton, Method::LevenbergMarquardt] {
-        let params = BatchParams { method, max_iterations: 100, ..Default::default() };
+        let params =
+            BatchParams { method, max_iterations: 100, relative_tolerance: 1e-14, step_tolerance: 1e-14, ..Default::default() };
         let result = optimize(&graph, &initial, &params).unwrap();
         let dist = support::values_distance(&dense, &result.values);
         assert!(dist < 1e-7, "{method:?}: batch differs from dense Gauss-Newton by {dist:e}");

@@ -123,11 +123,12 @@ fn user_defined_factor_cannot_be_saved_and_damaged_files_are_errors() {
     }
     let e = Isam::from_checkpoint_bytes(b"hello\n").unwrap_err();
     eprintln!("bad magic: {e}");
-    let future = text.replacen("version 1", "version 99", 1);
+    let future = text.replacen(&format!("version {}", isam::solver::CHECKPOINT_VERSION), "version 99", 1);
+    assert_ne!(future, text);
     let e = Isam::from_checkpoint_bytes(future.as_bytes()).unwrap_err();
     assert!(e.to_string().contains("version 99"), "{e}");
     eprintln!("future version: {e}");
-    let edited = text.replacen("\"pending_variables\":2", "\"pending_variables\":3", 1);
+    let edited = text.replacen("\"pending\":{\"variables\":2", "\"pending\":{\"variables\":3", 1);
     assert_ne!(edited, text);
     let e = Isam::from_checkpoint_bytes(edited.as_bytes()).unwrap_err();
     eprintln!("inconsistent sizes: {e}");
