@@ -8,8 +8,8 @@ use crate::convert::{
 use crate::errors::IntoPyResult;
 use crate::factors::extract;
 use crate::params::{from_kwargs, params_dict, to_py};
-use isam::sparse::SqrtInformation;
 use isam::covariance::Covariances;
+use isam::sparse::{RBlock, SqrtInformation};
 use isam::{BatchParams, IsamParams, Values};
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
@@ -17,28 +17,21 @@ use pyo3::types::{PyDict, PyTuple};
 
 /// Block positions (row, col) of the nonzero blocks of R, upper triangle, diagonal included.
 pub fn block_pattern(r: &SqrtInformation) -> (Vec<i64>, Vec<i64>) {
-    let (mut rows, mut cols) = (Vec::new(), Vec::new());
-    for (p, row) in r.rows().iter().enumerate() {
-        for &c in &row.cols {
-            rows.push(p as i64);
-            cols.push(c as i64);
-        }
-    }
-    (rows, cols)
+    r.blocks().map(|b| (b.row_position() as i64, b.col_position() as i64)).unzip()
 }
 
 /// Scalar (row, col) of every structural nonzero of R (upper triangle of the diagonal blocks and
-/// the full off-diagonal blocks); as many as `nnz_r`.
+/// the full off-diagonal blocks); as many as `nnz_r`. Scalar row by scalar row.
 pub fn scalar_pattern(r: &SqrtInformation) -> (Vec<i64>, Vec<i64>) {
     let n = r.nnz();
     let (mut rows, mut cols) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for (p, row) in r.rows().iter().enumerate() {
-        let o = r.scalar_offset(p);
-        for i in 0..row.dim() {
-            for (k, &c) in row.cols.iter().enumerate() {
-                let w = row.offsets[k + 1] - row.offsets[k];
-                let oc = r.scalar_offset(c);
-                for j in 0..w {
+    let blocks: Vec<RBlock<'_>> = r.blocks().collect();
+    for row in blocks.chunk_by(|a, b| a.row_position() == b.row_position()) {
+        let o = r.scalar_offset(row[0].row_position());
+        for i in 0..row[0].rows() {
+            for (k, block) in row.iter().enumerate() {
+                let oc = r.scalar_offset(block.col_position());
+                for j in 0..block.cols() {
                     if k == 0 && j < i {
                         continue;
                     }
@@ -51,25 +44,12 @@ pub fn scalar_pattern(r: &SqrtInformation) -> (Vec<i64>, Vec<i64>) {
     (rows, cols)
 }
 
-/// Dense R (n x n) and d (n).
+/// Dense R (n x n, row-major) and d (n).
 pub fn dense(r: &SqrtInformation) -> (Vec<f64>, Vec<f64>, usize) {
     let n = r.dim();
-    let mut m = vec![0.0; n * n];
-    let mut d = vec![0.0; n];
-    for (p, row) in r.rows().iter().enumerate() {
-        let o = r.scalar_offset(p);
-        let w = row.width();
-        for i in 0..row.dim() {
-            d[o + i] = row.rhs[i];
-            for (k, &c) in row.cols.iter().enumerate() {
-                let oc = r.scalar_offset(c);
-                for j in row.offsets[k]..row.offsets[k + 1] {
-                    m[(o + i) * n + oc + (j - row.offsets[k])] = row.values[i * w + j];
-                }
-            }
-        }
-    }
-    (m, d, n)
+    // to_dense() is column-major: its transpose's storage is R row-major
+    let m = r.to_dense().transpose().as_slice().to_vec();
+    (m, r.rhs_dense().as_slice().to_vec(), n)
 }
 
 fn pair<'py>(py: Python<'py>, (a, b): (Vec<i64>, Vec<i64>)) -> PyResult<Bound<'py, PyTuple>> {

@@ -23,8 +23,7 @@
 //! `cargo bench -p isam -- manhattan/cholesky`.
 
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
-use isam::sparse::cholesky::PlacedRows;
-use isam::sparse::givens::{NewRows, Workspace};
+use isam::sparse::{SqrtInformation, Workspace};
 use isam::{IsamParams, Key};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -80,17 +79,12 @@ fn bench_dataset(c: &mut Criterion, p: &Prepared) {
         let solver = &p.incremental;
         let system = solver.linear_system().expect("linear system");
         let (positions, lin) = system.last().expect("factors");
-        let rows = NewRows {
-            rows: lin.rows,
-            blocks: positions.iter().zip(&lin.blocks).map(|(&q, b)| (q, b.as_slice())).collect(),
-            rhs: &lin.rhs,
-        };
         let r = solver.sqrt_information();
         let mut ws = Workspace::default();
         g.bench_function("givens_add_rows/last_factor", |b| {
             b.iter_batched_ref(
                 || r.clone(),
-                |rc| black_box(rc.add_rows(&rows, &mut ws)),
+                |rc| black_box(rc.add_linearized_rows(positions, lin, &mut ws)),
                 BatchSize::LargeInput,
             )
         });
@@ -121,13 +115,11 @@ fn bench_dataset(c: &mut Criterion, p: &Prepared) {
     {
         let solver = &p.batch;
         let system = solver.linear_system().expect("linear system");
-        let placed: Vec<PlacedRows<'_>> =
-            system.iter().map(|(positions, lin)| PlacedRows { positions, linearization: lin }).collect();
         let dims = solver.graph().dims_by_position(&solver.ordering().order);
         g.bench_function("cholesky_factor", |b| {
-            b.iter(|| black_box(isam::sparse::cholesky::factor(&dims, &placed, None).expect("factor")))
+            b.iter(|| black_box(SqrtInformation::cholesky(&dims, &system).expect("factor")))
         });
-        g.bench_function("qr_factor", |b| b.iter(|| black_box(isam::sparse::qr::factor(&dims, &placed))));
+        g.bench_function("qr_factor", |b| b.iter(|| black_box(SqrtInformation::qr(&dims, &system))));
     }
 
     // All marginal covariances (fresh cache each time).

@@ -225,12 +225,16 @@ fn a_perturbed_r_is_caught() {
     assert!(check_covariances(&isam, isam.sqrt_information(), &mut rng).is_ok());
     // Perturb one off-diagonal entry of R (relative 1e-6) and one diagonal entry separately.
     let r = isam.sqrt_information();
-    let k = (0..r.len()).find(|&k| r.row(k).cols.len() > 1).unwrap();
-    for col in [r.row(k).dim(), 0] {
-        let mut rows = r.rows().to_vec();
-        let v = &mut rows[k].values[col];
+    let dims: Vec<usize> = (0..r.len()).map(|p| r.block_dim(p)).collect();
+    // the first off-diagonal block: row k, positions k and right
+    let block = r.blocks().find(|b| b.col_position() != b.row_position()).unwrap();
+    let (k, right) = (block.row_position(), block.col_position());
+    // its first entry in the first scalar row of block row k, then the row's first diagonal entry
+    for col in [r.scalar_offset(right), r.scalar_offset(k)] {
+        let mut dense = r.to_dense();
+        let v = &mut dense[(r.scalar_offset(k), col)];
         *v += 1e-6 * v.abs().max(1.0);
-        let perturbed = SqrtInformation::from_rows(rows);
+        let perturbed = SqrtInformation::from_dense(&dense, &r.rhs_dense(), &dims).unwrap();
         let res = check_covariances(&isam, &perturbed, &mut rng);
         assert!(res.is_err(), "a perturbed R (column {col} of row {k}) went unnoticed");
     }

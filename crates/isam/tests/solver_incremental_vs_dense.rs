@@ -174,16 +174,19 @@ fn oracle_detects_perturbed_r() {
     let (a, b) = dense_system(&isam);
     let r = isam.sqrt_information();
     assert!(check_factor(r, &a, &b, TOL_FACTOR).is_ok());
-    // Perturb one entry of R by a relative 1e-6 via a rebuilt SqrtInformation.
-    let mut rows = r.rows().to_vec();
-    let k = rows.len() / 2;
-    let w = rows[k].width();
-    rows[k].values[w - 1] += 1e-6 * rows[k].values[0].abs().max(1.0);
-    let bad = isam::sparse::SqrtInformation::from_rows(rows.clone());
+    // Perturb one entry of R by a relative 1e-6 via a rebuilt SqrtInformation: the last entry of
+    // the first scalar row of block row k.
+    let dims: Vec<usize> = (0..r.len()).map(|p| r.block_dim(p)).collect();
+    let k = r.len() / 2;
+    let last = r.blocks().filter(|b| b.row_position() == k).last().unwrap();
+    let (i, j) = (r.scalar_offset(k), r.scalar_offset(last.col_position()) + last.cols() - 1);
+    let mut dense = r.to_dense();
+    dense[(i, j)] += 1e-6 * dense[(i, i)].abs().max(1.0);
+    let bad = isam::sparse::SqrtInformation::from_dense(&dense, &r.rhs_dense(), &dims).unwrap();
     assert!(check_factor(&bad, &a, &b, TOL_FACTOR).is_err(), "perturbed R not detected");
-    let mut rows = r.rows().to_vec();
-    rows[k].rhs[0] += 1e-6;
-    let bad = isam::sparse::SqrtInformation::from_rows(rows);
+    let mut d = r.rhs_dense();
+    d[i] += 1e-6;
+    let bad = isam::sparse::SqrtInformation::from_dense(&r.to_dense(), &d, &dims).unwrap();
     assert!(check_factor(&bad, &a, &b, TOL_FACTOR).is_err(), "perturbed d not detected");
     // A perturbed A (one measurement dropped) is detected as well.
     let (a2, b2) = (a.rows(0, a.nrows() - 1).into_owned(), b.rows(0, b.nrows() - 1).into_owned());

@@ -16,26 +16,26 @@ use super::{BlockRow, LinearizedRows, SqrtInformation};
 
 /// One linearized factor placed in the ordering: the position of each of its blocks.
 #[derive(Clone, Copy, Debug)]
-pub struct PlacedRows<'a> {
+pub(crate) struct PlacedRows<'a> {
     /// Position of each Jacobian block of `linearization`.
-    pub positions: &'a [usize],
+    pub(crate) positions: &'a [usize],
     /// Whitened Jacobian blocks and rhs.
-    pub linearization: &'a LinearizedRows,
+    pub(crate) linearization: &'a LinearizedRows,
 }
 
 /// Levenberg-Marquardt damping added to the normal equations: H_ii += λ · clamp(H_ii, min, max).
 #[derive(Clone, Copy, Debug)]
-pub struct Damping {
+pub(crate) struct Damping {
     /// λ.
-    pub lambda: f64,
+    pub(crate) lambda: f64,
     /// Lower clamp of the diagonal scaling.
-    pub min_diagonal: f64,
+    pub(crate) min_diagonal: f64,
     /// Upper clamp of the diagonal scaling.
-    pub max_diagonal: f64,
+    pub(crate) max_diagonal: f64,
 }
 
 /// Symbolic block patterns of R's rows for the given factor patterns (positions per factor).
-pub fn symbolic<'a>(num_positions: usize, patterns: impl Iterator<Item = &'a [usize]>) -> Vec<Vec<usize>> {
+pub(crate) fn symbolic<'a>(num_positions: usize, patterns: impl Iterator<Item = &'a [usize]>) -> Vec<Vec<usize>> {
     let mut adj: Vec<Vec<usize>> = (0..num_positions).map(|k| vec![k]).collect();
     for pos in patterns {
         for &a in pos {
@@ -65,7 +65,7 @@ pub fn symbolic<'a>(num_positions: usize, patterns: impl Iterator<Item = &'a [us
 }
 
 /// Factor AᵀA (+ damping) into R with Rᵀd = Aᵀb. `dims[k]` is the dimension at position k.
-pub fn factor(
+pub(crate) fn factor(
     dims: &[usize],
     factors: &[PlacedRows<'_>],
     damping: Option<Damping>,
@@ -76,27 +76,54 @@ pub fn factor(
 /// The symbolic phase, reusable while the ordering and the factor patterns stay the same (every
 /// iteration of a batch optimization).
 #[derive(Clone, Debug)]
-pub struct Symbolic {
+pub(crate) struct Symbolic {
     dims: Vec<usize>,
     patterns: Vec<Vec<usize>>,
 }
 
 impl Symbolic {
     /// Row patterns of R for factors with the given positions; `dims[k]` is the dimension at k.
-    pub fn new<'a>(dims: &[usize], patterns: impl Iterator<Item = &'a [usize]>) -> Symbolic {
+    pub(crate) fn new<'a>(dims: &[usize], patterns: impl Iterator<Item = &'a [usize]>) -> Symbolic {
         Symbolic { dims: dims.to_vec(), patterns: symbolic(dims.len(), patterns) }
     }
 
     /// The numeric phase: R and d of the factors (whose positions must be those given to
     /// [`Symbolic::new`]), with optional damping.
-    pub fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+    pub(crate) fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
         numeric(&self.dims, self.patterns.clone(), factors, damping)
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
-    pub fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+    pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
         numeric(&self.dims, self.patterns, factors, damping)
     }
+}
+
+impl SqrtInformation {
+    /// R and d of a whole linear system by block Cholesky of AᵀA (the solver's batch
+    /// factorization): one entry per factor, the positions of its blocks and its linearized rows;
+    /// `dims[k]` is the dimension at position k. Rᵀd = Aᵀb.
+    ///
+    /// # Errors
+    /// The first pivot that vanishes (a variable the factors do not determine).
+    ///
+    /// # Panics
+    /// If a position is out of range or a block or rhs does not have the size its rows and position
+    /// give.
+    pub fn cholesky(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)]) -> Result<SqrtInformation, SingularPivot> {
+        factor(dims, &placed(dims, system), None)
+    }
+}
+
+/// The system as the kernels take it, checked.
+pub(crate) fn placed<'a>(dims: &[usize], system: &'a [(Vec<usize>, LinearizedRows)]) -> Vec<PlacedRows<'a>> {
+    system
+        .iter()
+        .map(|(positions, rows)| {
+            super::givens::check_system(dims.len(), |p| dims[p], positions, rows);
+            PlacedRows { positions, linearization: rows }
+        })
+        .collect()
 }
 
 fn numeric(

@@ -8,14 +8,14 @@
 //! right-hand side is the residual e of eq. 8.
 
 use super::solve::copy_small;
-use super::{BlockRow, SqrtInformation};
+use super::{BlockRow, LinearizedRows, SqrtInformation};
 
 /// (cos φ, sin φ) that zero β against α, by the rule of the paper (after eq. 10):
 /// (1, 0) if β = 0; (-α/(β√(1+(α/β)²)), 1/√(1+(α/β)²)) if |β| > |α|; else
 /// (1/√(1+(β/α)²), -β/(α√(1+(β/α)²))).
 /// Applied as `new_k = c·row_k − s·row_i`, `new_i = s·row_k + c·row_i`.
 #[inline]
-pub fn rotation(alpha: f64, beta: f64) -> (f64, f64) {
+pub(crate) fn rotation(alpha: f64, beta: f64) -> (f64, f64) {
     if beta == 0.0 {
         (1.0, 0.0)
     } else if beta.abs() > alpha.abs() {
@@ -42,16 +42,17 @@ fn rotate(a: &mut [f64], b: &mut [f64], c: f64, s: f64) {
 /// New measurement rows: `rows` scalar rows over the blocks at `positions` (any order; each block is
 /// row-major `rows x dim(position)`), with right-hand side `rhs`.
 #[derive(Clone, Debug)]
-pub struct NewRows<'a> {
+pub(crate) struct NewRows<'a> {
     /// Number of scalar rows.
-    pub rows: usize,
+    pub(crate) rows: usize,
     /// (position, row-major block) pairs.
-    pub blocks: Vec<(usize, &'a [f64])>,
+    pub(crate) blocks: Vec<(usize, &'a [f64])>,
     /// Right-hand side, one per row.
-    pub rhs: &'a [f64],
+    pub(crate) rhs: &'a [f64],
 }
 
-/// Reusable buffers for [`SqrtInformation::add_rows`].
+/// Reusable buffers of the Givens updates ([`SqrtInformation::add_linearized_rows`]): keep one per
+/// R, so that the updates of successive factors do not allocate.
 #[derive(Default, Debug, Clone)]
 pub struct Workspace {
     /// Pending rows: row-major with stride `stride`, columns from `column_offset` on.
@@ -132,7 +133,7 @@ impl SqrtInformation {
     /// For each block row K met (the smallest position left in the pending rows), R's row takes the
     /// union of its pattern and the pending pattern (fill-in), the pending rows are laid out on that
     /// pattern, and the rotations run in place on R's panel and the pending rows.
-    pub fn add_rows(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
+    pub(crate) fn add_rows(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
             // SAFETY: the CPU has the features.
@@ -260,9 +261,35 @@ impl SqrtInformation {
     }
 }
 
+impl SqrtInformation {
+    /// Eliminate one factor's linearized rows, whose blocks are at `positions` (one per block of
+    /// `rows`, each below [`SqrtInformation::len`]), into R and d by Givens rotations (paper III-B):
+    /// the solver's incremental update. Returns the number of rotations applied.
+    ///
+    /// # Panics
+    /// If a position is out of range or a block or the rhs does not have the size `rows.rows` and the
+    /// position's dimension give.
+    pub fn add_linearized_rows(&mut self, positions: &[usize], rows: &LinearizedRows, ws: &mut Workspace) -> usize {
+        check_system(self.len(), |p| self.block_dim(p), positions, rows);
+        let new = NewRows { rows: rows.rows, blocks: positions.iter().zip(&rows.blocks).map(|(&p, b)| (p, b.as_slice())).collect(), rhs: &rows.rhs };
+        self.add_rows(&new, ws)
+    }
+}
+
+/// Panics unless `rows` has one block per position, each position below `len` and each block of
+/// `rows.rows x dim(position)` scalars, and a rhs of `rows.rows`.
+pub(crate) fn check_system(len: usize, dim: impl Fn(usize) -> usize, positions: &[usize], rows: &LinearizedRows) {
+    assert_eq!(positions.len(), rows.blocks.len(), "one position per Jacobian block");
+    assert_eq!(rows.rhs.len(), rows.rows, "one rhs entry per row");
+    for (&p, block) in positions.iter().zip(&rows.blocks) {
+        assert!(p < len, "position {p} out of range ({len} positions)");
+        assert_eq!(block.len(), rows.rows * dim(p), "block at position {p} has the wrong size");
+    }
+}
+
 impl BlockRow {
     /// Entry (i, j) of the diagonal block.
-    pub fn diag(&self, i: usize, j: usize) -> f64 {
+    pub(crate) fn diag(&self, i: usize, j: usize) -> f64 {
         self.values[i * self.width() + j]
     }
 }

@@ -3,25 +3,46 @@
 //! After QR factorization of the whitened measurement Jacobian, A = Q [R; 0] (eq. 7) and
 //! ||Aθ - b||² = ||Rθ - d||² + ||e||² (eq. 8), so the least-squares solution solves Rθ = d (eq. 9).
 //!
-//! Storage: one [`BlockRow`] per variable, in the current elimination order ("position"). A block row
+//! Storage: one block row per variable, in the current elimination order ("position"). A block row
 //! is a dense row-major panel of `d x width` scalars: the variable's upper-triangular diagonal block
 //! followed by the dense blocks to its right, in ascending position, so that each scalar row of R is
-//! one contiguous slice (the Givens rotations of [`givens`] and the back-substitution of [`solve`]
-//! stream over it). Everything here is in positions; the solver maps positions to variables.
+//! one contiguous slice (the Givens rotations and the back-substitution stream over it). Everything
+//! here is in positions; the solver maps positions to variables. This module holds rows, columns and
+//! numbers only: it imports no other module of the crate.
 //!
-//! - [`givens`]: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B).
-//! - [`cholesky`]: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A), the default.
-//! - [`qr`]: batch factorization by Givens QR of A into an empty R (selectable, slower).
-//! - [`solve`]: back-substitution Rθ = d and forward substitution Rᵀy = b.
-//! - [`reconstruct`]: dense R, RᵀR and Rᵀd, the test oracle.
+//! Inside the crate (private modules):
+//! - `givens`: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B).
+//! - `cholesky`: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A), the default.
+//! - `qr`: batch factorization by Givens QR of A into an empty R (selectable, slower).
+//! - `solve`: back-substitution Rθ = d.
+//! - `reconstruct`: dense R, RᵀR and Rᵀd, the test oracle, and R from dense matrices.
 //! - `simd`: the kernels above compiled for AVX2 + FMA as well, chosen at run time.
+//!
+//! # Public surface
+//! A user reads R through [`SqrtInformation`]'s accessors: sizes, the blocks
+//! ([`SqrtInformation::blocks`], [`RBlock`]), the dense exports ([`SqrtInformation::to_dense`],
+//! [`SqrtInformation::rhs_dense`], [`SqrtInformation::information_dense`],
+//! [`SqrtInformation::information_vector_dense`]) and the solve [`SqrtInformation::back_substitute`].
+//! [`SqrtInformation::from_dense`] builds an R to experiment with (the tests perturb R this way).
+//! The block rows themselves, their panels and the kernels' argument types stay inside the crate, so
+//! that their layout can change.
+//!
+//! The kernels stay benchmarkable from outside (`benches/kernels.rs`) through three entry points on
+//! the input the solver itself exposes (`Isam::linear_system`, one [`LinearizedRows`] per factor
+//! with its positions), rather than through their internal argument types:
+//! [`SqrtInformation::cholesky`], [`SqrtInformation::qr`] and
+//! [`SqrtInformation::add_linearized_rows`] (with its reusable, opaque [`Workspace`]). Each is a thin
+//! wrapper that checks the input and calls the kernel the solver uses.
 
-pub mod cholesky;
-pub mod givens;
-pub mod qr;
-pub mod reconstruct;
+pub(crate) mod cholesky;
+pub(crate) mod givens;
+pub(crate) mod qr;
+mod reconstruct;
 mod simd;
-pub mod solve;
+pub(crate) mod solve;
+
+pub use givens::Workspace;
+pub use solve::SingularPivot;
 
 /// Measurement rows linearized at a point, the input of the factorizations: a factor's whitened
 /// Jacobian blocks and right-hand side (b = -S e). Re-exported as `factors::Linearization`.
@@ -35,46 +56,47 @@ pub struct LinearizedRows {
     pub rhs: Vec<f64>,
 }
 
-/// One block row of R: the variable at position `cols[0]` and its blocks to the right.
+/// One block row of R: the variable at position `cols[0]` and its blocks to the right. Serialized
+/// by the checkpoints under these field names.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct BlockRow {
+pub(crate) struct BlockRow {
     /// Positions of the blocks in this row, ascending; `cols[0]` is the row's own position.
-    pub cols: Vec<usize>,
+    pub(crate) cols: Vec<usize>,
     /// Scalar column offset of each block inside the panel; `offsets[k+1] - offsets[k]` is the
     /// dimension of block `k`, and the last entry is the panel width.
-    pub offsets: Vec<usize>,
+    pub(crate) offsets: Vec<usize>,
     /// Row-major panel, `dim x width`; the first `dim x dim` block is upper triangular.
-    pub values: Vec<f64>,
+    pub(crate) values: Vec<f64>,
     /// The rows' part of d.
-    pub rhs: Vec<f64>,
+    pub(crate) rhs: Vec<f64>,
 }
 
 impl BlockRow {
     /// An empty row (all zeros) for a new variable at `position` of dimension `dim` (paper III-B).
-    pub fn empty(position: usize, dim: usize) -> BlockRow {
+    pub(crate) fn empty(position: usize, dim: usize) -> BlockRow {
         BlockRow { cols: vec![position], offsets: vec![0, dim], values: vec![0.0; dim * dim], rhs: vec![0.0; dim] }
     }
     /// The row's dimension (its variable's).
-    pub fn dim(&self) -> usize {
+    pub(crate) fn dim(&self) -> usize {
         self.rhs.len()
     }
     /// Panel width in scalars.
-    pub fn width(&self) -> usize {
+    pub(crate) fn width(&self) -> usize {
         *self.offsets.last().unwrap_or(&0)
     }
     /// Scalar row `i` of the panel.
-    pub fn row(&self, i: usize) -> &[f64] {
+    pub(crate) fn row(&self, i: usize) -> &[f64] {
         let w = self.width();
         &self.values[i * w..(i + 1) * w]
     }
     /// Index of the block at `position` in `cols`, if present.
-    pub fn find(&self, position: usize) -> Option<usize> {
+    pub(crate) fn find(&self, position: usize) -> Option<usize> {
         self.cols.binary_search(&position).ok()
     }
     /// Whether this row is well formed as block row `k` of an R whose positions have dimensions
     /// `dims`: `cols[0] == k`, ascending positions below `dims.len()`, offsets from 0 growing by
     /// each block's dimension, and `values` / `rhs` of the sizes these give.
-    pub fn fits(&self, k: usize, dims: &[usize]) -> bool {
+    pub(crate) fn fits(&self, k: usize, dims: &[usize]) -> bool {
         self.cols.first() == Some(&k)
             && self.cols.windows(2).all(|w| w[0] < w[1])
             && self.cols.last().is_some_and(|&c| c < dims.len())
@@ -85,7 +107,7 @@ impl BlockRow {
             && self.offsets.last().and_then(|w| w.checked_mul(dims[k])) == Some(self.values.len())
     }
     /// Structural nonzeros of this row in R's upper triangle.
-    pub fn nnz(&self) -> usize {
+    pub(crate) fn nnz(&self) -> usize {
         let d = self.dim();
         d * (d + 1) / 2 + d * (self.width() - d)
     }
@@ -138,23 +160,25 @@ impl PartialEq for SqrtInformation {
 
 impl SqrtInformation {
     /// An empty factor.
-    pub fn new() -> SqrtInformation {
+    pub(crate) fn new() -> SqrtInformation {
         SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), nnz: Some(0) }
     }
     /// Empty rows for variables of the given dimensions, in position order.
-    pub fn with_dims(dims: &[usize]) -> SqrtInformation {
+    pub(crate) fn with_dims(dims: &[usize]) -> SqrtInformation {
         let mut r = SqrtInformation::new();
         for &d in dims {
             r.push_variable(d);
         }
         r
     }
-    /// Build from complete block rows (position `k` must be `rows[k]`).
+    /// Build from complete block rows (position `k` must be `rows[k]`); the tests' way to build an R
+    /// by hand.
     ///
     /// # Panics
     /// If a row is malformed ([`BlockRow::fits`], with each position's dimension that of its own
     /// row's `rhs`).
-    pub fn from_rows(rows: Vec<BlockRow>) -> SqrtInformation {
+    #[cfg(test)]
+    pub(crate) fn from_rows(rows: Vec<BlockRow>) -> SqrtInformation {
         let dims: Vec<usize> = rows.iter().map(|r| r.rhs.len()).collect();
         for (k, row) in rows.iter().enumerate() {
             assert!(row.fits(k, &dims), "block row {k} of R is malformed (pattern, offsets or sizes)");
@@ -180,7 +204,7 @@ impl SqrtInformation {
         self.rows
     }
     /// Extend R by an empty block row and column, d by zeros (paper III-B); returns the position.
-    pub fn push_variable(&mut self, dim: usize) -> usize {
+    pub(crate) fn push_variable(&mut self, dim: usize) -> usize {
         let position = self.rows.len();
         self.rows.push(BlockRow::empty(position, dim));
         if let Some(nnz) = &mut self.nnz {
@@ -276,16 +300,32 @@ impl SqrtInformation {
         self.scalar_offsets[position]
     }
     /// The block row at `position`.
-    pub fn row(&self, position: usize) -> &BlockRow {
+    pub(crate) fn row(&self, position: usize) -> &BlockRow {
         &self.rows[position]
     }
     /// All block rows.
-    pub fn rows(&self) -> &[BlockRow] {
+    pub(crate) fn rows(&self) -> &[BlockRow] {
         &self.rows
     }
     /// Structural nonzeros of R's upper triangle (scalar).
     pub fn nnz(&self) -> usize {
         self.nnz.unwrap_or_else(|| self.rows.iter().map(|r| r.nnz()).sum())
+    }
+    /// The blocks of R, block row by block row (ascending position), each row's diagonal block first
+    /// and then its blocks to the right in ascending position: R's structural nonzeros.
+    pub fn blocks(&self) -> impl Iterator<Item = RBlock<'_>> + '_ {
+        self.rows.iter().enumerate().flat_map(|(k, row)| {
+            let (rows, width) = (row.dim(), row.width());
+            row.cols.iter().enumerate().map(move |(b, &col_position)| RBlock {
+                row_position: k,
+                col_position,
+                rows,
+                cols: row.offsets[b + 1] - row.offsets[b],
+                offset: row.offsets[b],
+                width,
+                panel: &row.values,
+            })
+        })
     }
     /// Row `k`'s panel grew by `columns` scalar columns (fill-in): keep the nonzero count current.
     pub(crate) fn note_fill(&mut self, k: usize, columns: usize) {
@@ -303,6 +343,58 @@ impl SqrtInformation {
     }
     pub(crate) fn add_residual(&mut self, r2: f64) {
         self.residual_squared += r2;
+    }
+}
+
+/// One block of R, from [`SqrtInformation::blocks`]: the `rows() x cols()` block of the rows of the
+/// variable at position `row_position()` and the columns of the one at `col_position()` (at or right
+/// of the diagonal). The diagonal block (`row_position() == col_position()`) is upper triangular.
+#[derive(Clone, Copy, Debug)]
+pub struct RBlock<'a> {
+    row_position: usize,
+    col_position: usize,
+    rows: usize,
+    cols: usize,
+    /// The block's first column in its row's panel.
+    offset: usize,
+    /// The panel's width.
+    width: usize,
+    /// The block row's row-major panel.
+    panel: &'a [f64],
+}
+
+impl<'a> RBlock<'a> {
+    /// Position of the block's rows (its block row).
+    pub fn row_position(&self) -> usize {
+        self.row_position
+    }
+    /// Position of the block's columns; at least [`RBlock::row_position`].
+    pub fn col_position(&self) -> usize {
+        self.col_position
+    }
+    /// Number of scalar rows (the dimension at `row_position()`).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+    /// Number of scalar columns (the dimension at `col_position()`).
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+    /// Scalar row `i` of the block, `cols()` values (row-major storage). In a diagonal block the
+    /// entries left of the diagonal are not part of R: they are zero in every R the solver builds,
+    /// and [`RBlock::get`] and the dense exports read them as zero.
+    pub fn row(&self, i: usize) -> &'a [f64] {
+        assert!(i < self.rows, "row {i} of a block with {} rows", self.rows);
+        let start = i * self.width + self.offset;
+        &self.panel[start..start + self.cols]
+    }
+    /// Entry `(i, j)` of the block (zero below the diagonal of a diagonal block).
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        if self.row_position == self.col_position && j < i {
+            0.0
+        } else {
+            self.row(i)[j]
+        }
     }
 }
 
@@ -325,6 +417,32 @@ mod tests {
         let mut theta = vec![0.0; 4];
         r.back_substitute(&mut theta).unwrap();
         assert!(theta.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn blocks_and_the_dense_export_agree_and_from_dense_inverts_it() {
+        let r = SqrtInformation::from_rows(two_rows());
+        let dense = r.to_dense();
+        let blocks: Vec<RBlock<'_>> = r.blocks().collect();
+        let shape: Vec<_> = blocks.iter().map(|b| (b.row_position(), b.col_position(), b.rows(), b.cols())).collect();
+        assert_eq!(shape, vec![(0, 0, 2, 2), (0, 1, 2, 2), (1, 1, 2, 2)]);
+        let nnz: usize = blocks.iter().map(|b| if b.row_position() == b.col_position() { b.rows() * (b.rows() + 1) / 2 } else { b.rows() * b.cols() }).sum();
+        assert_eq!(nnz, r.nnz());
+        for b in &blocks {
+            let (o, c) = (r.scalar_offset(b.row_position()), r.scalar_offset(b.col_position()));
+            for i in 0..b.rows() {
+                for j in 0..b.cols() {
+                    assert_eq!(b.get(i, j), dense[(o + i, c + j)]);
+                }
+            }
+        }
+        assert_eq!(blocks[1].row(1), &[0.3, 0.4]);
+        let back = SqrtInformation::from_dense(&dense, &r.rhs_dense(), &[2, 2]).unwrap();
+        assert_eq!(back, r);
+        let mut lower = dense.clone();
+        lower[(1, 0)] = 1.0;
+        assert!(SqrtInformation::from_dense(&lower, &r.rhs_dense(), &[2, 2]).is_err());
+        assert!(SqrtInformation::from_dense(&dense, &r.rhs_dense(), &[2, 1]).is_err());
     }
 
     #[test]

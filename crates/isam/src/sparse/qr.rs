@@ -5,10 +5,10 @@
 
 use super::cholesky::PlacedRows;
 use super::givens::{NewRows, Workspace};
-use super::SqrtInformation;
+use super::{LinearizedRows, SqrtInformation};
 
 /// R and d of A = Q[R; 0], Q^T b = [d; e], by Givens rotations into an empty factor.
-pub fn factor(dims: &[usize], factors: &[PlacedRows<'_>]) -> SqrtInformation {
+pub(crate) fn factor(dims: &[usize], factors: &[PlacedRows<'_>]) -> SqrtInformation {
     let mut r = SqrtInformation::with_dims(dims);
     let mut order: Vec<usize> = (0..factors.len()).collect();
     order.sort_by_key(|&f| factors[f].positions.iter().copied().min().unwrap_or(usize::MAX));
@@ -24,4 +24,16 @@ pub fn factor(dims: &[usize], factors: &[PlacedRows<'_>]) -> SqrtInformation {
         r.add_rows(&rows, &mut ws);
     }
     r
+}
+
+impl SqrtInformation {
+    /// R and d of a whole linear system by Givens QR into an empty R (the solver's
+    /// `--factorization qr`): arguments as [`SqrtInformation::cholesky`]. Never fails: a variable
+    /// the factors do not determine leaves a zero pivot, which the back-substitution reports.
+    ///
+    /// # Panics
+    /// As [`SqrtInformation::cholesky`].
+    pub fn qr(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)]) -> SqrtInformation {
+        factor(dims, &super::cholesky::placed(dims, system))
+    }
 }

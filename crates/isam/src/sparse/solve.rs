@@ -1,8 +1,7 @@
-//! Triangular solves with the block-row R (paper eq. 9, and eqs. 16-17 for covariances).
+//! The triangular solve with the block-row R (paper eq. 9).
 //!
 //! Back-substitution Rθ = d runs block row by block row from the bottom:
-//! θ_K = R_KK⁻¹ (d_K - Σ_{J>K} R_KJ θ_J). Forward substitution Rᵀy = b runs from the top, scattering
-//! each solved block into the rows below it.
+//! θ_K = R_KK⁻¹ (d_K - Σ_{J>K} R_KJ θ_J).
 
 use super::SqrtInformation;
 
@@ -44,7 +43,7 @@ impl ThetaView {
 }
 
 /// Relative size below which a pivot counts as zero.
-pub const PIVOT_TOLERANCE: f64 = 1e-12;
+pub(crate) const PIVOT_TOLERANCE: f64 = 1e-12;
 
 impl SqrtInformation {
     /// Solve Rθ = d by back-substitution into `theta` (length n, scalar position order).
@@ -57,7 +56,7 @@ impl SqrtInformation {
     /// Back-substitution that also refuses pivots negligible against a scale: with
     /// `Some((scale_squared, tolerance))`, a pivot with r_ii² ≤ tolerance² · scale_squared[i] (e.g. the
     /// squared column norms of A) is reported as singular. The check is fused into the solve.
-    pub fn back_substitute_checked(&self, theta: &mut [f64], scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    pub(crate) fn back_substitute_checked(&self, theta: &mut [f64], scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         self.back_substitute_from(theta, 0, scale)
     }
 
@@ -66,7 +65,7 @@ impl SqrtInformation {
     /// involve θ of their own positions and later ones only, and θ of the suffix is the solution of
     /// the suffix's own triangular system R_SS θ_S = d_S. Pivot checks as in
     /// [`SqrtInformation::back_substitute_checked`].
-    pub fn back_substitute_from(&self, theta: &mut [f64], first: usize, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    pub(crate) fn back_substitute_from(&self, theta: &mut [f64], first: usize, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         // (checked in release too: the kernels read θ through R's index without bounds checks)
         assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         let view = ThetaView::new(theta);
@@ -190,68 +189,6 @@ impl SqrtInformation {
             theta.set(base + i, acc * inverse_pivot);
         }
         Ok(())
-    }
-
-    /// Solve Rᵀy = b by forward substitution, in place (`b` becomes y; length n, position order).
-    pub fn forward_substitute_transposed(&self, b: &mut [f64]) -> Result<(), SingularPivot> {
-        for k in 0..self.len() {
-            let row = self.row(k);
-            let d = row.dim();
-            let w = row.width();
-            let base = self.scalar_offset(k);
-            // Diagonal block: R_KKᵀ y_K = b_K (lower-triangular solve).
-            for i in 0..d {
-                let mut acc = b[base + i];
-                for j in 0..i {
-                    acc -= row.values[j * w + i] * b[base + j];
-                }
-                let pivot = row.values[i * w + i];
-                if pivot == 0.0 || !pivot.is_finite() {
-                    return Err(SingularPivot { position: k, row: i, pivot });
-                }
-                b[base + i] = acc / pivot;
-            }
-            // Scatter: b_J -= R_KJᵀ y_K for the blocks to the right.
-            for (bi, &p) in row.cols.iter().enumerate().skip(1) {
-                let (o0, o1) = (row.offsets[bi], row.offsets[bi + 1]);
-                let pb = self.scalar_offset(p);
-                for i in 0..d {
-                    let y = b[base + i];
-                    if y == 0.0 {
-                        continue;
-                    }
-                    let r = &row.values[i * w + o0..i * w + o1];
-                    for (c, rv) in r.iter().enumerate() {
-                        b[pb + c] -= rv * y;
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// R·x (length n), used by the dog-leg step and tests.
-    pub fn multiply(&self, x: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; self.dim()];
-        for k in 0..self.len() {
-            let row = self.row(k);
-            let w = row.width();
-            let base = self.scalar_offset(k);
-            for i in 0..row.dim() {
-                let r = &row.values[i * w..(i + 1) * w];
-                let mut acc = 0.0;
-                for (b, &p) in row.cols.iter().enumerate() {
-                    let (o0, o1) = (row.offsets[b], row.offsets[b + 1]);
-                    let ps = self.scalar_offset(p);
-                    let lo = if b == 0 { i } else { 0 };
-                    for c in lo..(o1 - o0) {
-                        acc += r[o0 + c] * x[ps + c];
-                    }
-                }
-                out[base + i] = acc;
-            }
-        }
-        out
     }
 }
 

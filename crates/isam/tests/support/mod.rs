@@ -168,24 +168,26 @@ pub fn r_normal_equations_sparse(r: &SqrtInformation) -> (DMatrix<f64>, DVector<
     let mut rtr = DMatrix::zeros(n, n);
     let mut rtd = DVector::zeros(n);
     let mut idx: Vec<(usize, f64)> = Vec::new();
-    for row in r.rows() {
-        for i in 0..row.dim() {
+    let d = r.rhs_dense();
+    let blocks: Vec<_> = r.blocks().collect();
+    for row in blocks.chunk_by(|a, b| a.row_position() == b.row_position()) {
+        let base = r.scalar_offset(row[0].row_position());
+        for i in 0..row[0].rows() {
             idx.clear();
-            let vals = row.row(i);
-            for (b, &p) in row.cols.iter().enumerate() {
-                let ps = r.scalar_offset(p);
-                for c in 0..(row.offsets[b + 1] - row.offsets[b]) {
+            for (b, block) in row.iter().enumerate() {
+                let ps = r.scalar_offset(block.col_position());
+                for c in 0..block.cols() {
                     if b == 0 && c < i {
                         continue;
                     }
-                    let v = vals[row.offsets[b] + c];
+                    let v = block.row(i)[c];
                     if v != 0.0 {
                         idx.push((ps + c, v));
                     }
                 }
             }
             for &(j, v) in &idx {
-                rtd[j] += v * row.rhs[i];
+                rtd[j] += v * d[base + i];
                 for &(k, w) in &idx {
                     rtr[(j, k)] += v * w;
                 }
@@ -265,13 +267,19 @@ pub fn check_factor_ne(r: &SqrtInformation, ne: &NormalEquations, tol: f64) -> R
     if r.dim() != ne.ata.ncols() {
         return Err(format!("R has dimension {} but A has {} columns", r.dim(), ne.ata.ncols()));
     }
-    for (k, row) in r.rows().iter().enumerate() {
-        if row.cols.first() != Some(&k) || row.cols.windows(2).any(|w| w[0] >= w[1]) {
-            return Err(format!("block row {k} has columns {:?}: not upper triangular / not ascending", row.cols));
+    let blocks: Vec<_> = r.blocks().collect();
+    for row in blocks.chunk_by(|a, b| a.row_position() == b.row_position()) {
+        let k = row[0].row_position();
+        let cols: Vec<usize> = row.iter().map(|b| b.col_position()).collect();
+        if cols[0] != k || cols.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(format!("block row {k} has columns {cols:?}: not upper triangular / not ascending"));
         }
-        if row.values.iter().chain(&row.rhs).any(|v| !v.is_finite()) {
-            return Err(format!("block row {k} of R or d has non-finite entries"));
+        if row.iter().any(|b| (0..b.rows()).any(|i| b.row(i).iter().any(|v| !v.is_finite()))) {
+            return Err(format!("block row {k} of R has non-finite entries"));
         }
+    }
+    if r.rhs_dense().iter().any(|v| !v.is_finite()) {
+        return Err("d has non-finite entries".to_string());
     }
     let (e1, e2) = factor_errors(r, &ne.ata, &ne.atb, ne.a_fro, ne.b_norm);
     if !(e1 <= tol) {
@@ -364,7 +372,8 @@ pub fn check_all_with(
     tol_solution: f64,
 ) -> Result<(), String> {
     let r = isam.sqrt_information();
-    let counted: usize = r.rows().iter().map(|row| row.nnz()).sum();
+    let counted: usize =
+        r.blocks().map(|b| if b.row_position() == b.col_position() { b.rows() * (b.rows() + 1) / 2 } else { b.rows() * b.cols() }).sum();
     if r.nnz() != counted {
         return Err(format!("nnz(R) is {} but its rows hold {counted}", r.nnz()));
     }
