@@ -128,6 +128,8 @@ impl fmt::Display for VariableKind {
 trait ErasedManifold: fmt::Debug + Send + Sync {
     fn kind(&self) -> VariableKind;
     fn retract(&self, delta: &[f64]) -> Variable;
+    /// `out = self ⊕ δ` in place when `out` is of the same type (no allocation); false otherwise.
+    fn retract_into(&self, delta: &[f64], out: &mut dyn ErasedManifold) -> bool;
     fn local(&self, other: &dyn ErasedManifold) -> Option<Vec<f64>>;
     fn local_jacobian(&self, other: &dyn ErasedManifold) -> Option<Vec<f64>>;
     fn to_saved(&self) -> Vec<f64>;
@@ -135,6 +137,7 @@ trait ErasedManifold: fmt::Debug + Send + Sync {
     fn clone_box(&self) -> Box<dyn ErasedManifold>;
     fn eq_dyn(&self, other: &dyn ErasedManifold) -> bool;
     fn as_any(&self) -> &dyn Any;
+    fn as_any_mut(&mut self) -> &mut dyn Any;
 }
 
 impl<T: Manifold> ErasedManifold for T {
@@ -143,6 +146,15 @@ impl<T: Manifold> ErasedManifold for T {
     }
     fn retract(&self, delta: &[f64]) -> Variable {
         Variable::new(Manifold::retract(self, delta))
+    }
+    fn retract_into(&self, delta: &[f64], out: &mut dyn ErasedManifold) -> bool {
+        match out.as_any_mut().downcast_mut::<T>() {
+            Some(out) => {
+                *out = Manifold::retract(self, delta);
+                true
+            }
+            None => false,
+        }
     }
     fn local(&self, other: &dyn ErasedManifold) -> Option<Vec<f64>> {
         other.as_any().downcast_ref::<T>().map(|o| Manifold::local(self, o))
@@ -163,6 +175,9 @@ impl<T: Manifold> ErasedManifold for T {
         other.as_any().downcast_ref::<T>() == Some(self)
     }
     fn as_any(&self) -> &dyn Any {
+        self
+    }
+    fn as_any_mut(&mut self) -> &mut dyn Any {
         self
     }
 }
@@ -200,6 +215,13 @@ impl Variable {
     /// x ⊕ δ in the variable's chart; `delta.len()` must equal [`Variable::dim`].
     pub fn retract(&self, delta: &[f64]) -> Variable {
         self.0.retract(delta)
+    }
+    /// Set `self` to `base ⊕ δ`, reusing `self`'s storage when it is of `base`'s kind (the batch
+    /// solvers retract every variable per iteration into one buffer).
+    pub fn retract_from(&mut self, base: &Variable, delta: &[f64]) {
+        if !base.0.retract_into(delta, self.0.as_mut()) {
+            *self = base.retract(delta);
+        }
     }
     /// The tangent vector δ with self ⊕ δ = other; both must be of the same kind.
     pub fn local(&self, other: &Variable) -> Result<Vec<f64>> {

@@ -166,16 +166,15 @@ pub(crate) fn solve(graph: &FactorGraph, ordering: &Ordering, r: &SqrtInformatio
     Ok(delta)
 }
 
-/// x ⊕ δ with δ in position order.
-pub(crate) fn retract_all(ordering: &Ordering, r: &SqrtInformation, x: &[Variable], delta: &[f64]) -> Vec<Variable> {
-    x.iter()
-        .enumerate()
-        .map(|(v, value)| {
-            let p = ordering.position[v];
-            let o = r.scalar_offset(p);
-            value.retract(&delta[o..o + value.dim()])
-        })
-        .collect()
+/// out = x ⊕ δ with δ in position order, reusing `out`'s values (one buffer per optimization).
+pub(crate) fn retract_all(ordering: &Ordering, r: &SqrtInformation, x: &[Variable], delta: &[f64], out: &mut Vec<Variable>) {
+    if out.len() != x.len() {
+        *out = x.to_vec();
+    }
+    for (v, (value, target)) in x.iter().zip(out.iter_mut()).enumerate() {
+        let o = r.scalar_offset(ordering.position[v]);
+        target.retract_from(value, &delta[o..o + value.dim()]);
+    }
 }
 
 /// A·v, per factor rows concatenated; v in position order.
@@ -245,6 +244,8 @@ pub(crate) fn optimize_indexed(
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
     let mut lins = linearize_all(graph, &x)?;
     let mut r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
+    // x ⊕ δ of each step, swapped with x when accepted
+    let mut candidate: Vec<Variable> = Vec::new();
     let converged_by = |old: f64, new: f64, step: f64| -> bool {
         new <= params.absolute_tolerance
             || (old - new).abs() <= params.relative_tolerance * old
@@ -254,7 +255,8 @@ pub(crate) fn optimize_indexed(
         Method::GaussNewton => {
             for _ in 0..params.max_iterations {
                 let delta = solve(graph, &ordering, &r)?;
-                x = retract_all(&ordering, &r, &x, &delta);
+                retract_all(&ordering, &r, &x, &delta, &mut candidate);
+                std::mem::swap(&mut x, &mut candidate);
                 let new = check_chi2(graph.chi2(&x)?, "after a Gauss-Newton step")?;
                 stats.iterations += 1;
                 stats.chi2_history.push(new);
@@ -278,10 +280,10 @@ pub(crate) fn optimize_indexed(
                     let step = factor_symbolic(graph, &ordering, &symbolic, &positions, &lins, Some(damping))
                         .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
-                        let candidate = retract_all(&ordering, &rd, &x, &delta);
+                        retract_all(&ordering, &rd, &x, &delta, &mut candidate);
                         let new = graph.chi2(&candidate)?;
                         if new.is_finite() && new <= chi2 {
-                            x = candidate;
+                            std::mem::swap(&mut x, &mut candidate);
                             stats.iterations += 1;
                             stats.chi2_history.push(new);
                             let done = converged_by(chi2, new, max_abs(&delta));
@@ -338,7 +340,7 @@ pub(crate) fn optimize_indexed(
                 let ad = jacobian_times(&lins, &positions, &r, &delta);
                 let b: Vec<f64> = lins.iter().flat_map(|l| l.rhs.iter().copied()).collect();
                 let predicted = 2.0 * b.iter().zip(&ad).map(|(x, y)| x * y).sum::<f64>() - ad.iter().map(|v| v * v).sum::<f64>();
-                let candidate = retract_all(&ordering, &r, &x, &delta);
+                retract_all(&ordering, &r, &x, &delta, &mut candidate);
                 let new = graph.chi2(&candidate)?;
                 let rho = if predicted > 0.0 && new.is_finite() { (chi2 - new) / predicted } else { -1.0 };
                 let step_norm = norm(&delta);
@@ -348,7 +350,7 @@ pub(crate) fn optimize_indexed(
                     radius = 0.5 * step_norm.min(radius);
                 }
                 if rho > 0.0 && new <= chi2 {
-                    x = candidate;
+                    std::mem::swap(&mut x, &mut candidate);
                     stats.iterations += 1;
                     stats.chi2_history.push(new);
                     let done = converged_by(chi2, new, max_abs(&delta));
