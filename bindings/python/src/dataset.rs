@@ -74,15 +74,15 @@ impl Dataset {
     }
     /// Entries as (line, kind, keys): the 1-based source line (0 for the gauge prior), the
     /// measurement kind ("Prior", "BetweenPose2", ...) and the variable keys.
-    fn entries(&self) -> Vec<(usize, &'static str, Vec<u64>)> {
+    fn entries(&self) -> Vec<(usize, String, Vec<u64>)> {
         self.inner
             .entries
             .iter()
             .map(|e| {
                 (
                     e.line,
-                    e.measurement.line_kind(),
-                    e.measurement.keys().iter().map(|k| k.0).collect(),
+                    e.factor.name().to_string(),
+                    e.keys().iter().map(|k| k.0).collect(),
                 )
             })
             .collect()
@@ -92,9 +92,7 @@ impl Dataset {
         let l = PyList::empty(py);
         for e in &self.inner.entries {
             l.append(
-                AnyFactor::from_measurement(&e.measurement)
-                    .py()?
-                    .into_py(py)?,
+                AnyFactor(e.factor.clone()).into_py(py)?,
             )?;
         }
         Ok(l)
@@ -210,7 +208,7 @@ impl RunResult {
     /// "incremental" or "batch".
     #[getter]
     fn mode(&self) -> String {
-        self.stats.mode.clone()
+        self.stats.mode.name().to_string()
     }
     /// 2 or 3.
     #[getter]

@@ -12,116 +12,43 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use pyo3::PyClassInitializer;
 
-/// One built-in factor.
+/// Any Rust factor, built-in or not: what a Python factor object holds.
 #[derive(Clone, Debug)]
-pub enum AnyFactor {
-    Prior(f::Prior),
-    BetweenPose2(f::BetweenPose2),
-    BetweenPose3(f::BetweenPose3),
-    PosePoint2(f::PosePoint2),
-    PosePoint3(f::PosePoint3),
-    RangeBearing2(f::RangeBearing2),
-    Bearing2(f::Bearing2),
-}
+pub struct AnyFactor(pub Box<dyn f::Factor>);
 
 /// The initializer of the factor subclass `subclass` over the base [`Factor`] holding `inner`.
-fn with_base<T: pyo3::PyClass<BaseType = Factor>>(inner: AnyFactor, subclass: T) -> PyClassInitializer<T> {
-    PyClassInitializer::from(Factor { inner }).add_subclass(subclass)
+fn with_base<T: pyo3::PyClass<BaseType = Factor>>(inner: impl f::Factor, subclass: T) -> PyClassInitializer<T> {
+    PyClassInitializer::from(Factor { inner: AnyFactor(Box::new(inner)) }).add_subclass(subclass)
 }
 
 impl AnyFactor {
-    pub fn as_dyn(&self) -> &dyn isam::factors::Factor {
-        match self {
-            AnyFactor::Prior(x) => x,
-            AnyFactor::BetweenPose2(x) => x,
-            AnyFactor::BetweenPose3(x) => x,
-            AnyFactor::PosePoint2(x) => x,
-            AnyFactor::PosePoint3(x) => x,
-            AnyFactor::RangeBearing2(x) => x,
-            AnyFactor::Bearing2(x) => x,
-        }
+    pub fn as_dyn(&self) -> &dyn f::Factor {
+        self.0.as_ref()
     }
-    pub fn boxed(&self) -> Box<dyn isam::factors::Factor> {
-        match self {
-            AnyFactor::Prior(x) => Box::new(x.clone()),
-            AnyFactor::BetweenPose2(x) => Box::new(x.clone()),
-            AnyFactor::BetweenPose3(x) => Box::new(x.clone()),
-            AnyFactor::PosePoint2(x) => Box::new(x.clone()),
-            AnyFactor::PosePoint3(x) => Box::new(x.clone()),
-            AnyFactor::RangeBearing2(x) => Box::new(x.clone()),
-            AnyFactor::Bearing2(x) => Box::new(x.clone()),
-        }
+    pub fn boxed(&self) -> Box<dyn f::Factor> {
+        self.0.clone()
     }
-    /// A Python object of the matching subclass.
+    /// A Python object of the subclass of the factor's type (the base class `Factor` for a type
+    /// without one, such as a robust wrapper or a user factor).
     pub fn into_py(self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        let base = PyClassInitializer::from(Factor {
-            inner: self.clone(),
-        });
-        Ok(match self {
-            AnyFactor::Prior(_) => Py::new(py, base.add_subclass(PriorFactor))?.into_any(),
-            AnyFactor::BetweenPose2(_) => {
-                Py::new(py, base.add_subclass(BetweenFactorPose2))?.into_any()
-            }
-            AnyFactor::BetweenPose3(_) => {
-                Py::new(py, base.add_subclass(BetweenFactorPose3))?.into_any()
-            }
-            AnyFactor::PosePoint2(_) => {
-                Py::new(py, base.add_subclass(PosePoint2Factor))?.into_any()
-            }
-            AnyFactor::PosePoint3(_) => {
-                Py::new(py, base.add_subclass(PosePoint3Factor))?.into_any()
-            }
-            AnyFactor::RangeBearing2(_) => {
-                Py::new(py, base.add_subclass(RangeBearingFactor2))?.into_any()
-            }
-            AnyFactor::Bearing2(_) => Py::new(py, base.add_subclass(BearingFactor2))?.into_any(),
-        })
-    }
-    /// From a dataset measurement's factor (the kinds a dataset produces).
-    pub fn from_measurement(m: &isam::io::DatasetMeasurement) -> isam::Result<AnyFactor> {
-        use isam::io::DatasetMeasurement as D;
-        Ok(match m {
-            D::Prior { key, value, noise } => {
-                AnyFactor::Prior(f::Prior::new(*key, value.clone(), noise.clone())?)
-            }
-            D::BetweenPose2 {
-                from,
-                to,
-                measured,
-                noise,
-            } => {
-                AnyFactor::BetweenPose2(f::BetweenPose2::new(*from, *to, *measured, noise.clone())?)
-            }
-            D::BetweenPose3 {
-                from,
-                to,
-                measured,
-                noise,
-            } => {
-                AnyFactor::BetweenPose3(f::BetweenPose3::new(*from, *to, *measured, noise.clone())?)
-            }
-            D::PosePoint2 {
-                pose,
-                landmark,
-                measured,
-                noise,
-            } => AnyFactor::PosePoint2(f::PosePoint2::new(
-                *pose,
-                *landmark,
-                *measured,
-                noise.clone(),
-            )?),
-            D::PosePoint3 {
-                pose,
-                landmark,
-                measured,
-                noise,
-            } => AnyFactor::PosePoint3(f::PosePoint3::new(
-                *pose,
-                *landmark,
-                *measured,
-                noise.clone(),
-            )?),
+        let plain = self.0.as_ref();
+        let base = PyClassInitializer::from(Factor { inner: self.clone() });
+        Ok(if f::downcast::<f::Prior>(plain).is_some() {
+            Py::new(py, base.add_subclass(PriorFactor))?.into_any()
+        } else if f::downcast::<f::BetweenPose2>(plain).is_some() {
+            Py::new(py, base.add_subclass(BetweenFactorPose2))?.into_any()
+        } else if f::downcast::<f::BetweenPose3>(plain).is_some() {
+            Py::new(py, base.add_subclass(BetweenFactorPose3))?.into_any()
+        } else if f::downcast::<f::PosePoint2>(plain).is_some() {
+            Py::new(py, base.add_subclass(PosePoint2Factor))?.into_any()
+        } else if f::downcast::<f::PosePoint3>(plain).is_some() {
+            Py::new(py, base.add_subclass(PosePoint3Factor))?.into_any()
+        } else if f::downcast::<f::RangeBearing2>(plain).is_some() {
+            Py::new(py, base.add_subclass(RangeBearingFactor2))?.into_any()
+        } else if f::downcast::<f::Bearing2>(plain).is_some() {
+            Py::new(py, base.add_subclass(BearingFactor2))?.into_any()
+        } else {
+            Py::new(py, base)?.into_any()
         })
     }
 }
@@ -180,14 +107,28 @@ impl Factor {
     /// factors, (bearing, range) for RangeBearingFactor2, the bearing for BearingFactor2.
     #[getter]
     fn measured<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        Ok(match &self.inner {
-            AnyFactor::Prior(x) => variable_to_py(py, x.value())?,
-            AnyFactor::BetweenPose2(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
-            AnyFactor::BetweenPose3(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
-            AnyFactor::PosePoint2(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
-            AnyFactor::PosePoint3(x) => variable_to_py(py, &Variable::new(*x.measured()))?,
-            AnyFactor::RangeBearing2(x) => (x.bearing(), x.range()).into_pyobject(py)?.into_any(),
-            AnyFactor::Bearing2(x) => x.bearing().into_pyobject(py)?.into_any(),
+        let plain = self.inner.as_dyn();
+        let plain = plain.inner().unwrap_or(plain);
+        Ok(if let Some(x) = f::downcast::<f::Prior>(plain) {
+            variable_to_py(py, x.value())?
+        } else if let Some(x) = f::downcast::<f::BetweenPose2>(plain) {
+            variable_to_py(py, &Variable::new(*x.measured()))?
+        } else if let Some(x) = f::downcast::<f::BetweenPose3>(plain) {
+            variable_to_py(py, &Variable::new(*x.measured()))?
+        } else if let Some(x) = f::downcast::<f::PosePoint2>(plain) {
+            variable_to_py(py, &Variable::new(*x.measured()))?
+        } else if let Some(x) = f::downcast::<f::PosePoint3>(plain) {
+            variable_to_py(py, &Variable::new(*x.measured()))?
+        } else if let Some(x) = f::downcast::<f::RangeBearing2>(plain) {
+            (x.bearing(), x.range()).into_pyobject(py)?.into_any()
+        } else if let Some(x) = f::downcast::<f::Bearing2>(plain) {
+            x.bearing().into_pyobject(py)?.into_any()
+        } else {
+            // any other kind: its saved measurement numbers, if it can be saved
+            match isam::registry::save_factor(plain) {
+                Ok(saved) => array1(py, saved.measurement),
+                Err(_) => py.None().into_bound(py),
+            }
         })
     }
     /// The unwhitened error h(x) - z at `values` (a dict holding every key of the factor).
@@ -247,7 +188,7 @@ impl PriorFactor {
         noise: &Gaussian,
     ) -> PyResult<PyClassInitializer<Self>> {
         let f = f::Prior::new(crate::convert::key(key)?, variable(value)?, noise_of(noise)).py()?;
-        Ok(with_base(AnyFactor::Prior(f), PriorFactor))
+        Ok(with_base(f, PriorFactor))
     }
 }
 
@@ -266,7 +207,7 @@ impl BetweenFactorPose2 {
     ) -> PyResult<PyClassInitializer<Self>> {
         let f =
             f::BetweenPose2::new(key(key1)?, key(key2)?, measured.inner, noise_of(noise)).py()?;
-        Ok(with_base(AnyFactor::BetweenPose2(f), BetweenFactorPose2))
+        Ok(with_base(f, BetweenFactorPose2))
     }
 }
 
@@ -285,7 +226,7 @@ impl BetweenFactorPose3 {
     ) -> PyResult<PyClassInitializer<Self>> {
         let f =
             f::BetweenPose3::new(key(key1)?, key(key2)?, measured.inner, noise_of(noise)).py()?;
-        Ok(with_base(AnyFactor::BetweenPose3(f), BetweenFactorPose3))
+        Ok(with_base(f, BetweenFactorPose3))
     }
 }
 
@@ -315,7 +256,7 @@ impl PosePoint2Factor {
             noise_of(noise),
         )
         .py()?;
-        Ok(with_base(AnyFactor::PosePoint2(f), PosePoint2Factor))
+        Ok(with_base(f, PosePoint2Factor))
     }
 }
 
@@ -345,7 +286,7 @@ impl PosePoint3Factor {
             noise_of(noise),
         )
         .py()?;
-        Ok(with_base(AnyFactor::PosePoint3(f), PosePoint3Factor))
+        Ok(with_base(f, PosePoint3Factor))
     }
 }
 
@@ -371,7 +312,7 @@ impl RangeBearingFactor2 {
             noise_of(noise),
         )
         .py()?;
-        Ok(with_base(AnyFactor::RangeBearing2(f), RangeBearingFactor2))
+        Ok(with_base(f, RangeBearingFactor2))
     }
 }
 
@@ -389,7 +330,7 @@ impl BearingFactor2 {
         noise: &Gaussian,
     ) -> PyResult<PyClassInitializer<Self>> {
         let f = f::Bearing2::new(key(pose_key)?, key(point_key)?, bearing, noise_of(noise)).py()?;
-        Ok(with_base(AnyFactor::Bearing2(f), BearingFactor2))
+        Ok(with_base(f, BearingFactor2))
     }
 }
 

@@ -8,16 +8,6 @@ use pyo3::types::{PyBool, PyDict, PyList};
 use serde::{de::DeserializeOwned, Serialize};
 use serde_json::Value;
 
-/// The Python name of a batch method ("gn", "lm", "dogleg") from its serde name.
-fn method_short(serde_name: &str) -> &str {
-    match serde_name {
-        "GaussNewton" => "gn",
-        "LevenbergMarquardt" => "lm",
-        "DogLeg" => "dogleg",
-        other => other,
-    }
-}
-
 /// JSON → Python (ints stay ints, method names become their short form).
 pub fn json_to_py<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
     Ok(match v {
@@ -57,13 +47,9 @@ pub fn to_py<'py, T: Serialize>(py: Python<'py>, t: &T) -> PyResult<Bound<'py, P
     json_to_py(py, &v)
 }
 
-/// The parameters as a Python dict (method as "gn" / "lm" / "dogleg").
+/// The parameters as a Python dict (the method by its name, "gn" / "lm" / "dogleg", as serialized).
 pub fn params_dict<'py, T: Serialize>(py: Python<'py>, p: &T) -> PyResult<Bound<'py, PyAny>> {
-    let mut v =
-        serde_json::to_value(p).map_err(|e| crate::errors::invalid(format!("internal: {e}")))?;
-    if let Some(Value::String(m)) = v.get_mut("method") {
-        *m = method_short(m).to_string();
-    }
+    let v = serde_json::to_value(p).map_err(|e| crate::errors::invalid(format!("internal: {e}")))?;
     json_to_py(py, &v)
 }
 

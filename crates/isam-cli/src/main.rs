@@ -63,11 +63,9 @@ enum FormatArg {
     Toro,
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum MethodArg {
-    Gn,
-    Lm,
-    Dogleg,
+/// `--method`: a [`Method`] by its name (the library's one mapping).
+fn parse_method(s: &str) -> Result<Method, String> {
+    s.parse().map_err(|e: isam::Error| e.to_string())
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -97,8 +95,8 @@ struct RunArgs {
     #[arg(long)]
     batch: bool,
     /// Batch method.
-    #[arg(long, value_enum, default_value = "gn")]
-    method: MethodArg,
+    #[arg(long, default_value = "gn", value_parser = parse_method)]
+    method: Method,
     /// Force the input format (default: detected from the content).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
@@ -234,11 +232,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
     }
     if args.batch {
         let params = BatchParams {
-            method: match args.method {
-                MethodArg::Gn => Method::GaussNewton,
-                MethodArg::Lm => Method::LevenbergMarquardt,
-                MethodArg::Dogleg => Method::DogLeg,
-            },
+            method: args.method,
             max_iterations: args.max_iterations,
             factorization: match args.factorization {
                 FactorizationArg::Cholesky => isam::Factorization::Cholesky,

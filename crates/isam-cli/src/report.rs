@@ -31,7 +31,7 @@ pub fn print_batch(run: &BatchRun) {
     header(s);
     println!(
         "batch {}: {} iterations{}, chi2 {:.6} -> {:.6}, normalized chi2 {:.6}",
-        s.method,
+        s.method.map_or("isam", |m| m.name()),
         s.iterations,
         if s.converged { "" } else { " (iteration limit)" },
         s.initial_chi2,

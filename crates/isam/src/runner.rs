@@ -7,9 +7,53 @@
 
 use crate::error::{Error, Result};
 use crate::io::Dataset;
-use crate::solver::{optimize, BatchParams, BatchStats, FactorGraph, Isam, IsamParams, UpdateStats};
+use crate::solver::{optimize, BatchParams, BatchStats, FactorGraph, Isam, IsamParams, Method, UpdateStats};
 use crate::values::Values;
 use std::time::Instant;
+
+/// How a dataset was solved.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Incremental iSAM, one step per new pose.
+    #[default]
+    Incremental,
+    /// Batch optimization of the whole problem.
+    Batch,
+}
+
+impl Mode {
+    /// "incremental" or "batch".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Mode::Incremental => "incremental",
+            Mode::Batch => "batch",
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The `method` of [`RunStats`]: a batch [`Method`]'s name, or "isam" for an incremental run.
+mod method_or_isam {
+    use crate::solver::Method;
+    use serde::{Deserialize, Deserializer, Serializer};
+    const INCREMENTAL: &str = "isam";
+    pub fn serialize<S: Serializer>(m: &Option<Method>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(m.map_or(INCREMENTAL, Method::name))
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Method>, D::Error> {
+        let name = String::deserialize(d)?;
+        if name == INCREMENTAL {
+            return Ok(None);
+        }
+        name.parse().map(Some).map_err(serde::de::Error::custom)
+    }
+}
 
 /// Statistics of a run, the keys of the CLI's `--stats` JSON.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -17,9 +61,11 @@ pub struct RunStats {
     /// Dataset name (file stem).
     pub dataset: String,
     /// "incremental" or "batch".
-    pub mode: String,
-    /// Optimization method of batch runs ("gn", "lm", "dogleg"); "isam" for incremental runs.
-    pub method: String,
+    pub mode: Mode,
+    /// Optimization method of batch runs ("gn", "lm", "dogleg", [`Method::name`]); `None`, written
+    /// "isam", for incremental runs.
+    #[serde(with = "method_or_isam")]
+    pub method: Option<Method>,
     /// Number of poses.
     pub poses: usize,
     /// Number of landmarks.
@@ -156,14 +202,13 @@ fn with_line(dataset: &Dataset, line: usize, e: Error) -> Error {
 pub fn build_graph(dataset: &Dataset, initial: &Values) -> Result<FactorGraph> {
     let mut graph = FactorGraph::new();
     for entry in &dataset.entries {
-        for key in entry.measurement.keys() {
+        for &key in entry.keys() {
             if graph.index_of(key).is_none() {
                 let kind = initial.at(key)?.kind();
                 graph.add_variable(key, kind)?;
             }
         }
-        let factor = entry.measurement.to_factor().map_err(|e| with_line(dataset, entry.line, e))?;
-        graph.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
+        graph.add_factor(entry.factor.clone()).map_err(|e| with_line(dataset, entry.line, e))?;
     }
     Ok(graph)
 }
@@ -176,13 +221,8 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
     let graph = build_graph(dataset, &initial)?;
     let result = optimize(&graph, &initial, params)?;
     let mut stats = base_stats(dataset, &graph);
-    stats.mode = "batch".into();
-    stats.method = match params.method {
-        crate::solver::Method::GaussNewton => "gn",
-        crate::solver::Method::LevenbergMarquardt => "lm",
-        crate::solver::Method::DogLeg => "dogleg",
-    }
-    .into();
+    stats.mode = Mode::Batch;
+    stats.method = Some(params.method);
     stats.chi2 = result.stats.final_chi2;
     stats.initial_chi2 = result.stats.initial_chi2;
     stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.variables);
@@ -273,13 +313,12 @@ pub fn run_incremental_with(
     for range in steps.into_iter().skip(done) {
         let t0 = Instant::now();
         for entry in &dataset.entries[range] {
-            let m = &entry.measurement;
-            for key in m.keys() {
+            for &key in entry.keys() {
                 if solver.graph().index_of(key).is_some() {
                     continue;
                 }
                 let lookup = |k: crate::key::Key| solver.estimate_of(k).ok();
-                let value = match m.initialize(&lookup) {
+                let value = match entry.initialize(&lookup) {
                     Some((k, v)) if k == key => Some(v),
                     _ => dataset.vertices.get(key).cloned(),
                 };
@@ -287,13 +326,13 @@ pub fn run_incremental_with(
                     with_line(
                         dataset,
                         entry.line,
-                        Error::Key { key: key, message: "cannot be initialized: no vertex value and the measurement does not determine it".into() },
+                        Error::Key { key, message: "cannot be initialized: no vertex value and the measurement does not determine it".into() },
                     )
                 })?;
                 solver.add_variable(key, value).map_err(|e| with_line(dataset, entry.line, e))?;
             }
-            let mut factor = m.to_factor().map_err(|e| with_line(dataset, entry.line, e))?;
-            if let (Some(kernel), false) = (options.robust, matches!(m, crate::io::DatasetMeasurement::Prior { .. })) {
+            let mut factor = entry.factor.clone();
+            if let (Some(kernel), false) = (options.robust, entry.is_prior()) {
                 factor = Box::new(crate::factors::Robust::new(factor, kernel)?);
             }
             solver.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
@@ -319,8 +358,8 @@ pub fn run_incremental_with(
     let total_seconds = start.elapsed().as_secs_f64();
     let graph = solver.graph();
     let mut stats = base_stats(dataset, graph);
-    stats.mode = "incremental".into();
-    stats.method = "isam".into();
+    stats.mode = Mode::Incremental;
+    stats.method = None;
     if let Some((key, _)) = solver.estimate().iter().find(|(_, v)| !v.is_finite()) {
         return Err(Error::Numerical(format!("the final estimate of {key} is not finite")));
     }

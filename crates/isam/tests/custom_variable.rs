@@ -42,7 +42,7 @@ impl Manifold for Scale {
 }
 
 /// The distance between two planar poses in odometer units: e = ||t_b − t_a|| − s·d.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 struct ScaledDistance {
     keys: [Key; 3],
     units: f64,

@@ -2,7 +2,8 @@
 
 use isam::factors::chi2;
 use isam::geometry::{LieGroup, Pose2, Pose3, Rot3};
-use isam::io::{self, Dataset, DatasetMeasurement, Format};
+use isam::factors::{downcast, BetweenPose2, BetweenPose3, Factor, PosePoint2, Prior};
+use isam::io::{self, Dataset, Entry, Format};
 use isam::{Key, Values, Variable};
 use std::path::Path;
 
@@ -13,7 +14,7 @@ macro_rules! dataset {
 }
 
 fn count(d: &Dataset, kind: &str) -> usize {
-    d.entries.iter().filter(|e| e.measurement.line_kind() == kind).count()
+    d.entries.iter().filter(|e| e.factor.name() == kind).count()
 }
 
 fn check_bundled(path: &str, poses: usize, landmarks: usize, kinds: &[(&str, usize)], dim: usize) -> Dataset {
@@ -36,7 +37,8 @@ fn check_bundled(path: &str, poses: usize, landmarks: usize, kinds: &[(&str, usi
     let values = d.initial_values().unwrap();
     assert_eq!(values.len(), poses + landmarks);
     for e in d.entries.iter().take(50) {
-        e.measurement.to_factor().unwrap();
+        let vars: Vec<&Variable> = e.keys().iter().map(|k| values.at(*k).unwrap()).collect();
+        assert!(chi2(e.factor.as_ref(), &vars).unwrap().is_finite(), "line {}", e.line);
     }
     d
 }
@@ -70,7 +72,7 @@ fn dead_reckoning_zero_odometry_error() {
     let d = io::read(Path::new(dataset!("sphere400.txt")), None).unwrap();
     let v = d.initial_values().unwrap();
     for e in &d.entries[..100] {
-        let f = e.measurement.to_factor().unwrap();
+        let f = e.factor.clone();
         let vars: Vec<&Variable> = f.keys().iter().map(|k| v.get(*k).unwrap()).collect();
         let c = chi2(f.as_ref(), &vars).unwrap();
         let keys = f.keys();
@@ -162,14 +164,14 @@ fn malformed_inputs() {
 #[test]
 fn isam_pose2_chi2_is_isams() {
     let d = io::read_str("EDGE2 0 1 1.0 0.5 2.0 3 0.5 0.2 4 0.7 9\n", "t", None).unwrap();
-    let DatasetMeasurement::BetweenPose2 { measured, .. } = &d.entries[1].measurement else { panic!() };
+    let measured = downcast::<BetweenPose2>(d.entries[1].factor.as_ref()).unwrap().measured();
     let a = Pose2::new(0.3, -0.2, 0.4);
     let b = Pose2::new(1.1, 1.4, 2.9);
     let rel = a.between(&b);
     let e_isam = [rel.x() - measured.x(), rel.y() - measured.y(), isam::geometry::wrap_angle(rel.theta() - measured.theta())];
     let s = [[3.0, 0.5, 0.2], [0.0, 4.0, 0.7], [0.0, 0.0, 9.0]];
     let want: f64 = (0..3).map(|i| (0..3).map(|j| s[i][j] * e_isam[j]).sum::<f64>().powi(2)).sum();
-    let f = d.entries[1].measurement.to_factor().unwrap();
+    let f = d.entries[1].factor.clone();
     let got = chi2(f.as_ref(), &[&Variable::new(a), &Variable::new(b)]).unwrap();
     assert!((got - want).abs() < 1e-10 * want, "{got} vs {want}");
 }
@@ -178,8 +180,8 @@ fn isam_pose2_chi2_is_isams() {
 fn isam_edge3_inverted_when_new_to_old() {
     let text = "EDGE3 1 0 1 2 3 0.1 0.2 0.3\nEDGE3 1 2 1 0 0 0 0 0\n";
     let d = io::read_str(text, "", None).unwrap();
-    let DatasetMeasurement::BetweenPose3 { from, to, measured, .. } = &d.entries[1].measurement else { panic!() };
-    assert_eq!((*from, *to), (Key::pose(0), Key::pose(1)));
+    let measured = downcast::<BetweenPose3>(d.entries[1].factor.as_ref()).unwrap().measured();
+    assert_eq!(d.entries[1].keys(), &[Key::pose(0), Key::pose(1)]);
     let z = Pose3::new(Rot3::from_ypr(0.3, 0.2, 0.1), nalgebra::Vector3::new(1.0, 2.0, 3.0));
     let back = measured.compose(&z);
     assert!(back.local(&Pose3::identity()).iter().all(|v| v.abs() < 1e-12));
@@ -190,33 +192,18 @@ fn rel_close(a: &[f64], b: &[f64], tol: f64) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol * scale)
 }
 
-fn same_measurement(a: &DatasetMeasurement, b: &DatasetMeasurement) -> bool {
-    let tol = 1e-12;
-    match (a, b) {
-        (DatasetMeasurement::Prior { value: x, .. }, DatasetMeasurement::Prior { value: y, .. }) => {
-            x.local(y).unwrap().iter().all(|v| v.abs() < tol)
-        }
-        (DatasetMeasurement::BetweenPose2 { measured: x, .. }, DatasetMeasurement::BetweenPose2 { measured: y, .. }) => {
-            x.local(y).iter().all(|v| v.abs() < tol)
-        }
-        (DatasetMeasurement::BetweenPose3 { measured: x, .. }, DatasetMeasurement::BetweenPose3 { measured: y, .. }) => {
-            x.local(y).iter().all(|v| v.abs() < tol)
-        }
-        (DatasetMeasurement::PosePoint2 { measured: x, .. }, DatasetMeasurement::PosePoint2 { measured: y, .. }) => {
-            (x - y).norm() < tol
-        }
-        (DatasetMeasurement::PosePoint3 { measured: x, .. }, DatasetMeasurement::PosePoint3 { measured: y, .. }) => {
-            (x - y).norm() < tol
-        }
-        _ => false,
-    }
+/// The same kind and measurement (to rounding), compared through the saved form of the registry.
+fn same_measurement(a: &dyn Factor, b: &dyn Factor) -> bool {
+    let (sa, sb) = (isam::registry::save_factor(a).unwrap(), isam::registry::save_factor(b).unwrap());
+    let coords = |f: &isam::registry::SavedFactor| f.value.as_ref().map(|v| v.coords.clone()).unwrap_or_default();
+    sa.kind == sb.kind && rel_close(&sa.measurement, &sb.measurement, 1e-12) && rel_close(&coords(&sa), &coords(&sb), 1e-12)
 }
 
 fn round_trip(path: &str) {
     let d = io::read(Path::new(path), None).unwrap();
     let values = d.initial_values().unwrap();
     let mut buf = Vec::new();
-    io::write_g2o_to(&mut buf, &d.factors().unwrap(), &values).unwrap();
+    io::write_g2o_to(&mut buf, &d.factors(), &values).unwrap();
     let text = String::from_utf8(buf).unwrap();
     let back = io::read_str(&text, "back.g2o", None).unwrap();
     assert_eq!(back.format, Format::G2o);
@@ -226,11 +213,11 @@ fn round_trip(path: &str) {
     assert_eq!(back.vertices.len(), values.len());
     assert!(!back.reordered);
     for (a, b) in d.entries.iter().zip(&back.entries) {
-        assert_eq!(a.measurement.line_kind(), b.measurement.line_kind());
-        let sa = a.measurement.noise().sqrt_information_row_major();
-        let sb = b.measurement.noise().sqrt_information_row_major();
+        assert_eq!(a.factor.name(), b.factor.name());
+        let sa = a.factor.noise().sqrt_information_row_major();
+        let sb = b.factor.noise().sqrt_information_row_major();
         assert!(rel_close(sa, sb, 1e-12), "line {}: {sa:?} vs {sb:?}", a.line);
-        assert!(same_measurement(&a.measurement, &b.measurement), "line {}", a.line);
+        assert!(same_measurement(a.factor.as_ref(), b.factor.as_ref()), "line {}", a.line);
     }
     // chi2 at the initial values agrees (keys of landmarks are offset in the g2o file).
     let back_values = back.initial_values().unwrap();
@@ -238,7 +225,7 @@ fn round_trip(path: &str) {
         ds.entries
             .iter()
             .map(|e| {
-                let f = e.measurement.to_factor().unwrap();
+                let f = e.factor.clone();
                 let vars: Vec<&Variable> = f.keys().iter().map(|k| v.get(*k).unwrap()).collect();
                 chi2(f.as_ref(), &vars).unwrap()
             })
@@ -266,7 +253,7 @@ fn g2o_write_to_file_and_trajectories() {
     let dir = std::env::temp_dir().join(format!("isam_io_write_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let g = dir.join("sphere.g2o");
-    io::write_g2o(&g, &d.factors().unwrap(), &v).unwrap();
+    io::write_g2o(&g, &d.factors(), &v).unwrap();
     let back = io::read(&g, None).unwrap();
     assert_eq!(back.entries.len(), d.entries.len());
     io::write_tum(&dir.join("t.tum"), &v).unwrap();
@@ -309,8 +296,8 @@ EDGE_SE2 3 1 -2 0 0 1 0 0 1 0 1
     assert!(d.reordered);
     let lines: Vec<usize> = d.entries.iter().map(|e| e.line).collect();
     assert_eq!(lines, vec![0, 5, 6, 8, 7, 9]);
-    let DatasetMeasurement::Prior { key, .. } = &d.entries[0].measurement else { panic!() };
-    assert_eq!(*key, Key::pose(1)); // first pose mentioned in replay order
+    assert!(downcast::<Prior>(d.entries[0].factor.as_ref()).is_some());
+    assert_eq!(d.entries[0].keys(), &[Key::pose(1)]); // first pose mentioned in replay order
     assert_eq!(d.steps().len(), 4);
     let v = d.initial_values().unwrap();
     assert_eq!(v.len(), 4);
@@ -322,11 +309,11 @@ fn g2o_fix_is_a_stiff_prior() {
     let text = "VERTEX_SE2 0 1 2 0.5\nVERTEX_SE2 1 1 0 0\nFIX 0\nEDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n";
     let d = io::read_str(text, "", None).unwrap();
     assert_eq!(d.entries.len(), 2);
-    let DatasetMeasurement::Prior { key, value, noise } = &d.entries[0].measurement else { panic!() };
+    let prior = downcast::<Prior>(d.entries[0].factor.as_ref()).unwrap();
     assert_eq!(d.entries[0].line, 3);
-    assert_eq!(*key, Key::pose(0));
-    assert_eq!(value.coordinates(), vec![1.0, 2.0, 0.5]);
-    assert_eq!(noise.sqrt_information_row_major()[0], 1e6);
+    assert_eq!(prior.keys(), &[Key::pose(0)]);
+    assert_eq!(prior.value().coordinates(), vec![1.0, 2.0, 0.5]);
+    assert_eq!(prior.noise().sqrt_information_row_major()[0], 1e6);
 }
 
 #[test]
@@ -354,7 +341,7 @@ EDGE2 2 0 -2 -0.1 -0.2 10 0 10 10 0 0
     assert_eq!(d.format, Format::Toro);
     assert_eq!(d.vertices.len(), 3);
     assert_eq!(d.entries.len(), 4);
-    let info = d.entries[1].measurement.noise().information();
+    let info = d.entries[1].factor.noise().information();
     let want = [[100.0, 1.0, 2.0], [1.0, 200.0, 3.0], [2.0, 3.0, 300.0]];
     for i in 0..3 {
         for j in 0..3 {
@@ -381,7 +368,8 @@ fn g2o_3d_unnormalized_quaternion() {
     let d = io::read_str(&text, "", None).unwrap();
     assert_eq!(d.format, Format::G2o);
     assert_eq!(d.dimension, 3);
-    let DatasetMeasurement::BetweenPose3 { measured, noise, .. } = &d.entries[1].measurement else { panic!() };
+    let f = downcast::<BetweenPose3>(d.entries[1].factor.as_ref()).unwrap();
+    let (measured, noise) = (f.measured(), f.noise());
     let (yaw, _, _) = measured.rotation.ypr();
     assert!((yaw - 0.5).abs() < 1e-12);
     // information 4 on q_xyz = 1 on the rotation vector (q ≈ ω/2)
@@ -390,7 +378,7 @@ fn g2o_3d_unnormalized_quaternion() {
     let v1 = d.vertices.get(Key::pose(1)).unwrap().as_pose3().unwrap();
     assert!((v1.rotation.matrix().determinant() - 1.0).abs() < 1e-12);
     // zero odometry error at the vertices
-    let f = d.entries[1].measurement.to_factor().unwrap();
+    let f = d.entries[1].factor.clone();
     let c = chi2(f.as_ref(), &[d.vertices.get(Key::pose(0)).unwrap(), d.vertices.get(Key::pose(1)).unwrap()]).unwrap();
     assert!(c < 1e-20);
 }
@@ -398,7 +386,8 @@ fn g2o_3d_unnormalized_quaternion() {
 #[test]
 fn initialize_rules() {
     let z = Pose2::new(1.0, 0.0, std::f64::consts::FRAC_PI_2);
-    let m = DatasetMeasurement::BetweenPose2 { from: Key::pose(0), to: Key::pose(1), measured: z, noise: isam::noise::Gaussian::unit(3) };
+    let entry = |f: Box<dyn Factor>| Entry { line: 1, factor: f };
+    let m = entry(Box::new(BetweenPose2::new(Key::pose(0), Key::pose(1), z, isam::noise::Gaussian::unit(3)).unwrap()));
     let a = Pose2::new(1.0, 1.0, std::f64::consts::PI);
     let known_a = |k: Key| if k == Key::pose(0) { Some(Variable::new(a)) } else { None };
     let (k, v) = m.initialize(&known_a).unwrap();
@@ -411,17 +400,14 @@ fn initialize_rules() {
     assert!(v.as_pose2().unwrap().local(&a).iter().all(|x| x.abs() < 1e-12));
     assert!(m.initialize(&|_| None).is_none());
     assert!(m.initialize(&|k| Some(Variable::new(Pose2::new(k.index() as f64, 0.0, 0.0)))).is_none());
-    let l = DatasetMeasurement::PosePoint2 {
-        pose: Key::pose(0),
-        landmark: Key::landmark(0),
-        measured: nalgebra::Vector2::new(2.0, 0.0),
-        noise: isam::noise::Gaussian::unit(2),
-    };
+    let l = entry(Box::new(
+        PosePoint2::new(Key::pose(0), Key::landmark(0), nalgebra::Vector2::new(2.0, 0.0), isam::noise::Gaussian::unit(2)).unwrap(),
+    ));
     let (_, p) = l.initialize(&known_a).unwrap();
     let p = p.as_point2().unwrap();
     assert!((p.x + 1.0).abs() < 1e-12 && (p.y - 1.0).abs() < 1e-12);
-    assert_eq!(l.line_kind(), "PosePoint2");
-    assert_eq!(l.keys(), vec![Key::pose(0), Key::landmark(0)]);
+    assert_eq!(l.factor.name(), "PosePoint2");
+    assert_eq!(l.keys(), &[Key::pose(0), Key::landmark(0)]);
 }
 
 /// iSAM EDGE3: our chi2 with the carried noise agrees with iSAM's (Euler-angle error, file
@@ -434,7 +420,7 @@ fn isam_edge3_chi2_matches_isam_near_measurement() {
     let nums: Vec<String> = s_upper.iter().map(|v| v.to_string()).collect();
     let text = format!("EDGE3 0 1 0.8 -0.3 0.2 0.4 -0.6 0.9 {}\n", nums.join(" "));
     let d = io::read_str(&text, "", None).unwrap();
-    let DatasetMeasurement::BetweenPose3 { measured: z, .. } = d.entries[1].measurement.clone() else { panic!() };
+    let z = *downcast::<BetweenPose3>(d.entries[1].factor.as_ref()).unwrap().measured();
     let s = isam::noise::unpack_upper(6, &s_upper, false).unwrap();
     let mut m = s.clone();
     let rot = [[s[(5, 5)], s[(4, 5)], s[(3, 5)]], [0.0, s[(4, 4)], s[(3, 4)]], [0.0, 0.0, s[(3, 3)]]];
@@ -443,7 +429,7 @@ fn isam_edge3_chi2_matches_isam_near_measurement() {
             m[(3 + i, 3 + j)] = rot[i][j];
         }
     }
-    let f = d.entries[1].measurement.to_factor().unwrap();
+    let f = d.entries[1].factor.clone();
     let a = Pose3::new(Rot3::from_ypr(0.2, 0.1, -0.3), nalgebra::Vector3::new(1.0, 2.0, 3.0));
     for (k, delta) in [[1e-3, -2e-3, 1e-3, 2e-3, -1e-3, 1.5e-3], [-2e-3, 1e-3, 0.0, -1e-3, 2e-3, 1e-3]].iter().enumerate() {
         let b = a.compose(&z).retract(delta);

@@ -92,7 +92,7 @@ fn isam_text_and_its_g2o_conversion_give_the_same_chi2() {
     let dir = std::env::temp_dir().join(format!("isam_fig_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("manhattan.g2o");
-    io::write_g2o(&path, &d.factors().unwrap(), &run.values).unwrap();
+    io::write_g2o(&path, &d.factors(), &run.values).unwrap();
     let back = io::read(&path, None).unwrap();
     assert_eq!(back.format, io::Format::G2o);
     // same problem: chi2 of the optimum evaluated in both
@@ -110,10 +110,10 @@ fn isam_text_and_its_g2o_conversion_give_the_same_chi2() {
 fn chi2_of(d: &io::Dataset, values: &isam::Values) -> f64 {
     let mut total = 0.0;
     for e in &d.entries {
-        if matches!(e.measurement, io::DatasetMeasurement::Prior { .. }) {
+        if e.is_prior() {
             continue;
         }
-        let f = e.measurement.to_factor().unwrap();
+        let f = e.factor.clone();
         let vars: Vec<isam::Variable> = f.keys().iter().map(|k| values.at(*k).unwrap().clone()).collect();
         let refs: Vec<&isam::Variable> = vars.iter().collect();
         total += isam::factors::chi2(f.as_ref(), &refs).unwrap();

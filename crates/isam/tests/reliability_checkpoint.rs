@@ -76,7 +76,7 @@ fn resumed_run_is_identical_to_uninterrupted() {
     }
 }
 
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 struct MyFactor {
     keys: [Key; 1],
     noise: Gaussian,

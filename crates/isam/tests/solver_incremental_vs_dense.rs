@@ -212,12 +212,12 @@ fn run_dataset_prefix(name: &str, lines: usize) {
     assert!(steps.len() > 50, "{name}: only {} steps", steps.len());
     for (i, range) in steps.iter().enumerate() {
         for entry in &data.entries[range.clone()] {
-            let m = &entry.measurement;
+    
             let lookup = |k: Key| isam.graph().index_of(k).map(|_| isam.estimate_of(k).unwrap());
-            if let Some((k, v)) = m.initialize(&lookup) {
+            if let Some((k, v)) = entry.initialize(&lookup) {
                 isam.add_variable(k, v).unwrap();
             }
-            isam.add_factor(m.to_factor().unwrap()).unwrap();
+            isam.add_factor(entry.factor.clone()).unwrap();
         }
         let stats = isam.update().unwrap_or_else(|e| panic!("{name} step {i}: {e}"));
         let independent = i % 10 == 0 || i + 1 == steps.len();
@@ -253,7 +253,7 @@ fn manhattan_prefix_hand_parsed_agrees_with_reader() {
     let values = data.initial_values().unwrap();
     let mut from_reader = 0.0;
     for e in &data.entries {
-        let f = e.measurement.to_factor().unwrap();
+        let f = e.factor.clone();
         let vars: Vec<&Variable> = f.keys().iter().map(|&k| values.at(k).unwrap()).collect();
         from_reader += isam::factors::chi2(f.as_ref(), &vars).unwrap();
     }

@@ -16,13 +16,13 @@ fn dataset_prefix(name: &str, lines: usize) -> isam::io::Dataset {
 fn feed(isam: &mut Isam, data: &isam::io::Dataset, range: std::ops::Range<usize>) -> (UpdateStats, usize, usize) {
     let (mut rows, mut dims) = (0, 0);
     for entry in &data.entries[range] {
-        let m = &entry.measurement;
+
         let lookup = |k: Key| isam.graph().index_of(k).map(|_| isam.estimate_of(k).unwrap());
-        if let Some((k, v)) = m.initialize(&lookup) {
+        if let Some((k, v)) = entry.initialize(&lookup) {
             dims += v.dim();
             isam.add_variable(k, v).unwrap();
         }
-        let factor = m.to_factor().unwrap();
+        let factor = entry.factor.clone();
         rows += factor.noise().dim();
         isam.add_factor(factor).unwrap();
     }

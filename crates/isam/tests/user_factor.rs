@@ -11,7 +11,7 @@ use isam::solver::{optimize, FactorGraph};
 use isam::{BatchParams, Isam, IsamParams, Key, Values, Variable, VariableKind};
 use nalgebra::DVector;
 
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 struct PositionFix {
     keys: [Key; 1],
     measured: Point2,

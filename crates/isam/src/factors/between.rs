@@ -42,6 +42,17 @@ impl Factor for BetweenPose2 {
     fn keys(&self) -> &[Key] {
         &self.keys
     }
+    /// b = a ∘ z, or a = b ∘ z⁻¹.
+    fn initial_value(&self, key: Key, known: &dyn Fn(Key) -> Option<Variable>) -> Option<Variable> {
+        let [a, b] = self.keys;
+        if key == b {
+            Some(known(a)?.get::<Pose2>()?.compose(&self.measured).into())
+        } else if key == a {
+            Some(known(b)?.get::<Pose2>()?.compose(&self.measured.inverse()).into())
+        } else {
+            None
+        }
+    }
     fn noise(&self) -> &Gaussian {
         &self.noise
     }
@@ -118,6 +129,17 @@ fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 impl Factor for BetweenPose3 {
     fn keys(&self) -> &[Key] {
         &self.keys
+    }
+    /// b = a ∘ z, or a = b ∘ z⁻¹.
+    fn initial_value(&self, key: Key, known: &dyn Fn(Key) -> Option<Variable>) -> Option<Variable> {
+        let [a, b] = self.keys;
+        if key == b {
+            Some(known(a)?.get::<Pose3>()?.compose(&self.measured).into())
+        } else if key == a {
+            Some(known(b)?.get::<Pose3>()?.compose(&self.measured.inverse()).into())
+        } else {
+            None
+        }
     }
     fn noise(&self) -> &Gaussian {
         &self.noise

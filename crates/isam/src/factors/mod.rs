@@ -38,8 +38,30 @@ impl<T: Any> AsAny for T {
     }
 }
 
+/// Copies a boxed factor (blanket-implemented for every `Factor + Clone`: derive `Clone` on your
+/// factor type).
+pub trait CloneFactor {
+    /// A copy of `self`, boxed.
+    fn clone_factor(&self) -> Box<dyn Factor>;
+}
+
+impl<T: Factor + Clone> CloneFactor for T {
+    fn clone_factor(&self) -> Box<dyn Factor> {
+        Box::new(self.clone())
+    }
+}
+
+impl Clone for Box<dyn Factor> {
+    fn clone(&self) -> Self {
+        (**self).clone_factor()
+    }
+}
+
 /// One term of the objective: a measurement function of some variables and its Gaussian noise.
-pub trait Factor: AsAny + Debug + Send + Sync {
+///
+/// Factor types are `Clone` ([`CloneFactor`]) so that datasets and graphs holding them can be
+/// copied.
+pub trait Factor: AsAny + CloneFactor + Debug + Send + Sync {
     /// The variables this factor depends on, in the order [`Factor::error`] receives them.
     fn keys(&self) -> &[Key];
     /// The noise model; its dimension is the factor's number of scalar rows.
@@ -74,6 +96,17 @@ pub trait Factor: AsAny + Debug + Send + Sync {
     fn back_projection(&self, pose: &Variable) -> Option<Result<BackProjection>> {
         let _ = pose;
         None
+    }
+    /// The initial value of this factor's variable `key` as the measurement determines it from
+    /// the other variables' values (`known`): odometry composed onto the older pose, a landmark at
+    /// its first sighting, a prior's value. Used to replay datasets by dead reckoning. The default
+    /// back-projects a landmark ([`Factor::back_projection`]) when `key` is the second of two keys
+    /// and the first is known; `None` where the measurement does not determine the variable.
+    fn initial_value(&self, key: Key, known: &dyn Fn(Key) -> Option<Variable>) -> Option<Variable> {
+        match self.keys() {
+            [pose, landmark] if *landmark == key => self.back_projection(&known(*pose)?)?.ok().map(|b| b.landmark),
+            _ => None,
+        }
     }
     /// The factor inside a wrapper (such as [`Robust`]), or `None` for a factor that wraps nothing.
     fn inner(&self) -> Option<&dyn Factor> {

@@ -48,6 +48,10 @@ impl Factor for Prior {
     fn name(&self) -> &str {
         Self::KIND
     }
+    /// The prior's value.
+    fn initial_value(&self, key: Key, _known: &dyn Fn(Key) -> Option<Variable>) -> Option<Variable> {
+        (key == self.keys[0]).then(|| self.value.clone())
+    }
     fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
         let x = variables.first().ok_or_else(|| Error::InvalidInput("factor Prior: no variable given".into()))?;
         if x.kind() != self.value.kind() {

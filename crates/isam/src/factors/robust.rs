@@ -115,7 +115,7 @@ impl std::fmt::Display for RobustKernel {
 }
 
 /// A factor whose cost is passed through a robust kernel (see the module docs).
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Robust {
     inner: Box<dyn Factor>,
     kernel: RobustKernel,
@@ -162,6 +162,9 @@ impl Factor for Robust {
     }
     fn back_projection(&self, pose: &Variable) -> Option<Result<super::BackProjection>> {
         self.inner.back_projection(pose)
+    }
+    fn initial_value(&self, key: Key, known: &dyn Fn(Key) -> Option<Variable>) -> Option<Variable> {
+        self.inner.initial_value(key, known)
     }
     fn inner(&self) -> Option<&dyn Factor> {
         Some(self.inner.as_ref())

@@ -19,11 +19,12 @@
 //! `Key::pose(id)`, `VERTEX_XY` / `VERTEX_TRACKXYZ` ids and the second id of landmark edges to
 //! `Key::landmark(id)`.
 
-use super::dataset::{scaled_identity, DatasetMeasurement, Entry, Parsed};
+use super::dataset::{scaled_identity, Entry, Parsed};
 use super::isam_text::pose_pair;
 use super::lexer::{records, unknown_record, Arity, Record};
 use super::Format;
 use crate::error::Result;
+use crate::factors;
 use crate::geometry::{Point2, Point3, Pose2, Pose3, Rot3};
 use crate::key::Key;
 use crate::noise::{unpack_upper, Gaussian};
@@ -105,7 +106,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let (from, to) = pose_pair(&r)?;
                 let z = r.nums(2, 3)?;
                 let noise = information(&r, 3, 5)?;
-                parsed.push(line, DatasetMeasurement::BetweenPose2 { from, to, measured: Pose2::new(z[0], z[1], z[2]), noise });
+                parsed.push(&r, factors::BetweenPose2::new(from, to, Pose2::new(z[0], z[1], z[2]), noise))?;
             }
             "EDGE_SE2_XY" => {
                 parsed.set_dimension(&r, 2)?;
@@ -113,7 +114,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let landmark = Key::landmark(r.id(1)?);
                 let z = r.nums(2, 2)?;
                 let noise = information(&r, 2, 4)?;
-                parsed.push(line, DatasetMeasurement::PosePoint2 { pose, landmark, measured: Point2::new(z[0], z[1]), noise });
+                parsed.push(&r, factors::PosePoint2::new(pose, landmark, Point2::new(z[0], z[1]), noise))?;
             }
             "EDGE_SE3:QUAT" => {
                 parsed.set_dimension(&r, 3)?;
@@ -128,7 +129,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                     }
                 }
                 let noise = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?;
-                parsed.push(line, DatasetMeasurement::BetweenPose3 { from, to, measured, noise });
+                parsed.push(&r, factors::BetweenPose3::new(from, to, measured, noise))?;
             }
             "EDGE_SE3_TRACKXYZ" => {
                 parsed.set_dimension(&r, 3)?;
@@ -137,7 +138,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 r.id(2)?;
                 let z = r.nums(3, 3)?;
                 let noise = information(&r, 3, 6)?;
-                parsed.push(line, DatasetMeasurement::PosePoint3 { pose, landmark, measured: Point3::new(z[0], z[1], z[2]), noise });
+                parsed.push(&r, factors::PosePoint3::new(pose, landmark, Point3::new(z[0], z[1], z[2]), noise))?;
             }
             "FIX" => {
                 for i in 0..r.len() {
@@ -153,7 +154,8 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
             return Err(super::lexer::parse_error(file, line, format!("FIX: vertex {id} is not defined by a VERTEX line")));
         };
         let noise = scaled_identity(value.dim(), FIX_SQRT_INFORMATION)?;
-        parsed.entries.insert(position, Entry { line, measurement: DatasetMeasurement::Prior { key, value, noise } });
+        let prior = factors::Prior::new(key, value, noise).map_err(|e| super::lexer::parse_error(file, line, e.to_string()))?;
+        parsed.entries.insert(position, Entry { line, factor: Box::new(prior) });
         parsed.has_fix = true;
     }
     Ok(parsed)

@@ -14,10 +14,11 @@
 //! Square-root information diagonals must be positive. There are no vertices: initial values come
 //! from dead reckoning and a gauge prior at the origin is added on the first pose (iSAM 1.7).
 
-use super::dataset::{DatasetMeasurement, Parsed};
+use super::dataset::Parsed;
 use super::lexer::{check_sqrt_diagonal, records, unknown_record, Arity, Record};
 use super::Format;
 use crate::error::Result;
+use crate::factors;
 use crate::geometry::{Point2, Point3, Pose2, Pose3, Rot3};
 use crate::key::Key;
 use crate::noise::{unpack_upper, Gaussian};
@@ -41,7 +42,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let s = r.nums(5, 6)?;
                 check_sqrt_diagonal(&r, 3, &s, 5)?;
                 let noise = pose2_noise(&s, &measured).map_err(|e| r.wrap(e))?;
-                parsed.push(line, DatasetMeasurement::BetweenPose2 { from: i, to: j, measured, noise });
+                parsed.push(&r, factors::BetweenPose2::new(i, j, measured, noise))?;
             }
             "LANDMARK" => {
                 let r = Record::read(file, line, name, tokens, Arity::OneOf(&[7]))?;
@@ -52,7 +53,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let s = r.nums(4, 3)?;
                 check_sqrt_diagonal(&r, 2, &s, 4)?;
                 let noise = Gaussian::from_sqrt_information_upper(2, &s).map_err(|e| r.wrap(e))?;
-                parsed.push(line, DatasetMeasurement::PosePoint2 { pose, landmark, measured: Point2::new(z[0], z[1]), noise });
+                parsed.push(&r, factors::PosePoint2::new(pose, landmark, Point2::new(z[0], z[1]), noise))?;
             }
             "EDGE3" => {
                 let r = Record::read(file, line, name, tokens, Arity::OneOf(&[8, 29]))?;
@@ -72,7 +73,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                     std::mem::swap(&mut i, &mut j);
                 }
                 let noise = pose3_noise(&s, &measured).map_err(|e| r.wrap(e))?;
-                parsed.push(line, DatasetMeasurement::BetweenPose3 { from: i, to: j, measured, noise });
+                parsed.push(&r, factors::BetweenPose3::new(i, j, measured, noise))?;
             }
             _ => return Err(unknown_record(file, line, name, RECORDS)),
         }

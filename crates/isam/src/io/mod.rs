@@ -25,7 +25,7 @@ pub mod toro;
 pub mod trajectory;
 pub mod writers;
 
-pub use dataset::{Dataset, DatasetMeasurement, Entry};
+pub use dataset::{Dataset, Entry};
 pub use trajectory::{write_kitti, write_kitti_to, write_tum, write_tum_to};
 pub use graph::{read_graph, write_graph, Graph};
 pub use writers::{write_g2o, write_g2o_to};

@@ -8,11 +8,12 @@
 //! `EDGE3` ([`super::isam_text`]). Edges listed new→old are kept as given (the factor handles either
 //! direction); the replay sort orders them.
 
-use super::dataset::{DatasetMeasurement, Parsed};
+use super::dataset::Parsed;
 use super::isam_text::{pose3_noise, pose_pair};
 use super::lexer::{records, unknown_record, Arity, Record};
 use super::Format;
 use crate::error::Result;
+use crate::factors;
 use crate::geometry::{Point3, Pose2, Pose3, Rot3};
 use crate::key::Key;
 use crate::noise::{unpack_upper, Gaussian};
@@ -53,7 +54,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let i = r.nums(5, 6)?; // xx xy yy tt xt yt
                 let omega = DMatrix::from_row_slice(3, 3, &[i[0], i[1], i[4], i[1], i[2], i[5], i[4], i[5], i[3]]);
                 let noise = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?;
-                parsed.push(line, DatasetMeasurement::BetweenPose2 { from, to, measured: Pose2::new(z[0], z[1], z[2]), noise });
+                parsed.push(&r, factors::BetweenPose2::new(from, to, Pose2::new(z[0], z[1], z[2]), noise))?;
             }
             "EDGE3" => {
                 parsed.set_dimension(&r, 3)?;
@@ -64,7 +65,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let omega = unpack_upper(6, &upper, true).map_err(|e| r.wrap(e))?;
                 let s = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?.sqrt_information();
                 let noise = pose3_noise(&s, &measured).map_err(|e| r.wrap(e))?;
-                parsed.push(line, DatasetMeasurement::BetweenPose3 { from, to, measured, noise });
+                parsed.push(&r, factors::BetweenPose3::new(from, to, measured, noise))?;
             }
             _ => {}
         }

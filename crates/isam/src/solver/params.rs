@@ -2,26 +2,61 @@
 
 use crate::error::{Error, Result};
 
-/// The nonlinear optimization method of batch solves.
+/// The nonlinear optimization method of batch solves. Its names ([`Method::name`]: "gn", "lm",
+/// "dogleg") are the one mapping used by the CLI's `--method`, the run statistics, the serialized
+/// parameters and Python's `method=`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Method {
     /// Gauss-Newton: the full step δ = R⁻¹d every iteration (paper II-B).
+    #[serde(rename = "gn", alias = "GaussNewton")]
     GaussNewton,
     /// Levenberg-Marquardt: (AᵀA + λ diag(AᵀA)) δ = Aᵀb, λ adapted to the cost decrease.
+    #[serde(rename = "lm", alias = "LevenbergMarquardt")]
     LevenbergMarquardt,
     /// Powell's dog leg: a trust-region blend of the Gauss-Newton and steepest-descent steps.
+    #[serde(rename = "dogleg", alias = "DogLeg")]
     DogLeg,
+}
+
+impl Method {
+    /// Every method, in the order of their names in messages.
+    pub const ALL: [Method; 3] = [Method::GaussNewton, Method::LevenbergMarquardt, Method::DogLeg];
+    /// The short name: "gn", "lm" or "dogleg".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Method::GaussNewton => "gn",
+            Method::LevenbergMarquardt => "lm",
+            Method::DogLeg => "dogleg",
+        }
+    }
+    /// The long name, also accepted by [`str::parse`]: "gauss-newton", "levenberg-marquardt", "dog-leg".
+    pub const fn long_name(self) -> &'static str {
+        match self {
+            Method::GaussNewton => "gauss-newton",
+            Method::LevenbergMarquardt => "levenberg-marquardt",
+            Method::DogLeg => "dog-leg",
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 impl std::str::FromStr for Method {
     type Err = Error;
+    /// A short or long name ([`Method::name`], [`Method::long_name`]), any case, '-' optional.
     fn from_str(s: &str) -> Result<Method> {
-        match s.to_ascii_lowercase().as_str() {
-            "gn" | "gauss-newton" | "gaussnewton" => Ok(Method::GaussNewton),
-            "lm" | "levenberg-marquardt" | "levenbergmarquardt" => Ok(Method::LevenbergMarquardt),
-            "dogleg" | "dog-leg" | "dl" => Ok(Method::DogLeg),
-            _ => Err(Error::InvalidParameter { name: "method", message: format!("unknown method '{s}', expected gn, lm or dogleg") }),
-        }
+        let wanted = s.to_ascii_lowercase().replace(['-', '_'], "");
+        Method::ALL
+            .into_iter()
+            .find(|m| wanted == m.name() || wanted == m.long_name().replace('-', ""))
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                Error::InvalidParameter { name: "method", message: format!("unknown method '{s}', expected {}", names.join(", ")) }
+            })
     }
 }
 
