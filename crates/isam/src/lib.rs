@@ -22,7 +22,10 @@
 //! - [`sparse`]: block-row R and d, Givens updates, batch Cholesky, triangular solves.
 //! - [`ordering`]: block COLAMD.
 //! - [`solver`]: batch Gauss-Newton / Levenberg-Marquardt / dog leg, and the incremental [`Isam`].
-//! - [`io`]: iSAM text, g2o and TORO readers; g2o, TUM and KITTI writers.
+//! - [`io`]: iSAM text, g2o and TORO readers; g2o, graph-file, TUM and KITTI writers.
+//! - [`covariance`]: marginal covariances from R (paper V); [`runner`]: whole datasets as the CLI
+//!   runs them; [`evaluation`]: trajectory errors against ground truth.
+//! - [`testing`]: the seeded generator of randomized tests.
 //!
 //! ```
 //! use isam::{factors::{BetweenPose2, Prior}, geometry::Pose2, noise::Gaussian, Isam, IsamParams, Key};
@@ -51,6 +54,7 @@ pub mod noise;
 pub mod ordering;
 pub mod registry;
 pub mod solver;
+pub mod testing;
 pub mod sparse;
 pub mod runner;
 pub mod values;

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 /// The intended layers of the top-level modules, bottom up. A module may import only modules of a
 /// strictly lower layer. Modules listed here need not exist yet (`registry`).
 const LAYERS: &[(&str, usize)] = &[
+    ("testing", 0),
     ("key", 0),
     ("error", 1),
     ("geometry", 2),
@@ -36,7 +37,8 @@ const LAYERS: &[(&str, usize)] = &[
 
 /// Modules held to a stricter rule than their layer: the only modules they may import. `sparse`
 /// holds rows, columns and numbers only (architecture issue).
-const ONLY: &[(&str, &[&str])] = &[("sparse", &["error"])];
+/// (`testing`, the seeded generator, is imported by sparse's unit tests only.)
+const ONLY: &[(&str, &[&str])] = &[("sparse", &["error", "testing"])];
 
 fn layer(module: &str) -> Option<usize> {
     LAYERS.iter().find(|(m, _)| *m == module).map(|&(_, l)| l)

@@ -11,55 +11,48 @@ use std::f64::consts::PI;
 const TOL: f64 = 1e-6;
 
 /// Tiny deterministic LCG (no rand crate).
-struct Lcg(u64);
-impl Lcg {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-    /// Uniform in [-a, a].
-    fn uni(&mut self, a: f64) -> f64 {
-        (2.0 * self.next_f64() - 1.0) * a
-    }
-    fn v3(&mut self, a: f64) -> Vector3<f64> {
-        Vector3::new(self.uni(a), self.uni(a), self.uni(a))
-    }
+use crate::testing::Rng;
+
+/// Uniform in [-a, a].
+fn uni(rng: &mut Rng, a: f64) -> f64 {
+    rng.uniform(-a, a)
+}
+
+fn v3(rng: &mut Rng, a: f64) -> Vector3<f64> {
+    Vector3::new(uni(rng, a), uni(rng, a), uni(rng, a))
 }
 
 trait Random: LieGroup {
-    fn random(rng: &mut Lcg) -> Self;
+    fn random(rng: &mut Rng) -> Self;
 }
 impl Random for Rot2 {
-    fn random(rng: &mut Lcg) -> Self {
-        Rot2::from_angle(rng.uni(3.0))
+    fn random(rng: &mut Rng) -> Self {
+        Rot2::from_angle(uni(rng, 3.0))
     }
 }
 impl Random for Pose2 {
-    fn random(rng: &mut Lcg) -> Self {
-        Pose2::new(rng.uni(5.0), rng.uni(5.0), rng.uni(3.0))
+    fn random(rng: &mut Rng) -> Self {
+        Pose2::new(uni(rng, 5.0), uni(rng, 5.0), uni(rng, 3.0))
     }
 }
 impl Random for Point2 {
-    fn random(rng: &mut Lcg) -> Self {
-        Point2::new(rng.uni(5.0), rng.uni(5.0))
+    fn random(rng: &mut Rng) -> Self {
+        Point2::new(uni(rng, 5.0), uni(rng, 5.0))
     }
 }
 impl Random for Rot3 {
-    fn random(rng: &mut Lcg) -> Self {
-        Rot3::from_ypr(rng.uni(3.0), rng.uni(1.5), rng.uni(3.0))
+    fn random(rng: &mut Rng) -> Self {
+        Rot3::from_ypr(uni(rng, 3.0), uni(rng, 1.5), uni(rng, 3.0))
     }
 }
 impl Random for Pose3 {
-    fn random(rng: &mut Lcg) -> Self {
-        Pose3::new(Rot3::random(rng), rng.v3(5.0))
+    fn random(rng: &mut Rng) -> Self {
+        Pose3::new(Rot3::random(rng), v3(rng, 5.0))
     }
 }
 impl Random for Point3 {
-    fn random(rng: &mut Lcg) -> Self {
-        rng.v3(5.0)
+    fn random(rng: &mut Rng) -> Self {
+        v3(rng, 5.0)
     }
 }
 
@@ -82,7 +75,7 @@ macro_rules! group_tests {
             use crate::geometry::PointOps;
 
             fn samples() -> Vec<$t> {
-                let mut rng = Lcg($seed);
+                let mut rng = Rng::new($seed);
                 (0..8).map(|_| <$t as Random>::random(&mut rng)).collect()
             }
 
@@ -189,9 +182,9 @@ fn wrap_angle_cases() {
     assert!((wrap_angle(-3.0 * PI) - PI).abs() < 1e-12);
     assert!(wrap_angle(2.0 * PI).abs() < 1e-12);
     assert!((wrap_angle(PI + 1e-3) - (-PI + 1e-3)).abs() < 1e-12);
-    let mut rng = Lcg(42);
+    let mut rng = Rng::new(42);
     for _ in 0..1000 {
-        let a = rng.uni(100.0);
+        let a = uni(&mut rng, 100.0);
         let w = wrap_angle(a);
         assert!(w > -PI && w <= PI);
         assert!(((a - w) / (2.0 * PI) - ((a - w) / (2.0 * PI)).round()).abs() < 1e-9);
@@ -220,7 +213,7 @@ fn rot2_basics() {
 
 #[test]
 fn rot2_rotate_jacobians() {
-    let mut rng = Lcg(7);
+    let mut rng = Rng::new(7);
     for _ in 0..5 {
         let r = Rot2::random(&mut rng);
         let p = Point2::random(&mut rng);
@@ -267,7 +260,7 @@ fn pose2_theta_pi_and_wraparound() {
 
 #[test]
 fn pose2_point_jacobians() {
-    let mut rng = Lcg(11);
+    let mut rng = Rng::new(11);
     for _ in 0..6 {
         let x = Pose2::random(&mut rng);
         let p = Point2::random(&mut rng);
@@ -312,9 +305,9 @@ fn pose2_point_jacobians() {
 
 #[test]
 fn pose2_exp_log() {
-    let mut rng = Lcg(13);
+    let mut rng = Rng::new(13);
     let mut xis: Vec<Vector3<f64>> = (0..6)
-        .map(|_| Vector3::new(rng.uni(3.0), rng.uni(3.0), rng.uni(3.0)))
+        .map(|_| Vector3::new(uni(&mut rng, 3.0), uni(&mut rng, 3.0), uni(&mut rng, 3.0)))
         .collect();
     xis.push(Vector3::new(1.0, -2.0, 0.0));
     xis.push(Vector3::new(1.0, -2.0, 1e-12));
@@ -342,10 +335,10 @@ fn pose2_exp_log() {
 
 #[test]
 fn rot3_rotate_jacobians() {
-    let mut rng = Lcg(17);
+    let mut rng = Rng::new(17);
     for _ in 0..6 {
         let r = Rot3::random(&mut rng);
-        let p = rng.v3(4.0);
+        let p = v3(&mut rng, 4.0);
         let (q, jr, jp) = r.rotate_jacobians(&p);
         assert!((q - r.matrix() * p).norm() < 1e-14);
         assert_matrix_close(&jr, &numerical_jacobian_vec(|x: &Rot3| dv3(x.rotate(&p)), &r), TOL, "rotate J_R");
@@ -358,8 +351,8 @@ fn rot3_rotate_jacobians() {
 }
 
 fn rot3_test_vectors() -> Vec<Vector3<f64>> {
-    let mut rng = Lcg(19);
-    let mut v: Vec<Vector3<f64>> = (0..6).map(|_| rng.v3(1.8)).collect();
+    let mut rng = Rng::new(19);
+    let mut v: Vec<Vector3<f64>> = (0..6).map(|_| v3(&mut rng, 1.8)).collect();
     let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
     for s in [0.0, 1e-12, 1e-8, 1e-5, 1e-3, 0.1, 0.2499, 0.2501, 1.0, 3.0, PI - 1e-4, PI - 1e-7] {
         v.push(axis * s);
@@ -393,9 +386,9 @@ fn rot3_exp_log_and_jacobians() {
 
 #[test]
 fn rot3_log_near_pi() {
-    let mut rng = Lcg(23);
+    let mut rng = Rng::new(23);
     for k in 0..20 {
-        let axis = rng.v3(1.0).normalize();
+        let axis = v3(&mut rng, 1.0).normalize();
         let ang = match k % 4 {
             0 => PI,
             1 => PI - 1e-9,
@@ -432,9 +425,9 @@ fn rot3_near_identity() {
 
 #[test]
 fn rot3_ypr_round_trip() {
-    let mut rng = Lcg(29);
+    let mut rng = Rng::new(29);
     for _ in 0..50 {
-        let (y, p, r) = (rng.uni(3.1), rng.uni(1.5), rng.uni(3.1));
+        let (y, p, r) = (uni(&mut rng, 3.1), uni(&mut rng, 1.5), uni(&mut rng, 3.1));
         let rot = Rot3::from_ypr(y, p, r);
         let expect = Rot3::rz(y).matrix() * Rot3::ry(p).matrix() * Rot3::rx(r).matrix();
         assert!((rot.matrix() - expect).norm() < 1e-14);
@@ -445,9 +438,9 @@ fn rot3_ypr_round_trip() {
 
 #[test]
 fn rot3_quaternion_round_trip() {
-    let mut rng = Lcg(31);
+    let mut rng = Rng::new(31);
     for _ in 0..50 {
-        let q = [rng.uni(1.0), rng.uni(1.0), rng.uni(1.0), rng.uni(1.0)];
+        let q = [uni(&mut rng, 1.0), uni(&mut rng, 1.0), uni(&mut rng, 1.0), uni(&mut rng, 1.0)];
         let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
         let s = if q[3] < 0.0 { -1.0 / n } else { 1.0 / n };
         let r = Rot3::from_quaternion(q[0], q[1], q[2], q[3]).expect("valid quaternion");
@@ -511,10 +504,10 @@ fn rot3_from_matrix_projects() {
 
 #[test]
 fn pose3_point_jacobians() {
-    let mut rng = Lcg(37);
+    let mut rng = Rng::new(37);
     for _ in 0..6 {
         let x = Pose3::random(&mut rng);
-        let p = rng.v3(4.0);
+        let p = v3(&mut rng, 4.0);
         let (q, jt, jp) = x.transform_from_jacobians(&p);
         assert!((q - x.transform_from(&p)).norm() < 1e-14);
         assert!((x.transform_to(&q) - p).norm() < 1e-12);
@@ -537,10 +530,10 @@ fn pose3_point_jacobians() {
 
 #[test]
 fn pose3_exp_log_and_jacobians() {
-    let mut rng = Lcg(41);
+    let mut rng = Rng::new(41);
     let mut xis: Vec<Vector6<f64>> = Vec::new();
     for w in rot3_test_vectors() {
-        let v = rng.v3(3.0);
+        let v = v3(&mut rng, 3.0);
         xis.push(Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z));
     }
     for xi in xis {
@@ -571,7 +564,7 @@ fn pose3_exp_log_and_jacobians() {
 
 #[test]
 fn chart_agrees_with_exp_to_first_order() {
-    let mut rng = Lcg(43);
+    let mut rng = Rng::new(43);
     let x = Pose3::random(&mut rng);
     let d = Vector6::new(1.0, -2.0, 0.5, 0.3, -0.1, 0.2) * 1e-5;
     let a = x.retract_vec(&d);
@@ -584,7 +577,7 @@ fn chart_agrees_with_exp_to_first_order() {
 
 #[test]
 fn typed_and_slice_apis_agree() {
-    let mut rng = Lcg(47);
+    let mut rng = Rng::new(47);
     let a = Pose3::random(&mut rng);
     let b = Pose3::random(&mut rng);
     let d = a.local_vec(&b);

@@ -28,28 +28,22 @@ mod tests {
     use super::super::{LinearizedRows as Linearization, SqrtInformation};
 
     /// A small deterministic generator (no dependency on the test crates' RNG).
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
+    use crate::testing::Rng;
 
     /// Random factors over `n` variables of dimension 3: a chain plus random loops.
-    fn random_factors(n: usize, rng: &mut Lcg) -> Vec<(Vec<usize>, Linearization)> {
+    fn random_factors(n: usize, rng: &mut Rng) -> Vec<(Vec<usize>, Linearization)> {
         let mut out = Vec::new();
-        let mut add = |a: usize, b: Option<usize>, rng: &mut Lcg| {
+        let mut add = |a: usize, b: Option<usize>, rng: &mut Rng| {
             let positions: Vec<usize> = std::iter::once(a).chain(b).collect();
-            let blocks = positions.iter().map(|_| (0..9).map(|_| rng.next()).collect()).collect();
-            let rhs = (0..3).map(|_| rng.next()).collect();
+            let blocks = positions.iter().map(|_| (0..9).map(|_| rng.uniform(-1.0, 1.0)).collect()).collect();
+            let rhs = (0..3).map(|_| rng.uniform(-1.0, 1.0)).collect();
             out.push((positions, Linearization { rows: 3, blocks, rhs }));
         };
         add(0, None, rng);
         for k in 1..n {
             add(k - 1, Some(k), rng);
-            if k > 5 && rng.next() > 0.3 {
-                let j = ((rng.next() + 1.0) * 0.5 * (k - 1) as f64) as usize;
+            if k > 5 && rng.uniform(-1.0, 1.0) > 0.3 {
+                let j = ((rng.uniform(-1.0, 1.0) + 1.0) * 0.5 * (k - 1) as f64) as usize;
                 add(j.min(k - 1), Some(k), rng);
             }
         }
@@ -69,7 +63,7 @@ mod tests {
             eprintln!("skipped: this CPU has no AVX2 + FMA, so only the portable build runs");
             return;
         }
-        let mut rng = Lcg(42);
+        let mut rng = Rng::new(42);
         let n = 300;
         let factors = random_factors(n, &mut rng);
         let dims = vec![3; n];

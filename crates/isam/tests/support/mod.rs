@@ -2,8 +2,8 @@
 //! needs it. As a directory module (`tests/support/mod.rs`) it is not a test target of its own, and
 //! it holds no `#[test]` functions, so nothing in here runs more than once.
 //!
-//! - [`Rng`]: the one seeded random generator of the tests (SplitMix64), so that proptest only
-//!   draws seeds and every random test is reproducible from its seed.
+//! - [`Rng`]: the one seeded random generator ([`isam::testing::Rng`], SplitMix64), so that
+//!   proptest only draws seeds and every random test is reproducible from its seed.
 //! - The dense oracle: the solver's linear system A, b rebuilt densely ([`dense_system`],
 //!   [`NormalEquations`]), the least-squares solution by a dense solve of AᵀA x = Aᵀb
 //!   ([`dense_solution`]), the dense covariance (AᵀA)⁻¹ ([`dense_covariance`]), and the checks of
@@ -21,53 +21,8 @@ use isam::sparse::SqrtInformation;
 use isam::{Isam, Values, Variable};
 use nalgebra::{DMatrix, DVector};
 
-/// The one random generator of the integration tests: SplitMix64 (Steele, Lea, Flood 2014), a
-/// 64-bit state advanced by a Weyl sequence and scrambled by a fixed mix. Small, fast, and fully
-/// determined by its seed (the same draws on every platform and run); not for cryptography.
-#[derive(Clone, Debug)]
-pub struct Rng(u64);
-
-impl Rng {
-    /// A generator seeded with `seed` (any value, 0 included).
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
-    }
-    /// The next 64 uniformly distributed bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1), with 53 random bits.
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [lo, hi).
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    /// Uniform integer in [0, n) (n > 0; the modulo bias is negligible for test sizes).
-    pub fn below(&mut self, n: usize) -> usize {
-        assert!(n > 0, "Rng::below(0)");
-        (self.next_u64() % n as u64) as usize
-    }
-    /// True with probability `p`.
-    pub fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-    /// A standard normal sample (Box-Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u1 = self.unit().max(1e-300);
-        let u2 = self.unit();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-    /// `n` standard normal samples.
-    pub fn normals(&mut self, n: usize) -> Vec<f64> {
-        (0..n).map(|_| self.normal()).collect()
-    }
-}
+/// The one seeded random generator, shared with the library's own unit tests.
+pub use isam::testing::Rng;
 
 /// Dense A (m x n, columns by position scalar offsets) and b from the solver's `linear_system()`.
 pub fn dense_system(isam: &Isam) -> (DMatrix<f64>, DVector<f64>) {
