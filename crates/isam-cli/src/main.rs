@@ -162,9 +162,26 @@ struct RunArgs {
     /// Width k of the robust kernel, in standard deviations of the whitened residual.
     #[arg(long, default_value_t = 1.0, value_name = "K")]
     robust_width: f64,
+    /// Incremental: ignore the file's landmark ids and associate the landmark measurements online,
+    /// one frame at a time: nn (nearest neighbour), ml (maximum likelihood, last block column and
+    /// conservative landmark covariances), ml-exact (exact marginals), ml-full (full inverse).
+    #[arg(long, value_name = "MODE", value_parser = parse_association)]
+    associate: Option<isam::association::Mode>,
+    /// With --associate: confidence of the chi-square gate.
+    #[arg(long, default_value_t = isam::association::AssociationParams::default().gate, value_name = "P")]
+    gate: f64,
+    /// With --associate: factor on the projected pose and landmark uncertainty in the Mahalanobis
+    /// distance (1 = the paper's; larger for a noise model too confident for its loop closures).
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    covariance_scale: f64,
     /// No summary on stdout.
     #[arg(long, short)]
     quiet: bool,
+}
+
+/// `--associate`: an association mode by its name (the library's one mapping).
+fn parse_association(s: &str) -> Result<isam::association::Mode, String> {
+    s.parse().map_err(|e: isam::Error| e.to_string())
 }
 
 fn main() -> ExitCode {
@@ -266,7 +283,22 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             None => params,
         };
         let bar = progress_bar(dataset.steps().len());
-        let options = IncrementalOptions { checkpoint_every: args.checkpoint_every, checkpoint: args.checkpoint.clone(), robust, resume };
+        let associate = match args.associate {
+            Some(mode) => {
+                let p = isam::association::AssociationParams {
+                    mode,
+                    gate: args.gate,
+                    new_landmark_gate: args.gate,
+                    covariance_scale: args.covariance_scale,
+                    ..Default::default()
+                };
+                p.validate().map_err(|e| e.to_string())?;
+                Some(p)
+            }
+            None => None,
+        };
+        let options =
+            IncrementalOptions { checkpoint_every: args.checkpoint_every, checkpoint: args.checkpoint.clone(), robust, resume, associate };
         let mut run = run_incremental_with(&dataset, &params, options, |s, _total| {
             bar.inc(1);
             if s.step % 50 == 0 {
@@ -286,7 +318,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         }
         report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.solver.graph().factors(), &values, &run.stats)?;
         if let Some(path) = &args.per_step {
-            report::write_per_step(path, &run.per_step)?;
+            report::write_per_step(path, &run.per_step, run.association.as_ref().map(|a| a.seconds.as_slice()))?;
         }
         let keys = run.solver.graph().keys().to_vec();
         let covariances = covariance::compute(args.covariances, run.solver.sqrt_information(), run.solver.ordering(), &keys)?;

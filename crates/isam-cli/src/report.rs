@@ -53,6 +53,14 @@ pub fn print_incremental(run: &IncrementalRun) {
     if let Some(robust) = s.robust_chi2 {
         println!("robust cost {robust:.6} (chi2 above is the plain sum of squares)");
     }
+    if let (Some(associated), Some(created), Some(rejected), Some(agreement), Some(a)) =
+        (s.associated, s.new_landmarks, s.rejected, s.association_agreement, &run.association)
+    {
+        println!(
+            "association: {associated} measurements associated, {created} landmarks created, {rejected} rejected; agreement with the file's ids {agreement:.4}; {:.3} s deciding",
+            a.seconds.iter().sum::<f64>()
+        );
+    }
     let p = &s.phase_seconds;
     println!(
         "nnz(R) {}, {:.3} s total, slowest step {:.4} s (linearize {:.3}, givens {:.3}, ordering {:.3}, factor {:.3}, solve {:.3})",
@@ -96,13 +104,19 @@ pub fn write_outputs(
     Ok(())
 }
 
-/// `--per-step`: `step,seconds,batch,givens,nnz_r`, one row per step.
-pub fn write_per_step(path: &PathBuf, steps: &[UpdateStats]) -> Result<(), String> {
+/// `--per-step`: `step,seconds,batch,givens,nnz_r`, one row per step, and with data association a
+/// last column `association_seconds` (the time deciding the step's associations, within `seconds`).
+pub fn write_per_step(path: &PathBuf, steps: &[UpdateStats], association_seconds: Option<&[f64]>) -> Result<(), String> {
     let mut f = create(path)?;
     let io_err = |e: std::io::Error| format!("{}: {e}", path.display());
-    writeln!(f, "step,seconds,batch,givens,nnz_r").map_err(io_err)?;
-    for s in steps {
-        writeln!(f, "{},{:.9},{},{},{}", s.step, s.seconds_total, u8::from(s.batch), s.givens_rotations, s.nnz_r).map_err(io_err)?;
+    let extra = if association_seconds.is_some() { ",association_seconds" } else { "" };
+    writeln!(f, "step,seconds,batch,givens,nnz_r{extra}").map_err(io_err)?;
+    for (i, s) in steps.iter().enumerate() {
+        write!(f, "{},{:.9},{},{},{}", s.step, s.seconds_total, u8::from(s.batch), s.givens_rotations, s.nnz_r).map_err(io_err)?;
+        if let Some(a) = association_seconds {
+            write!(f, ",{:.9}", a.get(i).copied().unwrap_or(0.0)).map_err(io_err)?;
+        }
+        writeln!(f).map_err(io_err)?;
     }
     f.flush().map_err(io_err)
 }

@@ -25,6 +25,7 @@
 //! - [`io`]: iSAM text, g2o and TORO readers; g2o, graph-file, TUM and KITTI writers.
 //! - [`covariance`]: marginal covariances from R (paper V); [`runner`]: whole datasets as the CLI
 //!   runs them; [`evaluation`]: trajectory errors against ground truth.
+//! - [`association`]: data association with unknown correspondences (NN, ML with JVC assignment).
 //! - [`testing`]: the seeded generator of randomized tests.
 //!
 //! ```
@@ -59,6 +60,7 @@ pub mod sparse;
 pub mod runner;
 pub mod values;
 pub mod covariance;
+pub mod association;
 
 pub use error::{Error, Result};
 pub use key::Key;

@@ -7,6 +7,8 @@
 
 use crate::error::{Error, Result};
 use crate::io::Dataset;
+use crate::association::{self, AssociationParams, AssociationStats, Associator, Decision};
+use crate::key::Key;
 use crate::solver::{optimize, BatchParams, BatchStats, FactorGraph, Isam, IsamParams, Method, UpdateStats};
 use crate::values::Values;
 use std::time::Instant;
@@ -113,6 +115,21 @@ pub struct RunStats {
     /// Error of the trajectory against ground truth, when one was given.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub trajectory_error: Option<crate::evaluation::TrajectoryError>,
+    /// With data association ([`IncrementalOptions::associate`]): measurements assigned to a
+    /// landmark of the map (those that confirmed a tentative landmark included).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub associated: Option<usize>,
+    /// With data association: landmarks created (`landmarks` is then the map's count).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub new_landmarks: Option<usize>,
+    /// With data association: measurements rejected (tentative landmarks never confirmed).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub rejected: Option<usize>,
+    /// With data association: the fraction of the measurements whose landmark is the file's under
+    /// the best one-to-one relabelling of the landmarks created to the file's ids
+    /// ([`crate::association::agreement`]).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub association_agreement: Option<f64>,
 }
 
 /// Seconds spent in each phase over a run.
@@ -147,8 +164,25 @@ pub struct IncrementalRun {
     pub solver: Isam,
     /// Per-step statistics, the final batch step last (if any).
     pub per_step: Vec<UpdateStats>,
+    /// With data association: seconds spent deciding the associations of each step (as
+    /// `per_step`, the final batch step's 0 included), and each measurement's fate.
+    pub association: Option<AssociationRun>,
     /// Summary statistics.
     pub stats: RunStats,
+}
+
+/// What data association did over an incremental run.
+#[derive(Clone, Debug, Default)]
+pub struct AssociationRun {
+    /// Seconds deciding the associations, per step.
+    pub seconds: Vec<f64>,
+    /// Per landmark measurement of the file, in replay order: its line, the file's landmark key, and
+    /// the landmark it was associated with (`None`: rejected).
+    pub measurements: Vec<(usize, Key, Option<Key>)>,
+    /// The run's counters.
+    pub stats: AssociationStats,
+    /// The landmarks created, in creation order.
+    pub landmarks: Vec<Key>,
 }
 
 /// The result of a batch run.
@@ -254,6 +288,10 @@ pub struct IncrementalOptions {
     /// Continue this solver (loaded by [`Isam::load`]) with the dataset steps after its step counter,
     /// instead of starting from scratch. Its parameters replace `params`.
     pub resume: Option<Isam>,
+    /// Associate the landmark measurements online ([`crate::association`]) instead of using the
+    /// file's landmark ids, one frame (one new pose's measurements) at a time. Not with `resume` or
+    /// checkpoints (the association state is not saved).
+    pub associate: Option<AssociationParams>,
 }
 
 /// Incremental iSAM over a dataset, one step per new pose; `progress(step_stats, total_steps)` is
@@ -310,9 +348,37 @@ pub fn run_incremental_with(
     let mut per_step = Vec::with_capacity(total + 1 - done);
     let mut phases = PhaseSeconds::default();
     let mut max_step = 0.0f64;
+    let mut associator = match &options.associate {
+        Some(p) if done > 0 || options.checkpoint_every > 0 => {
+            let _ = p;
+            return Err(Error::InvalidParameter {
+                name: "associate",
+                message: "data association cannot resume a checkpoint or write checkpoints (its state is not saved)".into(),
+            });
+        }
+        Some(p) => Some(Associator::new(p.clone())?),
+        None => None,
+    };
+    let mut association_run = AssociationRun::default();
+    // tentative landmark -> index of its first measurement in association_run.measurements
+    let mut tentative_measurement: std::collections::HashMap<Key, usize> = std::collections::HashMap::new();
     for range in steps.into_iter().skip(done) {
         let t0 = Instant::now();
+        // landmark measurements of the step: (line, pose, the file's landmark, factor)
+        let mut observations: Vec<(usize, Key, Key, Box<dyn crate::factors::Factor>)> = Vec::new();
         for entry in &dataset.entries[range] {
+            if associator.is_some() {
+                if let [pose, landmark] = entry.keys() {
+                    if landmark.is_landmark() {
+                        let mut factor = entry.factor.clone();
+                        if let Some(kernel) = options.robust {
+                            factor = Box::new(crate::factors::Robust::new(factor, kernel)?);
+                        }
+                        observations.push((entry.line, *pose, *landmark, factor));
+                        continue;
+                    }
+                }
+            }
             for &key in entry.keys() {
                 if solver.graph().index_of(key).is_some() {
                     continue;
@@ -337,23 +403,79 @@ pub fn run_incremental_with(
             }
             solver.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
         }
+        let mut part = None;
+        let mut association_seconds = 0.0;
+        if let Some(associator) = associator.as_mut() {
+            // the new pose into R first (its block column), then the frame's measurements
+            part = Some(solver.incorporate()?);
+            // one frame per observing pose (normally the step's new pose)
+            let mut poses: Vec<Key> = Vec::new();
+            for o in &observations {
+                if !poses.contains(&o.1) {
+                    poses.push(o.1);
+                }
+            }
+            for pose in poses {
+                let frame_observations: Vec<&(usize, Key, Key, Box<dyn crate::factors::Factor>)> =
+                    observations.iter().filter(|o| o.1 == pose).collect();
+                let measurements: Vec<Box<dyn crate::factors::Factor>> = frame_observations.iter().map(|o| o.3.clone()).collect();
+                let frame = associator.associate(&mut solver, pose, &measurements).map_err(|e| with_line(dataset, frame_observations[0].0, e))?;
+                association_seconds += frame.seconds;
+                for ((line, _, file_key, _), decision) in frame_observations.into_iter().zip(&frame.decisions) {
+                    let ours = match *decision {
+                        Decision::Landmark(key) => Some(key),
+                        Decision::Confirmed(key) => {
+                            if let Some(i) = tentative_measurement.remove(&key) {
+                                association_run.measurements[i].2 = Some(key);
+                            }
+                            Some(key)
+                        }
+                        Decision::Tentative(key) => {
+                            tentative_measurement.insert(key, association_run.measurements.len());
+                            None
+                        }
+                        Decision::Rejected => None,
+                    };
+                    association_run.measurements.push((*line, *file_key, ours));
+                }
+            }
+        }
         let mut s = solver.update()?;
+        if let Some(part) = &part {
+            s.include_part(part);
+        }
+        if let (true, Some(associator)) = (s.batch, associator.as_mut()) {
+            let t = Instant::now();
+            associator.refresh(&solver)?;
+            association_seconds += t.elapsed().as_secs_f64();
+        }
         s.seconds_total = t0.elapsed().as_secs_f64();
         max_step = max_step.max(s.seconds_total);
         phases.add(&s);
         progress(&s, total);
         per_step.push(s);
+        association_run.seconds.push(association_seconds);
         if let (true, Some(path)) = (options.checkpoint_every > 0, &options.checkpoint) {
             if solver.steps() % options.checkpoint_every == 0 {
                 solver.save(path)?;
             }
         }
     }
+    if let Some(associator) = associator.as_mut() {
+        let removed = associator.finish(&mut solver)?;
+        if !removed.is_empty() && !solver.params().final_batch {
+            // the removals take effect by a batch step (the final one does it otherwise)
+            solver.batch_step()?;
+        }
+        association_run.stats = associator.stats();
+        association_run.landmarks = associator.landmarks().collect();
+    }
     if let Some(mut s) = solver.finish()? {
         s.step = solver.steps();
         max_step = max_step.max(s.seconds_total);
         phases.add(&s);
         per_step.push(s);
+        association_run.seconds.push(0.0);
     }
     let total_seconds = start.elapsed().as_secs_f64();
     let graph = solver.graph();
@@ -378,7 +500,17 @@ pub fn run_incremental_with(
     stats.partial_solves = solver.partial_solves();
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
-    Ok(IncrementalRun { solver, per_step, stats })
+    let association = associator.map(|_| {
+        let a = &association_run.stats;
+        stats.landmarks = association_run.landmarks.len();
+        stats.associated = Some(a.associated);
+        stats.new_landmarks = Some(a.new_landmarks);
+        stats.rejected = Some(a.rejected);
+        let pairs: Vec<(Key, Option<Key>)> = association_run.measurements.iter().map(|&(_, f, o)| (f, o)).collect();
+        stats.association_agreement = Some(association::agreement(&pairs));
+        association_run
+    });
+    Ok(IncrementalRun { solver, per_step, association, stats })
 }
 
 /// Ground-truth poses from a file: its vertices if it has them, else its measurements composed from

@@ -32,7 +32,8 @@ const LAYERS: &[(&str, usize)] = &[
     ("io", 7),
     ("covariance", 7),
     ("evaluation", 7),
-    ("runner", 8),
+    ("association", 8),
+    ("runner", 9),
 ];
 
 /// Modules held to a stricter rule than their layer: the only modules they may import. `sparse`

@@ -151,7 +151,6 @@ impl Isam {
         let first_new = self.linear.r.len();
         self.push_pending_variables();
         let new_dims = self.linear.r.dim() - self.linear.r.scalar_offset(first_new);
-        let mut new_rows = 0;
         let batch = self.pending.needs_batch
             || (self.params.reorder_every > 0 && self.counters.steps > 0 && self.counters.steps % self.params.reorder_every == 0);
         if batch {
@@ -159,28 +158,7 @@ impl Isam {
             self.pending.factors = n_factors;
         } else {
             // 2. Givens updates for the new factors.
-            for f in self.pending.factors..n_factors {
-                let tl = Instant::now();
-                let cached = self.pending.linearizations.iter().position(|(g, _)| *g == f);
-                let lin = match cached {
-                    Some(i) => self.pending.linearizations.swap_remove(i).1,
-                    None => self.problem.graph.linearize(f, &self.problem.linpoint)?,
-                };
-                stats.seconds_linearize += tl.elapsed().as_secs_f64();
-                new_rows += lin.rows;
-                let tg = Instant::now();
-                let positions: Vec<usize> = self.problem.graph.factor_variables(f).iter().map(|&v| self.linear.ordering.position[v]).collect();
-                let rows = NewRows {
-                    rows: lin.rows,
-                    blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
-                    rhs: &lin.rhs,
-                };
-                add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
-                stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
-                stats.seconds_givens += tg.elapsed().as_secs_f64();
-                self.linear.solved = false;
-                self.pending.factors = f + 1;
-            }
+            let new_rows = self.add_pending_factors(n_factors, &mut stats)?;
             // As many new rows as new unknowns: the new variables can satisfy the new rows exactly
             // whatever the older variables are (the new variables' block of the new rows is square,
             // and nonsingular unless the solve's pivot check fails), so the minimum over the older
@@ -201,6 +179,66 @@ impl Isam {
         self.counters.steps += 1;
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
+    }
+
+    /// Eliminate the variables and factors added since the last update into R by Givens rotations
+    /// now, without a solve and without counting a step: the next [`Isam::update`] completes the
+    /// step (its solve covers these rows too, and its batch schedule is unchanged). For a step
+    /// built in parts, such as data association, which needs the new pose in R (its covariance,
+    /// paper V-B) before the frame's landmark measurements are decided. When removals are queued
+    /// the next update is a batch step anyway, and nothing is done.
+    pub fn incorporate(&mut self) -> Result<UpdateStats> {
+        let t0 = Instant::now();
+        let mut stats = UpdateStats { step: self.counters.steps, ..Default::default() };
+        if self.pending.needs_batch || !self.pending.removals.is_empty() {
+            return Ok(stats);
+        }
+        stats.new_variables = self.problem.graph.num_variables() - self.pending.variables;
+        stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
+        let first_new = self.linear.r.len();
+        self.push_pending_variables();
+        let new_dims = self.linear.r.dim() - self.linear.r.scalar_offset(first_new);
+        let n_factors = self.problem.graph.num_factors();
+        let new_rows = self.add_pending_factors(n_factors, &mut stats).map_err(|e| {
+            self.linear.solved_positions = 0;
+            self.explain_under_constrained(e)
+        })?;
+        if new_rows != new_dims {
+            self.linear.solved_positions = 0;
+        }
+        self.counters.givens_rotations += stats.givens_rotations;
+        stats.nnz_r = self.linear.r.nnz();
+        stats.seconds_total = t0.elapsed().as_secs_f64();
+        Ok(stats)
+    }
+
+    /// Givens updates (eqs. 10-11) for the factors from the first pending one up to `n_factors`;
+    /// returns the number of rows added.
+    fn add_pending_factors(&mut self, n_factors: usize, stats: &mut UpdateStats) -> Result<usize> {
+        let mut new_rows = 0;
+        for f in self.pending.factors..n_factors {
+            let tl = Instant::now();
+            let cached = self.pending.linearizations.iter().position(|(g, _)| *g == f);
+            let lin = match cached {
+                Some(i) => self.pending.linearizations.swap_remove(i).1,
+                None => self.problem.graph.linearize(f, &self.problem.linpoint)?,
+            };
+            stats.seconds_linearize += tl.elapsed().as_secs_f64();
+            new_rows += lin.rows;
+            let tg = Instant::now();
+            let positions: Vec<usize> = self.problem.graph.factor_variables(f).iter().map(|&v| self.linear.ordering.position[v]).collect();
+            let rows = NewRows {
+                rows: lin.rows,
+                blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
+                rhs: &lin.rhs,
+            };
+            add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
+            stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
+            stats.seconds_givens += tg.elapsed().as_secs_f64();
+            self.linear.solved = false;
+            self.pending.factors = f + 1;
+        }
+        Ok(new_rows)
     }
 
     /// A batch step now (relinearize, reorder, refactor, solve), outside the step schedule. Any

@@ -35,6 +35,19 @@ pub struct UpdateStats {
     pub seconds_total: f64,
 }
 
+impl UpdateStats {
+    /// Add the work of an [`crate::Isam::incorporate`] of the same step (its rotations, new
+    /// variables and factors, and seconds) to this update's statistics.
+    pub fn include_part(&mut self, part: &UpdateStats) {
+        self.givens_rotations += part.givens_rotations;
+        self.new_variables += part.new_variables;
+        self.new_factors += part.new_factors;
+        self.seconds_linearize += part.seconds_linearize;
+        self.seconds_givens += part.seconds_givens;
+        self.seconds_total += part.seconds_total;
+    }
+}
+
 /// What a batch optimization did.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BatchStats {

@@ -1,0 +1,557 @@
+//! Data association with unknown correspondences (paper V-A, V-E, VI-A): which landmark each of a
+//! frame's measurements observes.
+//!
+//! For a measurement z with model h(x, l) and noise covariance Γ, the candidate landmarks l_j are
+//! scored by the squared distance of the innovation e = h(x, l_j) − z:
+//!
+//! - **NN** ([`Mode::NearestNeighbour`]): d² = eᵀ Γ⁻¹ e, the Euclidean distance in the whitened
+//!   measurement space, blind to the pose and landmark uncertainties;
+//! - **ML** (maximum likelihood, [`Mode::MaximumLikelihood`]): d² = eᵀ Ξ⁻¹ e with the projected
+//!   uncertainty Ξ = J Σ Jᵀ + Γ (eq. 12), J = [∂h/∂x, ∂h/∂l] and Σ the joint marginal of (x, l_j)
+//!   (eq. 13). The pose block Σ_xx and the cross blocks Σ_jx come from the last block column of the
+//!   covariance by back-substitution (eqs. 14-17: the new pose is last in R); the landmark blocks
+//!   Σ_jj are the conservative estimates of eq. 18, fixed when the landmark was first seen;
+//! - **ML exact** ([`Mode::MaximumLikelihoodExact`]): Σ_jj, Σ_jx and Σ_xx exact, by the sparse
+//!   recursion (eqs. 22-23) with one cache per frame;
+//! - **ML full** ([`Mode::MaximumLikelihoodFull`]): the same entries from the full inverse of the
+//!   information matrix (every block column of Σ), the baseline of Table I.
+//!
+//! A pair is admissible when d² is within the χ² gate of the measurement's dimension at the
+//! configured confidence ([`gate`]). Each frame's measurements are then assigned to landmarks at
+//! minimum total cost by the shortest-augmenting-path (Jonker-Volgenant) algorithm
+//! ([`assignment`]), with two more columns per measurement: "new landmark" at the cost of the gate,
+//! open only when every landmark is beyond the looser [`AssociationParams::new_landmark_gate`],
+//! and "rejected" at twice that cost (the ambiguous measurements, and those the one-to-one
+//! constraint leaves without a landmark). A measurement assigned to "new" starts a *tentative* landmark, kept outside the solver at its
+//! back-projected position with the conservative covariance of eq. 18 (and no cross covariance):
+//! a later sighting assigned to it confirms it, and the landmark enters the solver with both
+//! measurements; a tentative landmark not confirmed within
+//! [`AssociationParams::tentative_frames`] frames (or by the end of the run) is dropped and its
+//! measurement counted as rejected: this is how spurious measurements are refused.
+//!
+//! A frame is processed as the paper prescribes: the new pose and its odometry enter R first
+//! ([`Isam::incorporate`]), so that the pose is last in the ordering and its block column is one
+//! back-substitution away; then the frame's landmark measurements are decided and added, and the
+//! caller's [`Isam::update`] completes the step.
+
+pub mod assignment;
+pub mod gate;
+
+use crate::covariance::{conservative_landmark_covariance, BlockColumn, Covariances};
+use crate::error::{Error, Result};
+use crate::factors::Factor;
+use crate::key::Key;
+use crate::registry;
+use crate::solver::Isam;
+use crate::values::Variable;
+use nalgebra::{DMatrix, DVector};
+use std::collections::HashMap;
+
+/// How candidate landmarks are scored (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Mode {
+    /// Nearest neighbour: the innovation whitened by the measurement noise only.
+    #[serde(rename = "nn")]
+    NearestNeighbour,
+    /// Maximum likelihood with the last block column and conservative landmark covariances.
+    #[serde(rename = "ml")]
+    MaximumLikelihood,
+    /// Maximum likelihood with exact marginals by the recursion of eqs. 22-23.
+    #[serde(rename = "ml-exact")]
+    MaximumLikelihoodExact,
+    /// Maximum likelihood with the full inverse of the information matrix (the baseline).
+    #[serde(rename = "ml-full")]
+    MaximumLikelihoodFull,
+}
+
+impl Mode {
+    /// Every mode, in the order of Table I.
+    pub const ALL: [Mode; 4] = [Mode::NearestNeighbour, Mode::MaximumLikelihood, Mode::MaximumLikelihoodExact, Mode::MaximumLikelihoodFull];
+    /// The name used by the CLI, the statistics and Python: "nn", "ml", "ml-exact", "ml-full".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Mode::NearestNeighbour => "nn",
+            Mode::MaximumLikelihood => "ml",
+            Mode::MaximumLikelihoodExact => "ml-exact",
+            Mode::MaximumLikelihoodFull => "ml-full",
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Mode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Mode> {
+        Mode::ALL.into_iter().find(|m| m.name() == s.to_ascii_lowercase()).ok_or_else(|| Error::InvalidParameter {
+            name: "associate",
+            message: format!("unknown association mode '{s}', expected nn, ml, ml-exact or ml-full"),
+        })
+    }
+}
+
+/// Parameters of [`Associator`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AssociationParams {
+    /// How candidates are scored.
+    pub mode: Mode,
+    /// Confidence of the χ² gate, in (0, 1): a measurement is associated with a landmark only
+    /// within it. Default 0.99.
+    pub gate: f64,
+    /// Confidence of the χ² level beyond which a measurement counts as a new landmark: it may
+    /// start one only when every landmark is beyond this level. Between the two levels the
+    /// measurement is ambiguous and rejected (neither associated nor a new landmark: a duplicate
+    /// landmark would break later loop closures). In (gate, 1). Default 0.999999.
+    pub new_landmark_gate: f64,
+    /// Factor on the projected state uncertainty J Σ Jᵀ in Ξ (eq. 12), for a dataset whose noise
+    /// model is too confident for its loop closures; 1 (the default) is the paper's Ξ.
+    pub covariance_scale: f64,
+    /// Frames a tentative landmark waits for its confirming sighting before it is dropped (its
+    /// measurement then counts as rejected). Default 30.
+    pub tentative_frames: usize,
+}
+
+impl Default for AssociationParams {
+    fn default() -> Self {
+        AssociationParams { mode: Mode::MaximumLikelihood, gate: 0.99, new_landmark_gate: 0.99, covariance_scale: 1.0, tentative_frames: 30 }
+    }
+}
+
+impl AssociationParams {
+    /// Check the ranges.
+    pub fn validate(&self) -> Result<()> {
+        gate::chi_square_quantile(1, self.gate).map(|_| ())?;
+        if !(self.new_landmark_gate >= self.gate && self.new_landmark_gate < 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "new_landmark_gate",
+                message: format!("must be in [gate, 1) = [{}, 1), got {}", self.gate, self.new_landmark_gate),
+            });
+        }
+        if !(self.covariance_scale.is_finite() && self.covariance_scale > 0.0) {
+            return Err(Error::InvalidParameter { name: "covariance_scale", message: format!("must be positive, got {}", self.covariance_scale) });
+        }
+        if self.tentative_frames == 0 {
+            return Err(Error::InvalidParameter { name: "tentative_frames", message: "must be at least 1".into() });
+        }
+        Ok(())
+    }
+}
+
+/// What became of one measurement of a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decision {
+    /// Assigned to a confirmed landmark of the map (the key), its factor added to the solver.
+    Landmark(Key),
+    /// The second sighting of the tentative landmark it was assigned to (the key), which is now
+    /// confirmed: a landmark of the map.
+    Confirmed(Key),
+    /// Started a tentative landmark (the key; in the solver with this one measurement, which
+    /// determines it exactly and so moves no other variable).
+    Tentative(Key),
+    /// Rejected: within no landmark's gate, yet too close to one to be a new landmark, or left
+    /// without a landmark by the one-to-one assignment.
+    Rejected,
+}
+
+/// The decisions of one frame, one per measurement, in the order given.
+#[derive(Clone, Debug, Default)]
+pub struct FrameAssociation {
+    /// One decision per measurement.
+    pub decisions: Vec<Decision>,
+    /// Tentative landmarks dropped in this frame (not confirmed within
+    /// [`AssociationParams::tentative_frames`] frames): no longer candidates, their measurement
+    /// rejected, and removed from the solver by [`Associator::finish`].
+    pub dropped: Vec<Key>,
+    /// Seconds spent deciding (covariances, costs, assignment), without adding the factors.
+    pub seconds: f64,
+}
+
+/// Counters over the run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct AssociationStats {
+    /// Measurements assigned to a landmark (confirming sightings included).
+    pub associated: usize,
+    /// Landmarks created (tentative landmarks confirmed).
+    pub new_landmarks: usize,
+    /// Measurements rejected: ambiguous ones, and the single sightings of tentative landmarks
+    /// never confirmed.
+    pub rejected: usize,
+    /// Tentative landmarks waiting for their confirmation.
+    pub tentative: usize,
+}
+
+/// A landmark created by association.
+#[derive(Debug)]
+struct Landmark {
+    key: Key,
+    /// Conservative covariance (eq. 18), from the first sighting or the last refresh; `None` in
+    /// NN mode.
+    covariance: Option<DMatrix<f64>>,
+    confirmed: bool,
+    /// The frame of the first sighting.
+    frame: usize,
+}
+
+/// Online data association for an [`Isam`] solver (see the module docs).
+#[derive(Debug)]
+pub struct Associator {
+    params: AssociationParams,
+    /// Candidates: confirmed and tentative landmarks, in creation order.
+    landmarks: Vec<Landmark>,
+    /// Tentative landmarks dropped, to be removed from the solver at the end.
+    dropped: Vec<Key>,
+    next_landmark: u64,
+    frame: usize,
+    stats: AssociationStats,
+    /// Character of the keys of created landmarks.
+    key_character: u8,
+}
+
+/// The candidate landmarks' marginals for one frame, by mode.
+enum Marginals<'a> {
+    None,
+    Column { covariances: Covariances<'a>, column: BlockColumn },
+    Exact(Covariances<'a>),
+    Full { covariances: Covariances<'a>, columns: HashMap<usize, BlockColumn> },
+}
+
+impl<'a> Marginals<'a> {
+    /// Σ_xx of the pose.
+    fn pose(&mut self, pose: Key) -> Result<Option<DMatrix<f64>>> {
+        Ok(match self {
+            Marginals::None => None,
+            Marginals::Column { covariances, column } => Some(covariances.column_block(column, pose)?),
+            Marginals::Exact(c) => Some(c.marginal(pose)?),
+            Marginals::Full { covariances, columns } => {
+                let p = covariances.position(pose)?;
+                Some(columns[&p].block(covariances.sqrt_information(), p))
+            }
+        })
+    }
+    /// (Σ_ll, Σ_lx) of a landmark; the conservative Σ_ll is given for the ML mode.
+    fn landmark(&mut self, pose: Key, landmark: Key, conservative: Option<&DMatrix<f64>>) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
+        Ok(match self {
+            Marginals::None => None,
+            Marginals::Column { covariances, column } => {
+                let cross = covariances.column_block(column, landmark)?;
+                let own = conservative.cloned().ok_or_else(|| Error::InvalidInput(format!("landmark {landmark} has no conservative covariance")))?;
+                Some((own, cross))
+            }
+            Marginals::Exact(c) => Some((c.marginal(landmark)?, c.entry(landmark, pose)?)),
+            Marginals::Full { covariances, columns } => {
+                let (pl, pp) = (covariances.position(landmark)?, covariances.position(pose)?);
+                let r = covariances.sqrt_information();
+                Some((columns[&pl].block(r, pl), columns[&pp].block(r, pl)))
+            }
+        })
+    }
+}
+
+impl Associator {
+    /// An associator with no landmarks yet; created landmarks get keys `l0, l1, ...`.
+    pub fn new(params: AssociationParams) -> Result<Associator> {
+        params.validate()?;
+        Ok(Associator {
+            params,
+            landmarks: Vec::new(),
+            dropped: Vec::new(),
+            next_landmark: 0,
+            frame: 0,
+            stats: AssociationStats::default(),
+            key_character: b'l',
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &AssociationParams {
+        &self.params
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> AssociationStats {
+        AssociationStats { tentative: self.landmarks.iter().filter(|l| !l.confirmed).count(), ..self.stats }
+    }
+
+    /// The confirmed landmarks (the map), in creation order.
+    pub fn landmarks(&self) -> impl Iterator<Item = Key> + '_ {
+        self.landmarks.iter().filter(|l| l.confirmed).map(|l| l.key)
+    }
+
+    /// Associate one frame: `measurements` are factors on (the frame's pose, any placeholder key
+    /// for the landmark) of a kind the registry can save (the built-in landmark factors, or a
+    /// registered user kind) with a back-projection ([`Factor::back_projection`]); `pose` must be
+    /// in the solver and in R ([`Isam::incorporate`]). Adds the decided factors (and tentative
+    /// landmarks) to `solver`; the caller's next [`Isam::update`] puts them into R.
+    pub fn associate(&mut self, solver: &mut Isam, pose: Key, measurements: &[Box<dyn Factor>]) -> Result<FrameAssociation> {
+        let start = std::time::Instant::now();
+        self.frame += 1;
+        let mut out = FrameAssociation::default();
+        // tentative landmarks that waited too long stop being candidates
+        let (frame, limit) = (self.frame, self.params.tentative_frames);
+        let expired: Vec<usize> =
+            (0..self.landmarks.len()).filter(|&i| !self.landmarks[i].confirmed && frame - self.landmarks[i].frame > limit).collect();
+        for i in expired.into_iter().rev() {
+            let l = self.landmarks.remove(i);
+            self.stats.rejected += 1;
+            self.dropped.push(l.key);
+            out.dropped.push(l.key);
+        }
+        if measurements.is_empty() {
+            out.seconds = start.elapsed().as_secs_f64();
+            return Ok(out);
+        }
+        for m in measurements {
+            if m.keys().first() != Some(&pose) || m.keys().len() != 2 {
+                return Err(Error::InvalidInput(format!(
+                    "association: a measurement of frame {pose} must be a factor on ({pose}, landmark), got {} on {:?}",
+                    m.name(),
+                    m.keys()
+                )));
+            }
+        }
+        let x = solver.estimate_of(pose)?;
+        let (assignment, pose_covariance) = {
+            let mut marginals = self.marginals(solver, pose)?;
+            let pose_covariance = marginals.pose(pose)?;
+            let mut candidates: Vec<(Variable, Option<(DMatrix<f64>, DMatrix<f64>)>)> = Vec::with_capacity(self.landmarks.len());
+            for l in &self.landmarks {
+                let joint = marginals.landmark(pose, l.key, l.covariance.as_ref())?;
+                candidates.push((solver.estimate_of(l.key)?, joint));
+            }
+            // columns: the candidates, then per measurement "new landmark", then "rejected"
+            let (k, c) = (measurements.len(), candidates.len());
+            let cols = c + 2 * k;
+            let mut cost = vec![f64::INFINITY; k * cols];
+            for (i, m) in measurements.iter().enumerate() {
+                let threshold = gate::chi_square_quantile(m.dim(), self.params.gate)?;
+                let new_threshold = gate::chi_square_quantile(m.dim(), self.params.new_landmark_gate)?;
+                let kind = candidate_kind(m.as_ref(), &x)?;
+                let mut nearest = f64::INFINITY;
+                for (j, (value, joint)) in candidates.iter().enumerate() {
+                    if value.kind() != kind {
+                        continue;
+                    }
+                    let d2 = distance(m.as_ref(), &x, value, pose_covariance.as_ref(), joint.as_ref(), self.params.covariance_scale)?;
+                    nearest = nearest.min(d2);
+                    if d2 <= threshold {
+                        cost[i * cols + j] = d2;
+                    }
+                }
+                if nearest > new_threshold {
+                    cost[i * cols + c + i] = threshold;
+                }
+                cost[i * cols + c + k + i] = 2.0 * threshold;
+            }
+            (assignment::assign(&cost, k, cols)?.0, pose_covariance)
+        };
+        out.seconds = start.elapsed().as_secs_f64();
+        // apply the decisions
+        let n = self.landmarks.len();
+        for (i, &j) in assignment.iter().enumerate() {
+            let m = measurements[i].as_ref();
+            let decision = if j < n {
+                let landmark = &mut self.landmarks[j];
+                solver.add_factor(rekey(m, pose, landmark.key)?)?;
+                self.stats.associated += 1;
+                if landmark.confirmed {
+                    Decision::Landmark(landmark.key)
+                } else {
+                    landmark.confirmed = true;
+                    self.stats.new_landmarks += 1;
+                    Decision::Confirmed(landmark.key)
+                }
+            } else if j < n + measurements.len() {
+                let value = m
+                    .back_projection(&x)
+                    .ok_or_else(|| Error::InvalidInput(format!("association: a {} measurement has no back-projection to start a landmark", m.name())))??
+                    .landmark;
+                let covariance = match &pose_covariance {
+                    Some(pc) => Some(conservative_landmark_covariance(pc, &x, m)?),
+                    None => None,
+                };
+                let key = Key::symbol(self.key_character, self.next_landmark);
+                self.next_landmark += 1;
+                solver.add_variable(key, value)?;
+                solver.add_factor(rekey(m, pose, key)?)?;
+                self.landmarks.push(Landmark { key, covariance, confirmed: false, frame: self.frame });
+                Decision::Tentative(key)
+            } else {
+                self.stats.rejected += 1;
+                Decision::Rejected
+            };
+            out.decisions.push(decision);
+        }
+        Ok(out)
+    }
+
+    /// End of the run: every tentative landmark still unconfirmed is dropped (its measurement
+    /// rejected), and every dropped one is queued for removal from `solver`
+    /// ([`Isam::remove_variable`]: the next update or batch step, normally the final one, takes
+    /// them out). Returns the keys removed.
+    pub fn finish(&mut self, solver: &mut Isam) -> Result<Vec<Key>> {
+        let unconfirmed: Vec<Key> = self.landmarks.iter().filter(|l| !l.confirmed).map(|l| l.key).collect();
+        self.landmarks.retain(|l| l.confirmed);
+        self.stats.rejected += unconfirmed.len();
+        self.dropped.extend(unconfirmed);
+        let dropped = std::mem::take(&mut self.dropped);
+        for &key in &dropped {
+            solver.remove_variable(key)?;
+        }
+        Ok(dropped)
+    }
+
+    /// Replace the landmarks' conservative covariances by their exact marginals (paper V-E: "exact
+    /// values can be calculated when time permits in order to update the conservative
+    /// estimates"). Needed after a relinearization (batch step), which changes the tangent spaces
+    /// the stored estimates live in; the runner calls it after every batch step. No-op in NN mode.
+    pub fn refresh(&mut self, solver: &Isam) -> Result<()> {
+        if self.params.mode != Mode::MaximumLikelihood || self.landmarks.is_empty() {
+            return Ok(());
+        }
+        let mut covariances = Covariances::of(solver)?;
+        for l in &mut self.landmarks {
+            l.covariance = Some(covariances.marginal(l.key)?);
+        }
+        Ok(())
+    }
+
+    fn marginals<'a>(&self, solver: &'a Isam, pose: Key) -> Result<Marginals<'a>> {
+        Ok(match self.params.mode {
+            Mode::NearestNeighbour => Marginals::None,
+            Mode::MaximumLikelihood => {
+                let covariances = Covariances::of(solver)?;
+                let column = covariances.block_column(pose)?;
+                Marginals::Column { covariances, column }
+            }
+            Mode::MaximumLikelihoodExact => Marginals::Exact(Covariances::of(solver)?),
+            Mode::MaximumLikelihoodFull => {
+                let covariances = Covariances::of(solver)?;
+                let r = covariances.sqrt_information();
+                // the full inverse: every block column of Σ (all n² entries)
+                let columns = (0..r.len()).map(|p| (p, BlockColumn::solve(r, p))).collect();
+                Marginals::Full { covariances, columns }
+            }
+        })
+    }
+}
+
+/// The fraction of measurements whose landmark agrees with a reference labelling (a file's ids, or
+/// a simulator's truth) under the best one-to-one relabelling of ours to the reference's: `pairs`
+/// holds per measurement (reference landmark, ours or `None` when rejected). The relabelling is
+/// itself an assignment problem (maximum matched counts, [`assignment::assign`]). 1 for no
+/// measurements.
+pub fn agreement(pairs: &[(Key, Option<Key>)]) -> f64 {
+    relabelling(pairs).1
+}
+
+/// The best one-to-one relabelling of `pairs`' landmarks (ours → reference) and the agreement it
+/// gives (see [`agreement`]).
+pub fn relabelling(pairs: &[(Key, Option<Key>)]) -> (HashMap<Key, Key>, f64) {
+    if pairs.is_empty() {
+        return (HashMap::new(), 1.0);
+    }
+    let mut ours: Vec<Key> = pairs.iter().filter_map(|p| p.1).collect();
+    ours.sort_unstable();
+    ours.dedup();
+    let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
+    reference.sort_unstable();
+    reference.dedup();
+    let (rows, cols) = (ours.len(), reference.len() + ours.len());
+    let mut counts = vec![0.0; rows * cols];
+    for &(r, o) in pairs {
+        if let Some(o) = o {
+            let (i, j) = (ours.binary_search(&o).unwrap_or(0), reference.binary_search(&r).unwrap_or(0));
+            counts[i * cols + j] -= 1.0;
+        }
+    }
+    let (columns, total) = assignment::assign(&counts, rows, cols).unwrap_or_else(|_| ((0..rows).map(|i| reference.len() + i).collect(), 0.0));
+    let map = columns.iter().enumerate().filter(|(_, &j)| j < reference.len()).map(|(i, &j)| (ours[i], reference[j])).collect();
+    (map, -total / pairs.len() as f64)
+}
+
+/// The kind of landmark a measurement observes (that of its back-projection).
+fn candidate_kind(m: &dyn Factor, pose: &Variable) -> Result<crate::values::VariableKind> {
+    let projection = m
+        .back_projection(pose)
+        .ok_or_else(|| Error::InvalidInput(format!("association: a {} measurement has no back-projection", m.name())))??;
+    Ok(projection.landmark.kind())
+}
+
+/// The squared distance of the innovation e = h(x, l) − z of measurement `m` at pose `x` and
+/// landmark `l`: whitened by Γ alone (NN: no marginals given), or by Ξ = J Σ Jᵀ + Γ (eq. 12) with
+/// the pose marginal Σ_xx and `joint` = (Σ_ll, Σ_lx).
+pub fn distance(
+    m: &dyn Factor,
+    x: &Variable,
+    l: &Variable,
+    pose_covariance: Option<&DMatrix<f64>>,
+    joint: Option<&(DMatrix<f64>, DMatrix<f64>)>,
+    covariance_scale: f64,
+) -> Result<f64> {
+    let rows = m.dim();
+    let (dx, dl) = (x.dim(), l.dim());
+    let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
+    let e = m.error(&[x, l], Some(&mut jacobians))?;
+    let noise = m.noise();
+    match (pose_covariance, joint) {
+        (Some(sxx), Some((sll, slx))) => {
+            let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
+            let jl = DMatrix::from_row_slice(rows, dl, &jacobians[1]);
+            let own = (&jx * sxx * jx.transpose() + &jl * sll * jl.transpose()) * covariance_scale + noise.covariance();
+            let cross = &jl * slx * jx.transpose() * covariance_scale;
+            let xi = &own + &cross + cross.transpose();
+            let e = DVector::from_vec(e);
+            // A conservative Σ_ll with exact cross blocks keeps the joint positive definite while
+            // Σ_ll bounds the exact marginal; should rounding break that, the cross blocks are
+            // dropped (block-diagonal joint, positive definite by construction).
+            let chol = nalgebra::Cholesky::new(xi).or_else(|| nalgebra::Cholesky::new(own)).ok_or_else(|| {
+                Error::Numerical("association: the innovation covariance Ξ is not positive definite".into())
+            })?;
+            Ok(e.dot(&chol.solve(&e)))
+        }
+        _ => {
+            let mut e = e;
+            noise.whiten_in_place(&mut e);
+            Ok(e.iter().map(|v| v * v).sum())
+        }
+    }
+}
+
+/// `factor` with its keys replaced by (pose, landmark), through the kind registry.
+fn rekey(factor: &dyn Factor, pose: Key, landmark: Key) -> Result<Box<dyn Factor>> {
+    let mut saved = registry::save_factor(factor)?;
+    saved.keys = vec![pose.0, landmark.0];
+    registry::load_factor(&saved)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn agreement_is_invariant_to_relabelling_and_counts_rejections() {
+        let (a, b, c) = (Key::landmark(1), Key::landmark(2), Key::landmark(3));
+        let (x, y) = (Key::symbol(b'm', 7), Key::symbol(b'm', 9));
+        // ours x = their a (3 times), y = their b (1 of 2), one rejected
+        let pairs = [(a, Some(x)), (a, Some(x)), (a, Some(x)), (b, Some(y)), (b, Some(x)), (c, None)];
+        assert!((agreement(&pairs) - 4.0 / 6.0).abs() < 1e-12);
+        let (map, _) = relabelling(&pairs);
+        assert_eq!(map[&x], a);
+        assert_eq!(map[&y], b);
+        assert_eq!(agreement(&[]), 1.0);
+        assert_eq!(agreement(&[(a, None)]), 0.0);
+    }
+
+    #[test]
+    fn mode_names_round_trip() {
+        for m in Mode::ALL {
+            assert_eq!(m.name().parse::<Mode>().unwrap(), m);
+            assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
+        }
+        assert!("xx".parse::<Mode>().unwrap_err().to_string().contains("ml-exact"));
+    }
+}
