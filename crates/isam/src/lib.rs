@@ -25,6 +25,8 @@
 //! - [`io`]: iSAM text, g2o and TORO readers; g2o, graph-file, TUM and KITTI writers.
 //! - [`covariance`]: marginal covariances from R (paper V); [`runner`]: whole datasets as the CLI
 //!   runs them; [`evaluation`]: trajectory errors against ground truth.
+//! - [`simulation`]: simulated datasets with ground truth (the paper's loop, 8-loop, exploration
+//!   and Manhattan world).
 //! - [`testing`]: the seeded generator of randomized tests.
 //!
 //! ```
@@ -57,6 +59,7 @@ pub mod solver;
 pub mod testing;
 pub mod sparse;
 pub mod runner;
+pub mod simulation;
 pub mod values;
 pub mod covariance;
 

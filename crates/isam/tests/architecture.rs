@@ -32,6 +32,7 @@ const LAYERS: &[(&str, usize)] = &[
     ("io", 7),
     ("covariance", 7),
     ("evaluation", 7),
+    ("simulation", 7),
     ("runner", 8),
 ];
 
