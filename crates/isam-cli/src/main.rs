@@ -5,6 +5,7 @@
 mod covariance;
 mod plot;
 mod report;
+mod simulate;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -39,6 +40,9 @@ enum Command {
     /// --reorder-every, final batch) are those saved in the checkpoint; output options apply as for
     /// `run`, and --checkpoint-every / --checkpoint keep checkpointing.
     Resume(ResumeArgs),
+    /// Write a simulated dataset (iSAM text) and its ground truth (FILE.truth): the paper's loop
+    /// (Table I), 8-loop (Fig. 5), linear exploration (Fig. 4), or a Manhattan-world pose graph.
+    Simulate(simulate::SimulateArgs),
 }
 
 #[derive(Args, Debug)]
@@ -174,6 +178,7 @@ fn main() -> ExitCode {
         Command::Resume(args) => isam::Isam::load(&args.checkpoint_file)
             .map_err(|e| e.to_string())
             .and_then(|solver| run(args.run, Some(solver))),
+        Command::Simulate(args) => simulate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
