@@ -26,6 +26,8 @@
 //! - [`covariance`]: marginal covariances from R (paper V); [`runner`]: whole datasets as the CLI
 //!   runs them; [`evaluation`]: trajectory errors against ground truth.
 //! - [`association`]: data association with unknown correspondences (NN, ML with JVC assignment).
+//! - [`simulation`]: simulated datasets with ground truth (the paper's loop, 8-loop, exploration
+//!   and Manhattan world).
 //! - [`testing`]: the seeded generator of randomized tests.
 //!
 //! ```
@@ -58,6 +60,7 @@ pub mod solver;
 pub mod testing;
 pub mod sparse;
 pub mod runner;
+pub mod simulation;
 pub mod values;
 pub mod covariance;
 pub mod association;
