@@ -6,6 +6,7 @@ mod covariance;
 mod plot;
 mod report;
 mod simulate;
+mod stream;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -43,6 +44,9 @@ enum Command {
     /// Write a simulated dataset (iSAM text) and its ground truth (FILE.truth): the paper's loop
     /// (Table I), 8-loop (Fig. 5), linear exploration (Fig. 4), or a Manhattan-world pose graph.
     Simulate(simulate::SimulateArgs),
+    /// Online iSAM: records from standard input as they arrive, one JSON line per step on
+    /// standard output (for a robot's front end).
+    Stream(stream::StreamArgs),
 }
 
 #[derive(Args, Debug)]
@@ -178,6 +182,10 @@ struct RunArgs {
     /// distance (1 = the paper's; larger for a noise model too confident for its loop closures).
     #[arg(long, default_value_t = 1.0, value_name = "S")]
     covariance_scale: f64,
+    /// With --associate: write each landmark measurement's association as CSV
+    /// (line,measured,decision,landmark: the file's id, and the decision when it arrived).
+    #[arg(long, value_name = "FILE")]
+    associations: Option<PathBuf>,
     /// No summary on stdout.
     #[arg(long, short)]
     quiet: bool,
@@ -196,6 +204,7 @@ fn main() -> ExitCode {
             .map_err(|e| e.to_string())
             .and_then(|solver| run(args.run, Some(solver))),
         Command::Simulate(args) => simulate::run(args),
+        Command::Stream(args) => stream::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -324,6 +333,10 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.solver.graph().factors(), &values, &run.stats)?;
         if let Some(path) = &args.per_step {
             report::write_per_step(path, &run.per_step, run.association.as_ref().map(|a| a.seconds.as_slice()))?;
+        }
+        if let Some(path) = &args.associations {
+            let a = run.association.as_ref().ok_or("--associations needs --associate")?;
+            report::write_associations(path, &a.decisions)?;
         }
         let keys = run.solver.graph().keys().to_vec();
         let covariances = covariance::compute(args.covariances, run.solver.sqrt_information(), run.solver.ordering(), &keys)?;

@@ -120,3 +120,16 @@ pub fn write_per_step(path: &PathBuf, steps: &[UpdateStats], association_seconds
     }
     f.flush().map_err(io_err)
 }
+
+/// `--associations`: `line,measured,decision,landmark`, one row per landmark measurement, in
+/// arrival order (the decision when it arrived; `landmark` empty when rejected).
+pub fn write_associations(path: &PathBuf, decisions: &[(usize, isam::Key, isam::association::Decision)]) -> Result<(), String> {
+    let mut f = create(path)?;
+    let io_err = |e: std::io::Error| format!("{}: {e}", path.display());
+    writeln!(f, "line,measured,decision,landmark").map_err(io_err)?;
+    for (line, measured, d) in decisions {
+        let landmark = d.landmark().map(|k| k.to_string()).unwrap_or_default();
+        writeln!(f, "{line},{measured},{},{landmark}", d.name()).map_err(io_err)?;
+    }
+    f.flush().map_err(io_err)
+}

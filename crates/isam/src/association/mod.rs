@@ -78,6 +78,25 @@ impl Mode {
     }
 }
 
+impl Decision {
+    /// "landmark", "confirmed", "tentative" or "rejected".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Decision::Landmark(_) => "landmark",
+            Decision::Confirmed(_) => "confirmed",
+            Decision::Tentative(_) => "tentative",
+            Decision::Rejected => "rejected",
+        }
+    }
+    /// The landmark the measurement went to, if any.
+    pub const fn landmark(self) -> Option<Key> {
+        match self {
+            Decision::Landmark(k) | Decision::Confirmed(k) | Decision::Tentative(k) => Some(k),
+            Decision::Rejected => None,
+        }
+    }
+}
+
 impl std::fmt::Display for Mode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
@@ -471,6 +490,52 @@ pub fn relabelling(pairs: &[(Key, Option<Key>)]) -> (HashMap<Key, Key>, f64) {
     let (columns, total) = assignment::assign(&counts, rows, cols).unwrap_or_else(|_| ((0..rows).map(|i| reference.len() + i).collect(), 0.0));
     let map = columns.iter().enumerate().filter(|(_, &j)| j < reference.len()).map(|(i, &j)| (ours[i], reference[j])).collect();
     (map, -total / pairs.len() as f64)
+}
+
+/// Association decisions scored against a known truth (a simulator's, [`crate::simulation`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Accuracy {
+    /// Measurements of true landmarks associated with the landmark that, under the best
+    /// one-to-one relabelling of ours to the true ones, is theirs.
+    pub correct: usize,
+    /// Measurements of true landmarks associated with another landmark.
+    pub wrong: usize,
+    /// Measurements of true landmarks rejected.
+    pub missed: usize,
+    /// Spurious measurements rejected.
+    pub spurious_rejected: usize,
+    /// Spurious measurements associated with a landmark.
+    pub spurious_accepted: usize,
+    /// Landmarks created.
+    pub landmarks_created: usize,
+    /// True landmarks measured.
+    pub true_landmarks: usize,
+}
+
+/// Score `pairs`: per measurement, its true landmark (`None` for a spurious one) and ours
+/// (`None`: rejected).
+pub fn accuracy(pairs: &[(Option<Key>, Option<Key>)]) -> Accuracy {
+    let real: Vec<(Key, Option<Key>)> = pairs.iter().filter_map(|&(t, o)| t.map(|t| (t, o))).collect();
+    let (map, _) = relabelling(&real);
+    let mut a = Accuracy::default();
+    for &(t, o) in pairs {
+        match (t, o) {
+            (Some(t), Some(o)) if map.get(&o) == Some(&t) => a.correct += 1,
+            (Some(_), Some(_)) => a.wrong += 1,
+            (Some(_), None) => a.missed += 1,
+            (None, None) => a.spurious_rejected += 1,
+            (None, Some(_)) => a.spurious_accepted += 1,
+        }
+    }
+    let mut ours: Vec<Key> = pairs.iter().filter_map(|p| p.1).collect();
+    ours.sort_unstable();
+    ours.dedup();
+    a.landmarks_created = ours.len();
+    let mut truth: Vec<Key> = real.iter().map(|p| p.0).collect();
+    truth.sort_unstable();
+    truth.dedup();
+    a.true_landmarks = truth.len();
+    a
 }
 
 /// The kind of landmark a measurement observes (that of its back-projection).

@@ -109,6 +109,23 @@ pub fn detect_format(text: &str) -> Option<Format> {
     None
 }
 
+/// The records of one line of text as they arrive (for streams): its entries, in the line's order,
+/// with their line set to `line`, and its vertex values. Nothing is sorted, validated for replay
+/// or added (no gauge prior; see [`read`] for whole files). An empty or comment line gives nothing.
+pub fn parse_line(text: &str, format: Format, file: &Path, line: usize) -> Result<(Vec<Entry>, crate::values::Values)> {
+    let parsed = match format {
+        Format::Isam => isam_text::parse(file, text),
+        Format::G2o => g2o::parse(file, text),
+        Format::Toro => toro::parse(file, text),
+    }
+    .map_err(|e| match e {
+        Error::Parse { file, message, .. } => Error::Parse { file, line, message },
+        other => other,
+    })?;
+    let entries = parsed.entries.into_iter().map(|e| Entry { line, ..e }).collect();
+    Ok((entries, parsed.vertices))
+}
+
 /// Read a dataset file; `format` `None` detects it from the content.
 pub fn read(path: &Path, format: Option<Format>) -> Result<Dataset> {
     let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;

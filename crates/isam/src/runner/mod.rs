@@ -7,7 +7,11 @@
 
 use crate::error::{Error, Result};
 use crate::io::Dataset;
-use crate::association::{self, AssociationParams, AssociationStats, Associator, Decision};
+mod online;
+
+pub use online::{OnlineRun, StepOutcome};
+
+use crate::association::{self, AssociationParams, AssociationStats};
 use crate::key::Key;
 use crate::solver::{optimize, BatchParams, BatchStats, FactorGraph, Isam, IsamParams, Method, UpdateStats};
 use crate::values::Values;
@@ -177,8 +181,11 @@ pub struct AssociationRun {
     /// Seconds deciding the associations, per step.
     pub seconds: Vec<f64>,
     /// Per landmark measurement of the file, in replay order: its line, the file's landmark key, and
-    /// the landmark it was associated with (`None`: rejected).
+    /// the landmark it was associated with in the end (`None`: rejected, or a tentative landmark
+    /// never confirmed).
     pub measurements: Vec<(usize, Key, Option<Key>)>,
+    /// The same measurements with the decision made when they arrived.
+    pub decisions: Vec<(usize, Key, crate::association::Decision)>,
     /// The run's counters.
     pub stats: AssociationStats,
     /// The landmarks created, in creation order.
@@ -225,9 +232,14 @@ fn normalized(chi2: f64, m: usize, n: usize) -> f64 {
 }
 
 fn with_line(dataset: &Dataset, line: usize, e: Error) -> Error {
+    at_line(&dataset.path, line, e)
+}
+
+/// `e` as a parse error at `line` of `file` (unless it is one already, or `line` is 0).
+pub(crate) fn at_line(file: &std::path::Path, line: usize, e: Error) -> Error {
     match e {
         Error::Parse { .. } => e,
-        other if line > 0 => Error::Parse { file: dataset.path.clone(), line, message: other.to_string() },
+        other if line > 0 => Error::Parse { file: file.to_path_buf(), line, message: other.to_string() },
         other => other,
     }
 }
@@ -324,7 +336,7 @@ pub fn run_incremental_with(
     let start = Instant::now();
     let steps = dataset.steps();
     let total = steps.len();
-    let (mut solver, done) = match options.resume {
+    let (solver, done) = match options.resume {
         Some(solver) => {
             let done = solver.steps();
             if done > total {
@@ -348,134 +360,41 @@ pub fn run_incremental_with(
     let mut per_step = Vec::with_capacity(total + 1 - done);
     let mut phases = PhaseSeconds::default();
     let mut max_step = 0.0f64;
-    let mut associator = match &options.associate {
-        Some(p) if done > 0 || options.checkpoint_every > 0 => {
-            let _ = p;
-            return Err(Error::InvalidParameter {
-                name: "associate",
-                message: "data association cannot resume a checkpoint or write checkpoints (its state is not saved)".into(),
-            });
-        }
-        Some(p) => Some(Associator::new(p.clone())?),
-        None => None,
-    };
-    let mut association_run = AssociationRun::default();
-    // tentative landmark -> index of its first measurement in association_run.measurements
-    let mut tentative_measurement: std::collections::HashMap<Key, usize> = std::collections::HashMap::new();
+    if options.associate.is_some() && (done > 0 || options.checkpoint_every > 0) {
+        return Err(Error::InvalidParameter {
+            name: "associate",
+            message: "data association cannot resume a checkpoint or write checkpoints (its state is not saved)".into(),
+        });
+    }
+    let mut online = OnlineRun::new(solver, options.associate.clone(), options.robust)?;
+    let mut association_seconds = Vec::new();
     for range in steps.into_iter().skip(done) {
-        let t0 = Instant::now();
-        // landmark measurements of the step: (line, pose, the file's landmark, factor)
-        let mut observations: Vec<(usize, Key, Key, Box<dyn crate::factors::Factor>)> = Vec::new();
-        for entry in &dataset.entries[range] {
-            if associator.is_some() {
-                if let [pose, landmark] = entry.keys() {
-                    if landmark.is_landmark() {
-                        let mut factor = entry.factor.clone();
-                        if let Some(kernel) = options.robust {
-                            factor = Box::new(crate::factors::Robust::new(factor, kernel)?);
-                        }
-                        observations.push((entry.line, *pose, *landmark, factor));
-                        continue;
-                    }
-                }
-            }
-            for &key in entry.keys() {
-                if solver.graph().index_of(key).is_some() {
-                    continue;
-                }
-                let lookup = |k: crate::key::Key| solver.estimate_of(k).ok();
-                let value = match entry.initialize(&lookup) {
-                    Some((k, v)) if k == key => Some(v),
-                    _ => dataset.vertices.get(key).cloned(),
-                };
-                let value = value.ok_or_else(|| {
-                    with_line(
-                        dataset,
-                        entry.line,
-                        Error::Key { key, message: "cannot be initialized: no vertex value and the measurement does not determine it".into() },
-                    )
-                })?;
-                solver.add_variable(key, value).map_err(|e| with_line(dataset, entry.line, e))?;
-            }
-            let mut factor = entry.factor.clone();
-            if let (Some(kernel), false) = (options.robust, entry.is_prior()) {
-                factor = Box::new(crate::factors::Robust::new(factor, kernel)?);
-            }
-            solver.add_factor(factor).map_err(|e| with_line(dataset, entry.line, e))?;
-        }
-        let mut part = None;
-        let mut association_seconds = 0.0;
-        if let Some(associator) = associator.as_mut() {
-            // the new pose into R first (its block column), then the frame's measurements
-            part = Some(solver.incorporate()?);
-            // one frame per observing pose (normally the step's new pose)
-            let mut poses: Vec<Key> = Vec::new();
-            for o in &observations {
-                if !poses.contains(&o.1) {
-                    poses.push(o.1);
-                }
-            }
-            for pose in poses {
-                let frame_observations: Vec<&(usize, Key, Key, Box<dyn crate::factors::Factor>)> =
-                    observations.iter().filter(|o| o.1 == pose).collect();
-                let measurements: Vec<Box<dyn crate::factors::Factor>> = frame_observations.iter().map(|o| o.3.clone()).collect();
-                let frame = associator.associate(&mut solver, pose, &measurements).map_err(|e| with_line(dataset, frame_observations[0].0, e))?;
-                association_seconds += frame.seconds;
-                for ((line, _, file_key, _), decision) in frame_observations.into_iter().zip(&frame.decisions) {
-                    let ours = match *decision {
-                        Decision::Landmark(key) => Some(key),
-                        Decision::Confirmed(key) => {
-                            if let Some(i) = tentative_measurement.remove(&key) {
-                                association_run.measurements[i].2 = Some(key);
-                            }
-                            Some(key)
-                        }
-                        Decision::Tentative(key) => {
-                            tentative_measurement.insert(key, association_run.measurements.len());
-                            None
-                        }
-                        Decision::Rejected => None,
-                    };
-                    association_run.measurements.push((*line, *file_key, ours));
-                }
-            }
-        }
-        let mut s = solver.update()?;
-        if let Some(part) = &part {
-            s.include_part(part);
-        }
-        if let (true, Some(associator)) = (s.batch, associator.as_mut()) {
-            let t = Instant::now();
-            associator.refresh(&solver)?;
-            association_seconds += t.elapsed().as_secs_f64();
-        }
-        s.seconds_total = t0.elapsed().as_secs_f64();
+        let outcome = online.step(&dataset.entries[range], &dataset.vertices, &dataset.path)?;
+        let s = outcome.stats;
         max_step = max_step.max(s.seconds_total);
         phases.add(&s);
         progress(&s, total);
-        per_step.push(s);
-        association_run.seconds.push(association_seconds);
+        association_seconds.push(outcome.association_seconds);
         if let (true, Some(path)) = (options.checkpoint_every > 0, &options.checkpoint) {
-            if solver.steps() % options.checkpoint_every == 0 {
-                solver.save(path)?;
+            if online.solver().steps() % options.checkpoint_every == 0 {
+                online.solver().save(path)?;
             }
         }
+        per_step.push(s);
     }
-    if let Some(associator) = associator.as_mut() {
-        let removed = associator.finish(&mut solver)?;
-        if !removed.is_empty() && !solver.params().final_batch {
-            // the removals take effect by a batch step (the final one does it otherwise)
-            solver.batch_step()?;
-        }
-        association_run.stats = associator.stats();
-        association_run.landmarks = associator.landmarks().collect();
-    }
+    let (mut solver, association_run) = online.finish()?;
+    let mut association_run = association_run.map(|mut a| {
+        a.seconds = association_seconds;
+        a
+    });
     if let Some(mut s) = solver.finish()? {
         s.step = solver.steps();
         max_step = max_step.max(s.seconds_total);
         phases.add(&s);
         per_step.push(s);
-        association_run.seconds.push(0.0);
+        if let Some(a) = association_run.as_mut() {
+            a.seconds.push(0.0);
+        }
     }
     let total_seconds = start.elapsed().as_secs_f64();
     let graph = solver.graph();
@@ -500,7 +419,7 @@ pub fn run_incremental_with(
     stats.partial_solves = solver.partial_solves();
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
-    let association = associator.map(|_| {
+    let association = association_run.map(|association_run| {
         let a = &association_run.stats;
         stats.landmarks = association_run.landmarks.len();
         stats.associated = Some(a.associated);
