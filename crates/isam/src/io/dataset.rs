@@ -259,7 +259,7 @@ pub(crate) fn assemble(path: PathBuf, parsed: Parsed) -> Result<Dataset> {
         let first = entries.iter().flat_map(|e| e.keys().iter().copied()).find(|k| k.is_pose());
         if let Some(key) = first {
             let value = vertices.get(key).cloned().unwrap_or_else(|| pose_identity(dimension));
-            let noise = scaled_identity(value.dim(), 100.0)?;
+            let noise = super::dataset_gauge_noise(value.dim())?;
             entries.insert(0, Entry { line: 0, factor: Box::new(factors::Prior::new(key, value, noise)?) });
         }
     }

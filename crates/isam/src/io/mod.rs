@@ -109,6 +109,12 @@ pub fn detect_format(text: &str) -> Option<Format> {
     None
 }
 
+/// The noise of the gauge prior a reader adds on the first pose (iSAM 1.7's: square-root
+/// information 100·I of dimension `dim`).
+pub fn dataset_gauge_noise(dim: usize) -> Result<crate::noise::Gaussian> {
+    dataset::scaled_identity(dim, 100.0)
+}
+
 /// The records of one line of text as they arrive (for streams): its entries, in the line's order,
 /// with their line set to `line`, and its vertex values. Nothing is sorted, validated for replay
 /// or added (no gauge prior; see [`read`] for whole files). An empty or comment line gives nothing.

@@ -8,8 +8,10 @@
 use crate::error::{Error, Result};
 use crate::io::Dataset;
 mod online;
+mod stream;
 
 pub use online::{OnlineRun, StepOutcome};
+pub use stream::{RecordStream, StepReport, StreamEnd};
 
 use crate::association::{self, AssociationParams, AssociationStats};
 use crate::key::Key;
