@@ -153,10 +153,19 @@ pub struct RunResult {
     values: Values,
     dimension: usize,
     solver: Option<Py<Isam>>,
+    /// With association: (line, measured id, decision, landmark or None) per landmark measurement.
+    associations: Option<Vec<(usize, u64, &'static str, Option<u64>)>>,
 }
 
 #[pymethods]
 impl RunResult {
+    /// With `associate=`: one tuple per landmark measurement in arrival order, `(line, measured,
+    /// decision, landmark)`: its line in the file, the file's landmark key (ignored by the
+    /// association), the decision when it arrived ("landmark", "confirmed", "tentative",
+    /// "rejected") and the landmark key it went to (None when rejected). None without association.
+    fn associations(&self) -> Option<Vec<(usize, u64, &'static str, Option<u64>)>> {
+        self.associations.clone()
+    }
     /// Summary statistics: a dict with the keys of the CLI's `--stats` JSON (Rust `RunStats`).
     #[getter]
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -248,15 +257,21 @@ impl RunResult {
 /// Run a dataset as the CLI's `isam run` does: incrementally (one step per new pose, keyword
 /// arguments = `IsamParams` fields) or with `batch=True` from its initial values (keyword arguments
 /// = `BatchParams` fields, `method` "gn", "lm" or "dogleg"). `path` may be a loaded `Dataset`.
+/// `associate` ("nn", "ml", "ml-exact", "ml-full") ignores the file's landmark ids and associates
+/// online (incremental runs), with the chi-square `gate` and `covariance_scale` as in `isam run`.
 /// Releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (path, batch = false, method = "gn", format = None, **params))]
+#[pyo3(signature = (path, batch = false, method = "gn", format = None, associate = None, gate = 0.99, covariance_scale = 1.0, **params))]
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     py: Python<'_>,
     path: &Bound<'_, PyAny>,
     batch: bool,
     method: &str,
     format: Option<&str>,
+    associate: Option<&str>,
+    gate: f64,
+    covariance_scale: f64,
     params: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<RunResult> {
     let mut read_seconds = 0.0;
@@ -276,6 +291,23 @@ pub fn run(
         owned.as_ref().expect("just read")
     };
     let dimension = dataset.dimension;
+    let associate = associate
+        .map(|name| -> PyResult<isam::association::AssociationParams> {
+            let mode: isam::association::Mode = name.parse().py()?;
+            let p = isam::association::AssociationParams {
+                mode,
+                gate,
+                new_landmark_gate: gate,
+                covariance_scale,
+                ..Default::default()
+            };
+            p.validate().py()?;
+            Ok(p)
+        })
+        .transpose()?;
+    if batch && associate.is_some() {
+        return Err(crate::errors::invalid("associate= needs an incremental run (batch=False)"));
+    }
     if batch {
         let kw = PyDict::new(py);
         if let Some(p) = params {
@@ -292,6 +324,7 @@ pub fn run(
             values: r.values,
             dimension,
             solver: None,
+            associations: None,
         })
     } else {
         let m: isam::Method = method.parse().py()?;
@@ -302,9 +335,13 @@ pub fn run(
             }));
         }
         let p: IsamParams = from_kwargs(params, "run")?;
+        let options = isam::runner::IncrementalOptions { associate, ..Default::default() };
         let mut r = py
-            .detach(|| isam::runner::run_incremental(dataset, &p, |_, _| {}))
+            .detach(|| isam::runner::run_incremental_with(dataset, &p, options, |_, _| {}))
             .py()?;
+        let associations = r.association.as_ref().map(|a| {
+            a.decisions.iter().map(|&(line, measured, d)| (line, measured.0, d.name(), d.landmark().map(|k| k.0))).collect()
+        });
         r.stats.read_seconds = read_seconds;
         let values = r.solver.estimate();
         let solver = Py::new(py, Isam { inner: r.solver })?;
@@ -315,6 +352,7 @@ pub fn run(
             values,
             dimension,
             solver: Some(solver),
+            associations,
         })
     }
 }

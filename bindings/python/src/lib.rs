@@ -26,6 +26,7 @@ mod geometry;
 mod noise;
 mod params;
 mod solver;
+mod stream;
 
 /// The key of pose `index` (`x<index>`), as an int.
 #[pyfunction]
@@ -94,6 +95,7 @@ fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<solver::BatchResult>()?;
     m.add_class::<dataset::Dataset>()?;
     m.add_class::<dataset::RunResult>()?;
+    m.add_class::<stream::Stream>()?;
     m.add_function(wrap_pyfunction!(key_x, m)?)?;
     m.add_function(wrap_pyfunction!(key_l, m)?)?;
     m.add_function(wrap_pyfunction!(symbol, m)?)?;

@@ -187,3 +187,51 @@ def test_full_back_substitution_gives_the_same_solution(datasets):
     assert default.stats["chi2"] == pytest.approx(full.stats["chi2"], rel=1e-10)
     assert default.solver.partial_solves == default.stats["partial_solves"] == (rows < full_rows).sum()
     assert full.solver.partial_solves == 0
+
+
+def _loop_text():
+    # a small loop: 40 poses on a circle with 12 landmarks seen from each pose, noise-free
+    import math
+    lines, poses = [], []
+    for i in range(40):
+        a = 2 * math.pi * i / 40
+        poses.append((10 * math.cos(a), 10 * math.sin(a), a + math.pi / 2))
+    marks = [(14 * math.cos(2 * math.pi * j / 12), 14 * math.sin(2 * math.pi * j / 12)) for j in range(12)]
+    for i, (x, y, t) in enumerate(poses):
+        if i > 0:
+            px, py, pt = poses[i - 1]
+            dx, dy = x - px, y - py
+            c, s = math.cos(pt), math.sin(pt)
+            lines.append(f"ODOMETRY {i-1} {i} {c*dx+s*dy} {-s*dx+c*dy} {t-pt} 20 0 0 20 0 50")
+        for j, (mx, my) in enumerate(marks):
+            dx, dy = mx - x, my - y
+            if dx * dx + dy * dy < 100:
+                c, s = math.cos(t), math.sin(t)
+                lines.append(f"LANDMARK {i} {100+j} {c*dx+s*dy} {-s*dx+c*dy} 10 0 10")
+    return "\n".join(lines) + "\n"
+
+
+def test_run_associate_and_stream_agree(tmp_path):
+    path = tmp_path / "loop.txt"
+    path.write_text(_loop_text())
+    known = isam.run(str(path))
+    result = isam.run(str(path), associate="ml")
+    s = result.stats
+    assert s["association_agreement"] > 0.99, s
+    assert s["landmarks"] == known.stats["landmarks"]
+    assert result.associations() is not None and known.associations() is None
+    stream = isam.Stream(associate="ml", covariance=True)
+    decisions = []
+    for line in path.read_text().splitlines():
+        for step in stream.push(line):
+            assert step["covariance"].shape == (3, 3)
+            decisions.extend(step["associations"])
+    last, summary = stream.finish()
+    if last is not None:
+        decisions.extend(last["associations"])
+    assert [d[1:] for d in decisions] == [d[1:] for d in result.associations()]
+    assert summary["landmarks"] == s["landmarks"]
+    with pytest.raises(isam.InvalidParameterError):
+        isam.run(str(path), associate="xx")
+    with pytest.raises(isam.IsamError):
+        stream.push("ODOMETRY 0 1 1 0 0 1 0 0 1 0 1")

@@ -26,3 +26,21 @@ def test_landmarks_step_by_step(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(EXAMPLES, "landmarks.py"), "--steps", "300"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "300 steps" in r.stdout
+
+
+def test_associate_example(tmp_path):
+    # the Python online object and isam.run(associate=) on a simulated loop written by the CLI
+    cli = os.path.join(ROOT, "target", "release", "isam")
+    data = tmp_path / "loop.txt"
+    if os.path.exists(cli):
+        subprocess.run([cli, "simulate", "loop", "-q", "--poses", "150", "--landmarks", "80", "--seed", "3", "--out", str(data)], check=True)
+    else:
+        pytest.skip("target/release/isam not built")
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    for extra in ([], ["--stream"]):
+        r = subprocess.run(
+            [sys.executable, os.path.join(EXAMPLES, "associate.py"), "--dataset", str(data), "--plot", str(tmp_path / "a"), *extra],
+            capture_output=True, text=True, env=env, timeout=600,
+        )
+        assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "a_association.png").exists()
