@@ -372,16 +372,17 @@ def run(
     **params: Any,
 ) -> RunResult: ...
 
+@final
 class Stream:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         associate: Optional[str] = None,
         gate: float = 0.99,
         covariance_scale: float = 1.0,
         covariance: bool = False,
         format: str = "isam",
         **params: Any,
-    ) -> None: ...
+    ) -> "Stream": ...
     def push(self, line: str) -> list[dict[str, Any]]: ...
     def end_step(self) -> Optional[dict[str, Any]]: ...
     def estimate(self) -> dict[int, _Value]: ...
