@@ -29,6 +29,10 @@
 //! [`AssociationParams::tentative_frames`] frames (or by the end of the run) is dropped and its
 //! measurement counted as rejected: this is how spurious measurements are refused.
 //!
+//! Optionally ([`AssociationParams::joint_compatibility`], on by default) the frame's matches are
+//! then tested jointly, after Neira and Tardós [19], and the match that breaks the joint χ² test
+//! most is dropped until it holds.
+//!
 //! A frame is processed as the paper prescribes: the new pose and its odometry enter R first
 //! ([`Isam::incorporate`]), so that the pose is last in the ordering and its block column is one
 //! back-substitution away; then the frame's landmark measurements are decided and added, and the
@@ -129,6 +133,13 @@ pub struct AssociationParams {
     /// Factor on the projected state uncertainty J Σ Jᵀ in Ξ (eq. 12), for a dataset whose noise
     /// model is too confident for its loop closures; 1 (the default) is the paper's Ξ.
     pub covariance_scale: f64,
+    /// Test the frame's matches jointly (joint compatibility, after Neira and Tardós [19]): the
+    /// stacked innovations of all matched measurements against their joint covariance, with the
+    /// correlations through the shared pose. While the joint χ² test fails, the match whose
+    /// removal lowers the joint distance most is dropped (that measurement is rejected). Catches a
+    /// measurement that fits a wrong landmark on its own but implies a pose shift the frame's other
+    /// matches contradict. Default true; not in NN mode.
+    pub joint_compatibility: bool,
     /// Frames a tentative landmark waits for its confirming sighting before it is dropped (its
     /// measurement then counts as rejected). Default 30.
     pub tentative_frames: usize,
@@ -136,7 +147,7 @@ pub struct AssociationParams {
 
 impl Default for AssociationParams {
     fn default() -> Self {
-        AssociationParams { mode: Mode::MaximumLikelihood, gate: 0.99, new_landmark_gate: 0.99, covariance_scale: 1.0, tentative_frames: 30 }
+        AssociationParams { mode: Mode::MaximumLikelihood, gate: 0.99, new_landmark_gate: 0.99, covariance_scale: 1.0, joint_compatibility: true, tentative_frames: 30 }
     }
 }
 
@@ -239,6 +250,23 @@ enum Marginals<'a> {
 }
 
 impl<'a> Marginals<'a> {
+    /// Σ_ab between two landmarks (zero with conservative estimates: the ML mode has no such
+    /// entries); `None` in NN mode.
+    fn between(&mut self, a: Key, b: Key) -> Result<Option<DMatrix<f64>>> {
+        Ok(match self {
+            Marginals::None => None,
+            Marginals::Column { covariances, .. } => {
+                let (pa, pb) = (covariances.position(a)?, covariances.position(b)?);
+                let r = covariances.sqrt_information();
+                Some(DMatrix::zeros(r.block_dim(pa), r.block_dim(pb)))
+            }
+            Marginals::Exact(c) => Some(c.entry(a, b)?),
+            Marginals::Full { covariances, columns } => {
+                let (pa, pb) = (covariances.position(a)?, covariances.position(b)?);
+                Some(columns[&pb].block(covariances.sqrt_information(), pa))
+            }
+        })
+    }
     /// Σ_xx of the pose.
     fn pose(&mut self, pose: Key) -> Result<Option<DMatrix<f64>>> {
         Ok(match self {
@@ -365,7 +393,13 @@ impl Associator {
                 }
                 cost[i * cols + c + k + i] = 2.0 * threshold;
             }
-            (assignment::assign(&cost, k, cols)?.0, pose_covariance)
+            let mut assignment = assignment::assign(&cost, k, cols)?.0;
+            if self.params.joint_compatibility {
+                let ctx = JointContext { measurements, x: &x, pose_covariance: pose_covariance.as_ref(), candidates: &candidates, scale: self.params.covariance_scale };
+                let keys: Vec<Key> = self.landmarks.iter().map(|l| l.key).collect();
+                prune_jointly(&ctx, &mut marginals, &keys, &mut assignment, c, self.params.gate)?;
+            }
+            (assignment, pose_covariance)
         };
         out.seconds = start.elapsed().as_secs_f64();
         // apply the decisions
@@ -536,6 +570,100 @@ pub fn accuracy(pairs: &[(Option<Key>, Option<Key>)]) -> Accuracy {
     truth.dedup();
     a.true_landmarks = truth.len();
     a
+}
+
+/// What the joint test needs of a frame.
+struct JointContext<'a> {
+    measurements: &'a [Box<dyn Factor>],
+    x: &'a Variable,
+    pose_covariance: Option<&'a DMatrix<f64>>,
+    candidates: &'a [(Variable, Option<(DMatrix<f64>, DMatrix<f64>)>)],
+    scale: f64,
+}
+
+/// The joint squared distance of the matches `pairs` (measurement, candidate): the stacked
+/// innovations against J Σ Jᵀ + Γ over the pose and the matched landmarks. `None` when the joint
+/// covariance is not positive definite (the test is then skipped).
+fn joint_distance(ctx: &JointContext<'_>, marginals: &mut Marginals<'_>, keys: &[Key], pairs: &[(usize, usize)]) -> Result<Option<f64>> {
+    let Some(sxx) = ctx.pose_covariance else { return Ok(None) };
+    let dx = ctx.x.dim();
+    // columns: pose, then each matched landmark
+    let dims: Vec<usize> = pairs.iter().map(|&(_, j)| ctx.candidates[j].0.dim()).collect();
+    let mut offsets = vec![dx];
+    for d in &dims {
+        offsets.push(offsets.last().copied().unwrap_or(dx) + d);
+    }
+    let n = *offsets.last().unwrap_or(&dx);
+    let mut sigma = DMatrix::zeros(n, n);
+    sigma.view_mut((0, 0), (dx, dx)).copy_from(sxx);
+    for (a, &(_, ja)) in pairs.iter().enumerate() {
+        let Some((sll, slx)) = &ctx.candidates[ja].1 else { return Ok(None) };
+        let oa = offsets[a];
+        sigma.view_mut((oa, oa), (dims[a], dims[a])).copy_from(sll);
+        sigma.view_mut((oa, 0), (dims[a], dx)).copy_from(slx);
+        sigma.view_mut((0, oa), (dx, dims[a])).copy_from(&slx.transpose());
+        for (b, &(_, jb)) in pairs.iter().enumerate().skip(a + 1) {
+            let Some(sab) = marginals.between(keys[ja], keys[jb])? else { return Ok(None) };
+            let ob = offsets[b];
+            sigma.view_mut((oa, ob), (dims[a], dims[b])).copy_from(&sab);
+            sigma.view_mut((ob, oa), (dims[b], dims[a])).copy_from(&sab.transpose());
+        }
+    }
+    let rows: usize = pairs.iter().map(|&(i, _)| ctx.measurements[i].dim()).sum();
+    let (mut jac, mut e, mut gamma) = (DMatrix::zeros(rows, n), DVector::zeros(rows), DMatrix::zeros(rows, rows));
+    let mut r0 = 0;
+    for (a, &(i, j)) in pairs.iter().enumerate() {
+        let m = ctx.measurements[i].as_ref();
+        let (rows_i, dl) = (m.dim(), dims[a]);
+        let mut blocks = vec![vec![0.0; rows_i * dx], vec![0.0; rows_i * dl]];
+        let err = m.error(&[ctx.x, &ctx.candidates[j].0], Some(&mut blocks))?;
+        jac.view_mut((r0, 0), (rows_i, dx)).copy_from(&DMatrix::from_row_slice(rows_i, dx, &blocks[0]));
+        jac.view_mut((r0, offsets[a]), (rows_i, dl)).copy_from(&DMatrix::from_row_slice(rows_i, dl, &blocks[1]));
+        e.rows_mut(r0, rows_i).copy_from(&DVector::from_vec(err));
+        gamma.view_mut((r0, r0), (rows_i, rows_i)).copy_from(&m.noise().covariance());
+        r0 += rows_i;
+    }
+    let xi = &jac * sigma * jac.transpose() * ctx.scale + gamma;
+    Ok(nalgebra::Cholesky::new(xi).map(|c| e.dot(&c.solve(&e))))
+}
+
+/// Drop matches (to "rejected") until the frame's matched measurements are jointly compatible
+/// at `gate` confidence (see [`AssociationParams::joint_compatibility`]). Columns below
+/// `candidates` in `assignment` are matches; the rejected column of measurement i is
+/// `candidates + measurements + i`.
+fn prune_jointly(
+    ctx: &JointContext<'_>,
+    marginals: &mut Marginals<'_>,
+    keys: &[Key],
+    assignment: &mut [usize],
+    candidates: usize,
+    gate: f64,
+) -> Result<()> {
+    loop {
+        let pairs: Vec<(usize, usize)> = assignment.iter().enumerate().filter(|&(_, &j)| j < candidates).map(|(i, &j)| (i, j)).collect();
+        if pairs.len() < 2 {
+            return Ok(());
+        }
+        let rows: usize = pairs.iter().map(|&(i, _)| ctx.measurements[i].dim()).sum();
+        let Some(d2) = joint_distance(ctx, marginals, keys, &pairs)? else { return Ok(()) };
+        if d2 <= gate::chi_square_quantile(rows, gate)? {
+            return Ok(());
+        }
+        // drop the match whose removal leaves the smallest joint distance (relative to its gate)
+        let mut best: Option<(f64, usize)> = None;
+        for drop in 0..pairs.len() {
+            let rest: Vec<(usize, usize)> = pairs.iter().enumerate().filter(|&(q, _)| q != drop).map(|(_, &p)| p).collect();
+            let rest_rows: usize = rest.iter().map(|&(i, _)| ctx.measurements[i].dim()).sum();
+            let Some(d) = joint_distance(ctx, marginals, keys, &rest)? else { continue };
+            let ratio = d / gate::chi_square_quantile(rest_rows, gate)?;
+            if best.is_none_or(|(b, _)| ratio < b) {
+                best = Some((ratio, drop));
+            }
+        }
+        let Some((_, drop)) = best else { return Ok(()) };
+        let i = pairs[drop].0;
+        assignment[i] = candidates + ctx.measurements.len() + i;
+    }
 }
 
 /// The kind of landmark a measurement observes (that of its back-projection).
