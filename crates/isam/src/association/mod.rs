@@ -244,7 +244,9 @@ pub struct Associator {
 /// The candidate landmarks' marginals for one frame, by mode.
 enum Marginals<'a> {
     None,
-    Column { covariances: Covariances<'a>, column: BlockColumn },
+    /// The pose's block column (eqs. 14-17) of the solver's R, without a [`Covariances`] object
+    /// (whose set-up is O(n) per frame).
+    Column { solver: &'a Isam, column: BlockColumn },
     Exact(Covariances<'a>),
     Full { covariances: Covariances<'a>, columns: HashMap<usize, BlockColumn> },
 }
@@ -255,10 +257,9 @@ impl<'a> Marginals<'a> {
     fn between(&mut self, a: Key, b: Key) -> Result<Option<DMatrix<f64>>> {
         Ok(match self {
             Marginals::None => None,
-            Marginals::Column { covariances, .. } => {
-                let (pa, pb) = (covariances.position(a)?, covariances.position(b)?);
-                let r = covariances.sqrt_information();
-                Some(DMatrix::zeros(r.block_dim(pa), r.block_dim(pb)))
+            Marginals::Column { solver, .. } => {
+                let r = solver.sqrt_information();
+                Some(DMatrix::zeros(r.block_dim(position(solver, a)?), r.block_dim(position(solver, b)?)))
             }
             Marginals::Exact(c) => Some(c.entry(a, b)?),
             Marginals::Full { covariances, columns } => {
@@ -271,7 +272,7 @@ impl<'a> Marginals<'a> {
     fn pose(&mut self, pose: Key) -> Result<Option<DMatrix<f64>>> {
         Ok(match self {
             Marginals::None => None,
-            Marginals::Column { covariances, column } => Some(covariances.column_block(column, pose)?),
+            Marginals::Column { solver, column } => Some(column.block(solver.sqrt_information(), position(solver, pose)?)),
             Marginals::Exact(c) => Some(c.marginal(pose)?),
             Marginals::Full { covariances, columns } => {
                 let p = covariances.position(pose)?;
@@ -283,8 +284,8 @@ impl<'a> Marginals<'a> {
     fn landmark(&mut self, pose: Key, landmark: Key, conservative: Option<&DMatrix<f64>>) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
         Ok(match self {
             Marginals::None => None,
-            Marginals::Column { covariances, column } => {
-                let cross = covariances.column_block(column, landmark)?;
+            Marginals::Column { solver, column } => {
+                let cross = column.block(solver.sqrt_information(), position(solver, landmark)?);
                 let own = conservative.cloned().ok_or_else(|| Error::InvalidInput(format!("landmark {landmark} has no conservative covariance")))?;
                 Some((own, cross))
             }
@@ -476,9 +477,9 @@ impl Associator {
         Ok(match self.params.mode {
             Mode::NearestNeighbour => Marginals::None,
             Mode::MaximumLikelihood => {
-                let covariances = Covariances::of(solver)?;
-                let column = covariances.block_column(pose)?;
-                Marginals::Column { covariances, column }
+                // (Covariances::of checks the pivots; R after a successful update has none zero)
+                let column = BlockColumn::solve(solver.sqrt_information(), position(solver, pose)?);
+                Marginals::Column { solver, column }
             }
             Mode::MaximumLikelihoodExact => Marginals::Exact(Covariances::of(solver)?),
             Mode::MaximumLikelihoodFull => {
@@ -570,6 +571,12 @@ pub fn accuracy(pairs: &[(Option<Key>, Option<Key>)]) -> Accuracy {
     truth.dedup();
     a.true_landmarks = truth.len();
     a
+}
+
+/// The position in R of `key`.
+fn position(solver: &Isam, key: Key) -> Result<usize> {
+    let v = solver.graph().index_of(key).ok_or_else(|| Error::key(key, "is not a variable"))?;
+    solver.ordering().position.get(v).copied().filter(|&p| p < solver.sqrt_information().len()).ok_or_else(|| Error::key(key, "is not in R"))
 }
 
 /// What the joint test needs of a frame.
