@@ -293,16 +293,7 @@ pub fn run(
     let dimension = dataset.dimension;
     let associate = associate
         .map(|name| -> PyResult<isam::association::AssociationParams> {
-            let mode: isam::association::Mode = name.parse().py()?;
-            let p = isam::association::AssociationParams {
-                mode,
-                gate,
-                new_landmark_gate: gate,
-                covariance_scale,
-                ..Default::default()
-            };
-            p.validate().py()?;
-            Ok(p)
+            isam::association::AssociationParams::with_gate(name.parse().py()?, gate, covariance_scale).py()
         })
         .transpose()?;
     if batch && associate.is_some() {

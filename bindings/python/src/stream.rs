@@ -64,13 +64,7 @@ impl Stream {
         let format: isam::io::Format = format.parse().py()?;
         let associate = associate
             .map(|name| -> PyResult<isam::association::AssociationParams> {
-                Ok(isam::association::AssociationParams {
-                    mode: name.parse().py()?,
-                    gate,
-                    new_landmark_gate: gate,
-                    covariance_scale,
-                    ..Default::default()
-                })
+                isam::association::AssociationParams::with_gate(name.parse().py()?, gate, covariance_scale).py()
             })
             .transpose()?;
         let associating = associate.is_some();

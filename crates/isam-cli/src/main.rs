@@ -297,20 +297,11 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             None => params,
         };
         let bar = progress_bar(dataset.steps().len());
-        let associate = match args.associate {
-            Some(mode) => {
-                let p = isam::association::AssociationParams {
-                    mode,
-                    gate: args.gate,
-                    new_landmark_gate: args.gate,
-                    covariance_scale: args.covariance_scale,
-                    ..Default::default()
-                };
-                p.validate().map_err(|e| e.to_string())?;
-                Some(p)
-            }
-            None => None,
-        };
+        let associate = args
+            .associate
+            .map(|mode| isam::association::AssociationParams::with_gate(mode, args.gate, args.covariance_scale))
+            .transpose()
+            .map_err(|e| e.to_string())?;
         let options =
             IncrementalOptions { checkpoint_every: args.checkpoint_every, checkpoint: args.checkpoint.clone(), robust, resume, associate };
         let mut run = run_incremental_with(&dataset, &params, options, |s, _total| {

@@ -76,13 +76,11 @@ pub fn run(args: StreamArgs) -> Result<(), String> {
         StreamFormat::Toro => Format::Toro,
     };
     let params = IsamParams { reorder_every: args.reorder_every, final_batch: !args.no_final_batch, ..IsamParams::default() };
-    let associate = args.associate.map(|mode| AssociationParams {
-        mode,
-        gate: args.gate,
-        new_landmark_gate: args.gate,
-        covariance_scale: args.covariance_scale,
-        ..AssociationParams::default()
-    });
+    let associate = args
+        .associate
+        .map(|mode| AssociationParams::with_gate(mode, args.gate, args.covariance_scale))
+        .transpose()
+        .map_err(|e| e.to_string())?;
     let solver = Isam::new(params).map_err(|e| e.to_string())?;
     let associating = associate.is_some();
     let mut stream = RecordStream::new(solver, format, associate, args.covariance == StreamCovariance::Last).map_err(|e| e.to_string())?;

@@ -152,6 +152,14 @@ impl Default for AssociationParams {
 }
 
 impl AssociationParams {
+    /// The parameters of `mode` with the χ² gate at `gate` confidence (also the new-landmark level)
+    /// and `covariance_scale`, the rest by default; validated. What the CLI's and Python's options
+    /// set.
+    pub fn with_gate(mode: Mode, gate: f64, covariance_scale: f64) -> Result<AssociationParams> {
+        let p = AssociationParams { mode, gate, new_landmark_gate: gate, covariance_scale, ..AssociationParams::default() };
+        p.validate()?;
+        Ok(p)
+    }
     /// Check the ranges.
     pub fn validate(&self) -> Result<()> {
         gate::chi_square_quantile(1, self.gate).map(|_| ())?;
