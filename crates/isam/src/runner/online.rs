@@ -159,6 +159,15 @@ impl OnlineRun {
         }
         for pose in poses {
             let frame: Vec<&(usize, Key, Key, Box<dyn Factor>)> = observations.iter().filter(|o| o.1 == pose).collect();
+            if self.solver.graph().index_of(pose).is_none() {
+                return Err(at_line(
+                    file,
+                    frame[0].0,
+                    Error::InvalidInput(format!(
+                        "a landmark measurement from pose {pose}, which no earlier record introduced: measurements must arrive in time order (odometry to a pose before what it observes)"
+                    )),
+                ));
+            }
             let measurements: Vec<Box<dyn Factor>> = frame.iter().map(|o| o.3.clone()).collect();
             let decided = associator.associate(&mut self.solver, pose, &measurements).map_err(|e| at_line(file, frame[0].0, e))?;
             outcome.association_seconds += decided.seconds;
