@@ -199,10 +199,10 @@ fn parse_association(s: &str) -> Result<isam::association::Mode, String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(args) => run(args, None),
-        Command::Resume(args) => isam::Isam::load(&args.checkpoint_file)
-            .map_err(|e| e.to_string())
-            .and_then(|solver| run(args.run, Some(solver))),
+        Command::Run(args) => check_paths(&args, None).and_then(|()| run(args, None)),
+        Command::Resume(args) => check_paths(&args.run, Some(&args.checkpoint_file)).and_then(|()| {
+            isam::Isam::load(&args.checkpoint_file).map_err(|e| e.to_string()).and_then(|solver| run(args.run, Some(solver)))
+        }),
         Command::Simulate(args) => simulate::run(args),
         Command::Stream(args) => stream::run(args),
     };
@@ -213,6 +213,46 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Before any work: every output can be written (its directory exists and accepts files, it is not
+/// a directory or a device), no output is an input (the dataset, the ground truth, the checkpoint
+/// resumed: compared as files, not as strings) and no two outputs are the same file.
+fn check_paths(args: &RunArgs, resumed: Option<&std::path::Path>) -> Result<(), String> {
+    let outputs: Vec<(&str, &PathBuf)> = [
+        ("--stats", &args.stats),
+        ("--per-step", &args.per_step),
+        ("--output", &args.output),
+        ("--trajectory", &args.trajectory),
+        ("--plot", &args.plot),
+        ("--covariance-out", &args.covariance_out),
+        ("--checkpoint", &args.checkpoint),
+        ("--associations", &args.associations),
+    ]
+    .into_iter()
+    .filter_map(|(flag, p)| p.as_ref().map(|p| (flag, p)))
+    .collect();
+    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("the dataset", args.file.as_path())];
+    if let Some(g) = &args.ground_truth {
+        inputs.push(("the ground truth", g.as_path()));
+    }
+    if let Some(c) = resumed {
+        inputs.push(("the checkpoint resumed", c));
+    }
+    for (i, (flag, path)) in outputs.iter().enumerate() {
+        for (what, input) in &inputs {
+            if isam::files::same_file(path, input) {
+                return Err(format!("{flag} {} is {what} ({}): refusing to overwrite an input", path.display(), input.display()));
+            }
+        }
+        for (other, other_path) in &outputs[..i] {
+            if isam::files::same_file(path, other_path) {
+                return Err(format!("{flag} and {other} are the same file ({}): give each output its own path", path.display()));
+            }
+        }
+        isam::files::check_writable(path).map_err(|e| format!("{flag}: {e}"))?;
+    }
+    Ok(())
 }
 
 fn progress_bar(total: usize) -> ProgressBar {

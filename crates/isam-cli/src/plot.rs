@@ -11,7 +11,24 @@ use std::path::Path;
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
 /// Draw the map and (if given) the per-step timing side by side.
+/// Draw to `path` (PNG, or SVG by extension), atomically: the picture is rendered beside it under a
+/// hidden temporary name, then moved into place by `isam::files::write_atomically`.
 pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> DrawResult {
+    let target = isam::files::write_target(path)?;
+    let mut name = std::ffi::OsString::from(".");
+    name.push(target.file_name().unwrap_or_default());
+    name.push(format!(".render.{}", std::process::id()));
+    let mut tmp = target.with_file_name(name);
+    if let Some(ext) = target.extension() {
+        tmp.set_extension(ext);
+    }
+    let drawn = draw_to(&tmp, values, steps, covariances).and_then(|()| Ok(std::fs::read(&tmp)?));
+    let _ = std::fs::remove_file(&tmp);
+    isam::files::write_atomically(path, &drawn?)?;
+    Ok(())
+}
+
+fn draw_to(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> DrawResult {
     let size = if steps.is_some() { (1600, 800) } else { (900, 800) };
     let svg = path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("svg")).unwrap_or(false);
     if svg {

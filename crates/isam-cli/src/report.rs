@@ -69,8 +69,10 @@ pub fn print_incremental(run: &IncrementalRun) {
     accuracy(s);
 }
 
-fn create(path: &PathBuf) -> Result<std::io::BufWriter<std::fs::File>, String> {
-    std::fs::File::create(path).map(std::io::BufWriter::new).map_err(|e| format!("{}: {e}", path.display()))
+/// Write `bytes` to `path` atomically (`isam::files`: never a partial file, through symlinks, never
+/// over a non-regular file).
+fn save(path: &PathBuf, bytes: &[u8]) -> Result<(), String> {
+    isam::files::write_atomically(path, bytes).map_err(|e| e.to_string())
 }
 
 /// Write `--stats`, `--output`, `--trajectory` when asked.
@@ -84,9 +86,10 @@ pub fn write_outputs(
     stats: &RunStats,
 ) -> Result<(), String> {
     if let Some(path) = stats_path {
-        let mut f = create(path)?;
+        let mut f: Vec<u8> = Vec::new();
         serde_json::to_writer_pretty(&mut f, stats).map_err(|e| format!("{}: {e}", path.display()))?;
-        writeln!(f).and_then(|_| f.flush()).map_err(|e| format!("{}: {e}", path.display()))?;
+        writeln!(f).map_err(|e| format!("{}: {e}", path.display()))?;
+        save(path, &f)?;
     }
     if let Some(path) = output {
         // the solver's own graph and estimate: g2o, or a graph file (every kind) for .json
@@ -107,7 +110,7 @@ pub fn write_outputs(
 /// `--per-step`: `step,seconds,batch,givens,nnz_r`, one row per step, and with data association a
 /// last column `association_seconds` (the time deciding the step's associations, within `seconds`).
 pub fn write_per_step(path: &PathBuf, steps: &[UpdateStats], association_seconds: Option<&[f64]>) -> Result<(), String> {
-    let mut f = create(path)?;
+    let mut f: Vec<u8> = Vec::new();
     let io_err = |e: std::io::Error| format!("{}: {e}", path.display());
     let extra = if association_seconds.is_some() { ",association_seconds" } else { "" };
     writeln!(f, "step,seconds,batch,givens,nnz_r{extra}").map_err(io_err)?;
@@ -118,18 +121,18 @@ pub fn write_per_step(path: &PathBuf, steps: &[UpdateStats], association_seconds
         }
         writeln!(f).map_err(io_err)?;
     }
-    f.flush().map_err(io_err)
+    save(path, &f)
 }
 
 /// `--associations`: `line,measured,decision,landmark`, one row per landmark measurement, in
 /// arrival order (the decision when it arrived; `landmark` empty when rejected).
 pub fn write_associations(path: &PathBuf, decisions: &[(usize, isam::Key, isam::association::Decision)]) -> Result<(), String> {
-    let mut f = create(path)?;
+    let mut f: Vec<u8> = Vec::new();
     let io_err = |e: std::io::Error| format!("{}: {e}", path.display());
     writeln!(f, "line,measured,decision,landmark").map_err(io_err)?;
     for (line, measured, d) in decisions {
         let landmark = d.landmark().map(|k| k.to_string()).unwrap_or_default();
         writeln!(f, "{line},{measured},{},{landmark}", d.name()).map_err(io_err)?;
     }
-    f.flush().map_err(io_err)
+    save(path, &f)
 }

@@ -85,8 +85,8 @@ pub fn run(args: SimulateArgs) -> Result<(), String> {
     params.seed = args.seed;
     let sim = simulate(&params).map_err(|e| e.to_string())?;
     let truth = truth_path(&args.out);
-    std::fs::write(&args.out, &sim.text).map_err(|e| format!("{}: {e}", args.out.display()))?;
-    std::fs::write(&truth, sim.truth_text()).map_err(|e| format!("{}: {e}", truth.display()))?;
+    isam::files::write_atomically(&args.out, sim.text.as_bytes()).map_err(|e| e.to_string())?;
+    isam::files::write_atomically(&truth, sim.truth_text().as_bytes()).map_err(|e| e.to_string())?;
     if !args.quiet {
         println!(
             "{}: {} poses, {} landmarks, {} landmark measurements ({} spurious), {} loop closures; truth in {}",

@@ -28,6 +28,7 @@
 //! - [`association`]: data association with unknown correspondences (NN, ML with JVC assignment).
 //! - [`simulation`]: simulated datasets with ground truth (the paper's loop, 8-loop, exploration
 //!   and Manhattan world).
+//! - [`files`]: atomic writes that never replace an input or a non-regular file.
 //! - [`testing`]: the seeded generator of randomized tests.
 //!
 //! ```
@@ -50,6 +51,7 @@
 pub mod error;
 pub mod evaluation;
 pub mod factors;
+pub mod files;
 pub mod geometry;
 pub mod io;
 pub mod key;

@@ -21,6 +21,7 @@ const LAYERS: &[(&str, usize)] = &[
     ("testing", 0),
     ("key", 0),
     ("error", 1),
+    ("files", 2),
     ("geometry", 2),
     ("sparse", 2),
     ("ordering", 3),

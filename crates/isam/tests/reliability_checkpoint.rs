@@ -7,7 +7,7 @@ use isam::noise::Gaussian;
 use isam::runner::{run_incremental_with, IncrementalOptions};
 use isam::values::Variable;
 use isam::{Error, Isam, IsamParams, Key};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 mod support;
 use support::dataset;
@@ -58,7 +58,9 @@ fn resumed_run_is_identical_to_uninterrupted() {
         let loaded = Isam::load(&path).unwrap();
         let k = loaded.steps();
         assert_eq!(k, d.steps().len() / every * every, "{name}");
-        assert!(!Path::new(&format!("{}.tmp", path.display())).exists(), "temporary file left behind");
+        let dir = path.parent().unwrap();
+        let leftovers: Vec<_> = std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();
+        assert!(leftovers.is_empty(), "temporary file left behind: {leftovers:?}");
         let resumed = run_incremental_with(&d, &params, IncrementalOptions { resume: Some(loaded), ..opts() }, |_, _| {}).unwrap();
         assert_identical(&full.solver, &resumed.solver, &format!("{name} resumed at step {k}"));
         assert_eq!(full.stats.chi2.to_bits(), resumed.stats.chi2.to_bits());

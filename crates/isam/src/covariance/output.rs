@@ -81,8 +81,7 @@ pub fn marginals(
 
 /// Write marginals to `path` in the format of the [module docs](self).
 pub fn write_marginals(path: &Path, marginals: &[(Key, DMatrix<f64>)]) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(|e| io_error(path, e))?;
-    let mut w = std::io::BufWriter::new(file);
+    let mut w = Vec::new();
     for (key, m) in marginals {
         let mut line = key.index().to_string();
         for i in 0..m.nrows() {
@@ -94,7 +93,7 @@ pub fn write_marginals(path: &Path, marginals: &[(Key, DMatrix<f64>)]) -> Result
         line.push('\n');
         w.write_all(line.as_bytes()).map_err(|e| io_error(path, e))?;
     }
-    w.flush().map_err(|e| io_error(path, e))
+    crate::files::write_atomically(path, &w)
 }
 
 /// Write marginal covariances of the solver's current R to `path` (see the [module docs](self));
@@ -115,8 +114,7 @@ pub fn write_covariances(path: &Path, isam: &Isam, which: CovarianceSelection) -
 /// F <k> <var_1> <d_1> … <var_k> <d_k> <rows> <A_1 row-major> … <A_k row-major> <b>
 /// ```
 pub fn export_linear_system(path: &Path, isam: &Isam) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(|e| io_error(path, e))?;
-    let mut w = std::io::BufWriter::new(file);
+    let mut w: Vec<u8> = Vec::new();
     let graph = isam.graph();
     let ordering = isam.ordering();
     let n = isam.sqrt_information().len();
@@ -146,5 +144,5 @@ pub fn export_linear_system(path: &Path, isam: &Isam) -> Result<()> {
         }
     }
     w.write_all(out.as_bytes()).map_err(|e| io_error(path, e))?;
-    w.flush().map_err(|e| io_error(path, e))
+    crate::files::write_atomically(path, &w)
 }

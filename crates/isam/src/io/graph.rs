@@ -8,7 +8,6 @@
 //! "value", "sqrt_information", "robust"}, ...]}` (keys are packed [`Key`] values; numbers in shortest
 //! round-trip form). Unlike g2o it holds every kind; unlike a checkpoint it holds no solver state.
 
-use super::writers::io_error;
 use crate::error::{Error, Result};
 use crate::factors::Factor;
 use crate::key::Key;
@@ -48,7 +47,7 @@ pub fn graph_to_string(factors: &[Box<dyn Factor>], values: &Values) -> Result<S
 /// `write_graph(path, isam.graph().factors(), &isam.estimate())`.
 pub fn write_graph(path: &Path, factors: &[Box<dyn Factor>], values: &Values) -> Result<()> {
     let text = graph_to_string(factors, values)?;
-    std::fs::write(path, text).map_err(io_error(path))
+    crate::files::write_atomically(path, text.as_ref())
 }
 
 /// A graph from graph file text; `file` names it in errors.

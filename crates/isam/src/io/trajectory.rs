@@ -33,10 +33,9 @@ fn poses(values: &Values) -> Vec<(u64, Pose3)> {
 
 /// Write the poses of `values` as a TUM trajectory file.
 pub fn write_tum(path: &Path, values: &Values) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(io_error(path))?;
-    let mut w = std::io::BufWriter::new(file);
-    tum(&mut w, values, path)?;
-    w.flush().map_err(io_error(path))
+    let mut text = Vec::new();
+    tum(&mut text, values, path)?;
+    crate::files::write_atomically(path, &text)
 }
 
 /// Write the poses of `values` as a TUM trajectory to any writer.
@@ -57,10 +56,9 @@ fn tum<W: Write>(w: &mut W, values: &Values, path: &Path) -> Result<()> {
 
 /// Write the poses of `values` as a KITTI trajectory file.
 pub fn write_kitti(path: &Path, values: &Values) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(io_error(path))?;
-    let mut w = std::io::BufWriter::new(file);
-    kitti(&mut w, values, path)?;
-    w.flush().map_err(io_error(path))
+    let mut text = Vec::new();
+    kitti(&mut text, values, path)?;
+    crate::files::write_atomically(path, &text)
 }
 
 /// Write the poses of `values` as a KITTI trajectory to any writer.

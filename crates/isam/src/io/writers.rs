@@ -42,7 +42,7 @@ pub(crate) fn io_error(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
 pub fn write_g2o(path: &Path, factors: &[Box<dyn Factor>], values: &Values) -> Result<()> {
     let mut text = Vec::new();
     write_g2o_inner(&mut text, factors, values, path)?;
-    std::fs::write(path, text).map_err(io_error(path))
+    crate::files::write_atomically(path, text.as_ref())
 }
 
 /// Write g2o text to any writer (io errors are reported with the path `<output>`).

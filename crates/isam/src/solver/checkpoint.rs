@@ -9,17 +9,17 @@
 //! an uninterrupted run.
 //!
 //! Format: the line [`CHECKPOINT_MAGIC`], the line `version N` ([`CHECKPOINT_VERSION`]), then one
-//! JSON document. Files are written atomically: to `PATH.tmp` in the same directory, flushed to disk
-//! (fsync), renamed over `PATH`, and the directory fsynced, so a crash at any moment leaves either the
-//! previous checkpoint or the new one, never a partial file. Loading validates every size and index,
+//! JSON document. Files are written atomically ([`crate::files::write_atomically`]: a temporary file
+//! in the same directory, flushed to disk, renamed over `PATH`, through a symbolic link to its
+//! target), so a crash at any moment leaves either the previous checkpoint or the new one, never a
+//! partial file. Loading validates every size and index,
 //! so a damaged or foreign file is an error, never a panic.
 
 use super::params::IsamParams;
 use super::state::{Counters, LinearState, PendingChanges, Problem};
 use super::Isam;
 use crate::error::{Error, Result};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The first line of every checkpoint file.
 pub const CHECKPOINT_MAGIC: &str = "ISAM-RS CHECKPOINT";
@@ -51,37 +51,6 @@ fn bad(what: impl Into<String>) -> Error {
     Error::InvalidInput(format!("checkpoint: {}", what.into()))
 }
 
-/// `PATH.tmp`, in the same directory as `PATH`.
-fn temporary_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-    name.push(".tmp");
-    path.with_file_name(name)
-}
-
-/// Write `bytes` to `path` atomically: temporary file, fsync, rename, fsync of the directory.
-pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |p: &Path| {
-        let p = p.to_path_buf();
-        move |source| Error::Io { path: p, source }
-    };
-    let tmp = temporary_path(path);
-    {
-        let mut file = std::fs::File::create(&tmp).map_err(io(&tmp))?;
-        file.write_all(bytes).map_err(io(&tmp))?;
-        file.sync_all().map_err(io(&tmp))?;
-    }
-    std::fs::rename(&tmp, path).map_err(io(path))?;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    // Make the rename durable. Opening a directory for fsync is not possible on every platform.
-    if let Ok(d) = std::fs::File::open(&dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
-
 impl Isam {
     /// The complete solver state as checkpoint bytes (the content [`Isam::save`] writes). An error
     /// names a factor or variable kind that is not registered ([`crate::registry`]).
@@ -102,7 +71,7 @@ impl Isam {
     /// Save the complete solver to `path`, atomically (see the module docs of `checkpoint`).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         let bytes = self.to_checkpoint_bytes()?;
-        write_atomically(path.as_ref(), &bytes)
+        crate::files::write_atomically(path.as_ref(), &bytes)
     }
 
     /// Load a solver saved by [`Isam::save`].
