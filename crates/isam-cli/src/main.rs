@@ -115,11 +115,11 @@ struct RunArgs {
     #[arg(long, default_value_t = BatchParams::default().max_iterations)]
     max_iterations: usize,
     /// Incremental: back-substitute for the full solution every N steps.
-    #[arg(long, default_value_t = IsamParams::default().solve_every)]
-    solve_every: usize,
+    #[arg(long, value_name = "N", help = format!("Incremental: solve every N steps [default: {}]", IsamParams::default().solve_every))]
+    solve_every: Option<usize>,
     /// Incremental: batch step (relinearize, reorder, refactor) every N steps; 0 = never.
-    #[arg(long, default_value_t = IsamParams::default().reorder_every)]
-    reorder_every: usize,
+    #[arg(long, value_name = "N", help = format!("Incremental: batch step (relinearize, reorder, refactor) every N steps; 0 = never [default: {}]", IsamParams::default().reorder_every))]
+    reorder_every: Option<usize>,
     /// Incremental: skip the final batch step.
     #[arg(long)]
     no_final_batch: bool,
@@ -281,6 +281,9 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         // the one parameter a resumed run may change: it affects speed, not the solution
         solver.set_full_back_substitution(true);
     }
+    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch) {
+        return Err("--solve-every, --reorder-every and --no-final-batch are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
+    }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
     }
@@ -325,8 +328,8 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         }
     } else {
         let params = IsamParams {
-            solve_every: args.solve_every,
-            reorder_every: args.reorder_every,
+            solve_every: args.solve_every.unwrap_or(IsamParams::default().solve_every),
+            reorder_every: args.reorder_every.unwrap_or(IsamParams::default().reorder_every),
             final_batch: !args.no_final_batch,
             full_back_substitution: args.full_back_substitution,
             ..IsamParams::default()

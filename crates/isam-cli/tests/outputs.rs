@@ -110,3 +110,54 @@ fn outputs_and_checkpoints_are_written_through_symlinks_and_leave_no_temporary_f
     assert!(names.iter().all(|n| !n.contains(".tmp") && !n.contains(".probe")), "{names:?}");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `resume` refuses a dataset that is not the one the checkpoint consumed (naming the first record
+/// that differs), a changed --robust, and the flags it would otherwise ignore (issue 12 item 4).
+#[test]
+fn resume_refuses_another_dataset_a_changed_robust_kernel_and_ignored_flags() {
+    let d = dir("resume");
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/../../datasets/manhattanOlson3500.txt");
+    let data = d.join("m.txt");
+    std::fs::copy(src, &data).unwrap();
+    let ckpt = d.join("state.ckpt");
+    let prefix = d.join("prefix.txt");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    std::fs::write(&prefix, lines[..400].join("\n") + "\n").unwrap();
+    let out = isam(&["run".as_ref(), "-q".as_ref(), "--robust".as_ref(), "huber".as_ref(), "--checkpoint-every".as_ref(), "50".as_ref(), "--checkpoint".as_ref(), ckpt.as_os_str(), prefix.as_os_str()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // the same file (with the same flags) resumes
+    let out = isam(&["resume".as_ref(), "-q".as_ref(), "--robust".as_ref(), "huber".as_ref(), ckpt.as_os_str(), data.as_os_str()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // one measurement changed in the consumed prefix: refused, naming its line
+    let mut changed: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    let victim = 100;
+    let mut fields: Vec<String> = changed[victim].split_whitespace().map(String::from).collect();
+    fields[3] = format!("{}", fields[3].parse::<f64>().unwrap() + 0.001);
+    changed[victim] = fields.join(" ");
+    let other = d.join("changed.txt");
+    std::fs::write(&other, changed.join("\n") + "\n").unwrap();
+    let out = isam(&["resume".as_ref(), "-q".as_ref(), "--robust".as_ref(), "huber".as_ref(), ckpt.as_os_str(), other.as_os_str()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("line {}", victim + 1)) && err.contains("does not come from"), "{err}");
+    // another kernel, or none
+    for robust in [vec!["--robust", "cauchy"], vec![]] {
+        let mut args: Vec<&std::ffi::OsStr> = vec!["resume".as_ref(), "-q".as_ref()];
+        args.extend(robust.iter().map(|a| std::ffi::OsStr::new(a)));
+        args.extend([ckpt.as_os_str(), data.as_os_str()]);
+        let out = isam(&args);
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("robust"), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    // flags a resumed run cannot honour
+    for flag in [vec!["--reorder-every", "10"], vec!["--solve-every", "2"], vec!["--no-final-batch"]] {
+        let mut args: Vec<&std::ffi::OsStr> = vec!["resume".as_ref(), "-q".as_ref(), "--robust".as_ref(), "huber".as_ref()];
+        args.extend(flag.iter().map(|a| std::ffi::OsStr::new(a)));
+        args.extend([ckpt.as_os_str(), data.as_os_str()]);
+        let out = isam(&args);
+        assert!(!out.status.success(), "{flag:?} accepted");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("checkpoint's own parameters"));
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}

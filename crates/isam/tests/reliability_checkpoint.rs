@@ -141,3 +141,33 @@ fn user_defined_factor_cannot_be_saved_and_damaged_files_are_errors() {
     let mut back = Isam::from_checkpoint_bytes(&good).unwrap();
     back.update().unwrap();
 }
+
+/// Every single-byte change of a checkpoint is refused (the checksum, issue 12 item 5): seeded
+/// random flips over the whole file, headers included.
+#[test]
+fn every_single_byte_flip_is_refused() {
+    let d = isam::io::read(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../datasets/manhattanOlson3500.txt")), None).unwrap();
+    let mut isam = Isam::new(IsamParams { reorder_every: 20, ..Default::default() }).unwrap();
+    let mut online = isam::runner::OnlineRun::new(isam, None, None).unwrap();
+    for range in d.steps().into_iter().take(60) {
+        online.step(&d.entries[range], &d.vertices, &d.path).unwrap();
+    }
+    let (solver, _) = online.finish().unwrap();
+    isam = solver;
+    let good = isam.to_checkpoint_bytes().unwrap();
+    assert!(Isam::from_checkpoint_bytes(&good).is_ok());
+    let mut rng = isam::testing::Rng::new(12);
+    for _ in 0..600 {
+        let mut bad = good.clone();
+        let at = rng.below(bad.len());
+        let flip = 1 + rng.below(255) as u8;
+        bad[at] ^= flip;
+        assert!(Isam::from_checkpoint_bytes(&bad).is_err(), "a flip of byte {at} (xor {flip:#x}) was accepted");
+    }
+    // an edit that keeps the JSON valid is refused too
+    let text = String::from_utf8(good.clone()).unwrap();
+    let edited = text.replacen("\"steps\":60", "\"steps\":61", 1);
+    assert_ne!(edited, text);
+    let e = Isam::from_checkpoint_bytes(edited.as_bytes()).unwrap_err();
+    assert!(e.to_string().contains("checksum"), "{e}");
+}

@@ -355,6 +355,9 @@ pub fn run_incremental_with(
                     solver.graph().num_factors()
                 )));
             }
+            if !solver.has_pending_removals() {
+                check_consumed(dataset, &solver, factors, options.robust)?;
+            }
             (solver, done)
         }
         None => (Isam::new(params.clone())?, 0),
@@ -432,6 +435,46 @@ pub fn run_incremental_with(
         association_run
     });
     Ok(IncrementalRun { solver, per_step, association, stats })
+}
+
+/// A resumed checkpoint must have consumed exactly the dataset's first `factors` entries, each as
+/// this run would build it (with the same robust kernel): compared factor by factor in their saved
+/// form (kind, keys, measurement, noise, kernel), bit for bit. The error names the first line that
+/// differs, or the flag.
+fn check_consumed(dataset: &Dataset, solver: &Isam, factors: usize, robust: Option<crate::factors::RobustKernel>) -> Result<()> {
+    use crate::registry::save_factor;
+    for (f, entry) in dataset.entries[..factors].iter().enumerate() {
+        let ours = solver.graph().factor(f);
+        let mut theirs = entry.factor.clone();
+        if let (Some(kernel), false) = (robust, entry.is_prior()) {
+            theirs = Box::new(crate::factors::Robust::new(theirs, kernel)?);
+        }
+        let (a, b) = (save_factor(ours)?, save_factor(theirs.as_ref())?);
+        if a == b {
+            continue;
+        }
+        if a.robust != b.robust {
+            let name = |k: Option<crate::factors::RobustKernel>| k.map_or("none".to_string(), |k| k.to_string());
+            return Err(Error::InvalidParameter {
+                name: "robust",
+                message: format!(
+                    "the checkpoint was made with robust kernel {}, this run asks for {}: resume with the same --robust and --robust-width",
+                    name(a.robust),
+                    name(b.robust)
+                ),
+            });
+        }
+        return Err(at_line(
+            &dataset.path,
+            entry.line,
+            Error::InvalidInput(format!(
+                "this record differs from the one the checkpoint consumed as its factor {f} ({} on {:?}): the checkpoint does not come from this file",
+                b.kind,
+                entry.keys()
+            )),
+        ));
+    }
+    Ok(())
 }
 
 /// Ground-truth poses from a file: its vertices if it has them, else its measurements composed from

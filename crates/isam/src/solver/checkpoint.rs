@@ -8,8 +8,9 @@
 //! stored so that it reads back bit for bit, so a run saved at step k and continued is identical to
 //! an uninterrupted run.
 //!
-//! Format: the line [`CHECKPOINT_MAGIC`], the line `version N` ([`CHECKPOINT_VERSION`]), then one
-//! JSON document. Files are written atomically ([`crate::files::write_atomically`]: a temporary file
+//! Format: the line [`CHECKPOINT_MAGIC`], the line `version N` ([`CHECKPOINT_VERSION`]), the line
+//! `checksum H` (FNV-1a 64 of the document, 16 hex digits: any single changed byte is refused), then
+//! one JSON document. Files are written atomically ([`crate::files::write_atomically`]: a temporary file
 //! in the same directory, flushed to disk, renamed over `PATH`, through a symbolic link to its
 //! target), so a crash at any moment leaves either the previous checkpoint or the new one, never a
 //! partial file. Loading validates every size and index,
@@ -23,9 +24,15 @@ use std::path::Path;
 
 /// The first line of every checkpoint file.
 pub const CHECKPOINT_MAGIC: &str = "ISAM-RS CHECKPOINT";
-/// The format version written (and the only one read). Version 1 (before the kind registry) is
-/// refused with a message saying so.
-pub const CHECKPOINT_VERSION: u32 = 2;
+/// The format version written (and the only one read). Versions 1 and 2 (before the kind registry,
+/// before the checksum) are refused with a message saying so.
+pub const CHECKPOINT_VERSION: u32 = 3;
+
+/// FNV-1a, 64 bits: the checksum of the JSON document. Every step is a bijection of the state
+/// (xor with a byte, multiply by an odd prime mod 2⁶⁴), so any change of a single byte changes it.
+fn checksum(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
 
 /// The checkpoint document as written: the solver's parts, borrowed.
 #[derive(serde::Serialize)]
@@ -62,8 +69,9 @@ impl Isam {
             pending: &self.pending,
             counters: &self.counters,
         };
-        let mut out = format!("{CHECKPOINT_MAGIC}\nversion {CHECKPOINT_VERSION}\n").into_bytes();
-        serde_json::to_writer(&mut out, &state).map_err(|e| Error::InvalidInput(format!("checkpoint: cannot encode: {e}")))?;
+        let body = serde_json::to_vec(&state).map_err(|e| Error::InvalidInput(format!("checkpoint: cannot encode: {e}")))?;
+        let mut out = format!("{CHECKPOINT_MAGIC}\nversion {CHECKPOINT_VERSION}\nchecksum {:016x}\n", checksum(&body)).into_bytes();
+        out.extend_from_slice(&body);
         out.push(b'\n');
         Ok(out)
     }
@@ -87,7 +95,7 @@ impl Isam {
     /// A solver from checkpoint bytes ([`Isam::to_checkpoint_bytes`]); every size and index is
     /// validated.
     pub fn from_checkpoint_bytes(bytes: &[u8]) -> Result<Isam> {
-        let mut lines = bytes.splitn(3, |&b| b == b'\n');
+        let mut lines = bytes.splitn(4, |&b| b == b'\n');
         let magic = lines.next().unwrap_or_default();
         if magic != CHECKPOINT_MAGIC.as_bytes() {
             return Err(bad(format!("not a checkpoint file (the first line is not '{CHECKPOINT_MAGIC}')")));
@@ -101,10 +109,20 @@ impl Isam {
         if version != CHECKPOINT_VERSION {
             return Err(bad(format!(
                 "format version {version} is not supported (this build reads version {CHECKPOINT_VERSION}{})",
-                if version < CHECKPOINT_VERSION { "; version 1 files were written before the kind registry: run again from the dataset" } else { "" }
+                if version < CHECKPOINT_VERSION { "; older files were written before the kind registry or the checksum: run again from the dataset" } else { "" }
             )));
         }
+        let stated = lines.next().unwrap_or_default();
+        let stated = std::str::from_utf8(stated)
+            .ok()
+            .and_then(|l| l.strip_prefix("checksum "))
+            .and_then(|h| u64::from_str_radix(h.trim(), 16).ok())
+            .ok_or_else(|| bad("the third line is not 'checksum <16 hex digits>'"))?;
         let body = lines.next().unwrap_or_default();
+        let body = body.strip_suffix(b"\n").unwrap_or(body);
+        if checksum(body) != stated {
+            return Err(bad("the content does not match its checksum: the file is damaged or was edited"));
+        }
         let state: State = serde_json::from_slice(body).map_err(|e| bad(format!("damaged or truncated content: {e}")))?;
         Isam::from_state(state).map_err(|e| match e {
             Error::InvalidInput(m) if !m.starts_with("checkpoint:") => bad(m),
