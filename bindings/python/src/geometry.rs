@@ -44,6 +44,13 @@ impl Pose2 {
             )));
         }
         finite(m.as_slice(), "Pose2.from_matrix")?;
+        let r = nalgebra::Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]);
+        let err = (r.transpose() * r - nalgebra::Matrix2::identity()).abs().max();
+        if err > 1e-6 || r.determinant() < 0.0 || (m[(2, 0)], m[(2, 1)], m[(2, 2)]) != (0.0, 0.0, 1.0) {
+            return Err(invalid(format!(
+                "Pose2.from_matrix: not a rigid transform (the rotation block is not a rotation, error {err:.1e}, or the last row is not [0, 0, 1])"
+            )));
+        }
         Pose2::new(m[(0, 2)], m[(1, 2)], m[(1, 0)].atan2(m[(0, 0)]))
     }
     /// From [x, y, theta].
@@ -57,9 +64,9 @@ impl Pose2 {
     fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
         let v = vector(xi, Some(3), "Pose2.exp")?;
         finite(&v, "Pose2.exp")?;
-        Ok(Pose2 {
-            inner: isam::geometry::Pose2::exp(&Vector3::new(v[0], v[1], v[2])),
-        })
+        let inner = isam::geometry::Pose2::exp(&Vector3::new(v[0], v[1], v[2]));
+        finite(&isam::Manifold::to_saved(&inner), "Pose2.exp (the result overflows)")?;
+        Ok(Pose2 { inner })
     }
     #[getter]
     fn x(&self) -> f64 {
@@ -304,9 +311,9 @@ impl Pose3 {
     fn exp(xi: &Bound<'_, PyAny>) -> PyResult<Self> {
         let v = vector(xi, Some(6), "Pose3.exp")?;
         finite(&v, "Pose3.exp")?;
-        Ok(Pose3 {
-            inner: isam::geometry::Pose3::exp(&Vector6::from_column_slice(&v)),
-        })
+        let inner = isam::geometry::Pose3::exp(&Vector6::from_column_slice(&v));
+        finite(&isam::Manifold::to_saved(&inner), "Pose3.exp (the result overflows)")?;
+        Ok(Pose3 { inner })
     }
     #[getter]
     fn x(&self) -> f64 {

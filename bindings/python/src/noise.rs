@@ -64,13 +64,8 @@ impl Gaussian {
     /// Unit noise (S = I) of dimension `dim`.
     #[staticmethod]
     fn unit(dim: usize) -> PyResult<Self> {
-        if dim == 0 {
-            return Err(crate::errors::invalid(
-                "Gaussian.unit: dimension must be at least 1",
-            ));
-        }
         Ok(Gaussian {
-            inner: isam::noise::Gaussian::unit(dim),
+            inner: isam::noise::Gaussian::try_unit(dim).py()?,
         })
     }
     #[getter]

@@ -55,3 +55,23 @@ def test_remove_a_wrong_loop_closure():
     with pytest.raises(isam.IsamError):
         solver.remove_factor(fid)
     assert solver.robust_chi2() == pytest.approx(solver.chi2())
+
+
+def test_hostile_sizes_and_values_raise_errors_not_panics():
+    # issue 12 items 6-7: each of these panicked, aborted the interpreter or returned NaN
+    hostile = [
+        lambda: isam.Gaussian.isotropic(2**63, 1.0),
+        lambda: isam.Gaussian.unit(2**32),
+        lambda: isam.Gaussian.unit(100000),
+        lambda: isam.Gaussian.isotropic(100000, 1.0),
+        lambda: isam.Gaussian.from_sigmas(np.ones(20000)),
+        lambda: isam.Gaussian.unit(0),
+        lambda: isam.Pose3.exp([0, 0, 0, 1e300, 0, 0]),
+        lambda: isam.Pose2.from_matrix(np.zeros((3, 3))),
+    ]
+    for i, call in enumerate(hostile):
+        with pytest.raises(isam.IsamError):
+            call()
+    # a non-finite measured pose is refused by the factor
+    with pytest.raises((isam.IsamError, ValueError)):
+        isam.BetweenFactorPose2(isam.X(0), isam.X(1), isam.Pose2(float("nan"), 0, 0), isam.Gaussian.unit(3))

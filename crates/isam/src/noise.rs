@@ -87,6 +87,22 @@ pub fn upper_triangular_qr(m: &DMatrix<f64>) -> DMatrix<f64> {
 }
 
 impl Gaussian {
+    /// The largest measurement dimension a noise model may have: its dense square root holds
+    /// `dim²` numbers (8 MB at this size), and no measurement of SLAM comes near it. Larger
+    /// dimensions are refused before anything is allocated.
+    pub const MAX_DIM: usize = 1000;
+
+    /// An error unless `0 < dim <= MAX_DIM`.
+    fn check_dim(dim: usize) -> Result<()> {
+        if dim == 0 || dim > Gaussian::MAX_DIM {
+            return Err(Error::InvalidInput(format!(
+                "a noise model of dimension {dim}: the dimension must be between 1 and {}",
+                Gaussian::MAX_DIM
+            )));
+        }
+        Ok(())
+    }
+
     /// From an upper-triangular square-root information matrix S (entries below the diagonal must be
     /// zero; the diagonal must be positive).
     pub fn from_sqrt_information(s: &DMatrix<f64>) -> Result<Gaussian> {
@@ -97,6 +113,7 @@ impl Gaussian {
                 s.ncols()
             )));
         }
+        Gaussian::check_dim(s.nrows())?;
         check_finite("square-root information", s.as_slice())?;
         let n = s.nrows();
         for i in 0..n {
@@ -164,6 +181,7 @@ impl Gaussian {
 
     /// From standard deviations (diagonal covariance).
     pub fn from_sigmas(sigmas: &[f64]) -> Result<Gaussian> {
+        Gaussian::check_dim(sigmas.len())?;
         check_finite("sigmas", sigmas)?;
         if let Some(i) = sigmas.iter().position(|s| !(*s > 0.0)) {
             return Err(Error::InvalidInput(format!(
@@ -181,11 +199,22 @@ impl Gaussian {
 
     /// Isotropic model with one standard deviation.
     pub fn isotropic(dim: usize, sigma: f64) -> Result<Gaussian> {
+        Gaussian::check_dim(dim)?;
         Gaussian::from_sigmas(&vec![sigma; dim])
     }
 
-    /// The unit model (S = I).
+    /// The unit model (S = I), checked: an error for a dimension of 0 or above [`Gaussian::MAX_DIM`].
+    pub fn try_unit(dim: usize) -> Result<Gaussian> {
+        Gaussian::check_dim(dim)?;
+        Ok(Gaussian::unit(dim))
+    }
+
+    /// The unit model (S = I), for dimensions known to be valid (see [`Gaussian::try_unit`]).
+    ///
+    /// # Panics
+    /// If `dim` is 0 or above [`Gaussian::MAX_DIM`].
     pub fn unit(dim: usize) -> Gaussian {
+        assert!(dim > 0 && dim <= Gaussian::MAX_DIM, "Gaussian::unit({dim}): the dimension must be in 1..={}", Gaussian::MAX_DIM);
         let mut sqrt_information = vec![0.0; dim * dim];
         for i in 0..dim {
             sqrt_information[i * dim + i] = 1.0;
@@ -280,6 +309,7 @@ fn check_square_symmetric(what: &str, m: &DMatrix<f64>) -> Result<()> {
 /// Unpack `dim(dim+1)/2` upper-triangular entries, row first, into a matrix; `symmetric` mirrors them
 /// below the diagonal (for information matrices).
 pub fn unpack_upper(dim: usize, upper: &[f64], symmetric: bool) -> Result<DMatrix<f64>> {
+    Gaussian::check_dim(dim)?;
     let want = dim * (dim + 1) / 2;
     if upper.len() != want {
         return Err(Error::InvalidInput(format!(

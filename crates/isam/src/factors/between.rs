@@ -27,6 +27,9 @@ impl BetweenPose2 {
     /// error above.
     pub fn new(a: Key, b: Key, measured: Pose2, noise: Gaussian) -> Result<BetweenPose2> {
         check_noise_dim("BetweenPose2", &noise, 3)?;
+        if measured.to_saved().iter().any(|v| !v.is_finite()) {
+            return Err(crate::Error::InvalidInput(format!("BetweenPose2 from {a} to {b}: the measured pose is not finite")));
+        }
         if a == b {
             return Err(crate::Error::InvalidInput(format!("BetweenPose2 from {a} to itself")));
         }
@@ -111,6 +114,9 @@ impl BetweenPose3 {
     /// (tangent order vx vy vz wx wy wz).
     pub fn new(a: Key, b: Key, measured: Pose3, noise: Gaussian) -> Result<BetweenPose3> {
         check_noise_dim("BetweenPose3", &noise, 6)?;
+        if measured.to_saved().iter().any(|v| !v.is_finite()) {
+            return Err(crate::Error::InvalidInput(format!("BetweenPose3 from {a} to {b}: the measured pose is not finite")));
+        }
         if a == b {
             return Err(crate::Error::InvalidInput(format!("BetweenPose3 from {a} to itself")));
         }
