@@ -40,14 +40,7 @@ pub fn write_target(path: &Path) -> Result<PathBuf> {
 /// output path fails before any work and leaves nothing behind.
 pub fn check_writable(path: &Path) -> Result<()> {
     let target = write_target(path)?;
-    if let Ok(m) = std::fs::metadata(&target) {
-        if !m.is_file() {
-            return Err(Error::InvalidInput(format!(
-                "{}: exists and is not a regular file (a directory, a device or a FIFO): refusing to replace it",
-                path.display()
-            )));
-        }
-    }
+    refuse_non_regular(path, &target)?;
     let dir = directory_of(&target);
     match std::fs::metadata(&dir) {
         Ok(m) if m.is_dir() => {}
@@ -64,14 +57,7 @@ pub fn check_writable(path: &Path) -> Result<()> {
 /// Write `bytes` to `path` atomically (see the module docs).
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let target = write_target(path)?;
-    if let Ok(m) = std::fs::metadata(&target) {
-        if !m.is_file() {
-            return Err(Error::InvalidInput(format!(
-                "{}: exists and is not a regular file (a directory, a device or a FIFO): refusing to replace it",
-                path.display()
-            )));
-        }
-    }
+    refuse_non_regular(path, &target)?;
     let tmp = temporary_path(&target, ".tmp");
     let written = (|| {
         let mut file = std::fs::File::create(&tmp).map_err(io_error(&tmp))?;
@@ -112,6 +98,17 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     match (absolute(a), absolute(b)) {
         (Some(x), Some(y)) => x == y,
         _ => false,
+    }
+}
+
+/// An error if `target` (what a write to `path` replaces) exists and is not a regular file.
+fn refuse_non_regular(path: &Path, target: &Path) -> Result<()> {
+    match std::fs::metadata(target) {
+        Ok(m) if !m.is_file() => Err(Error::InvalidInput(format!(
+            "{}: exists and is not a regular file (a directory, a device or a FIFO): refusing to replace it",
+            path.display()
+        ))),
+        _ => Ok(()),
     }
 }
 
