@@ -103,16 +103,16 @@ struct RunArgs {
     #[arg(long)]
     batch: bool,
     /// Batch method.
-    #[arg(long, default_value = "gn", value_parser = parse_method)]
+    #[arg(long, default_value = "gn", value_parser = parse_method, requires = "batch")]
     method: Method,
     /// Force the input format (default: detected from the content).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
     /// Batch: factorization of the Gauss-Newton / dog-leg steps.
-    #[arg(long, value_enum, default_value = "cholesky")]
+    #[arg(long, value_enum, default_value = "cholesky", requires = "batch")]
     factorization: FactorizationArg,
     /// Maximum batch iterations.
-    #[arg(long, default_value_t = BatchParams::default().max_iterations)]
+    #[arg(long, default_value_t = BatchParams::default().max_iterations, requires = "batch")]
     max_iterations: usize,
     /// Incremental: back-substitute for the full solution every N steps.
     #[arg(long, value_name = "N", help = format!("Incremental: solve every N steps [default: {}]", IsamParams::default().solve_every))]
@@ -159,16 +159,16 @@ struct RunArgs {
     covariance_out: Option<PathBuf>,
     /// Incremental: save the complete solver to --checkpoint every N steps (0 = never). Checkpoints
     /// are written atomically; `isam resume` continues from one.
-    #[arg(long, default_value_t = 0, value_name = "N")]
+    #[arg(long, default_value_t = 0, value_name = "N", requires = "checkpoint")]
     checkpoint_every: usize,
     /// Incremental: the checkpoint file (with --checkpoint-every).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "PATH", requires = "checkpoint_every")]
     checkpoint: Option<PathBuf>,
     /// Incremental: robust cost on every measurement except the gauge prior (IRLS reweighting).
     #[arg(long, value_enum)]
     robust: Option<RobustArg>,
     /// Width k of the robust kernel, in standard deviations of the whitened residual.
-    #[arg(long, default_value_t = 1.0, value_name = "K")]
+    #[arg(long, default_value_t = 1.0, value_name = "K", requires = "robust")]
     robust_width: f64,
     /// Incremental: ignore the file's landmark ids and associate the landmark measurements online,
     /// one frame at a time: nn (nearest neighbour), ml (maximum likelihood, last block column and
@@ -176,15 +176,15 @@ struct RunArgs {
     #[arg(long, value_name = "MODE", value_parser = parse_association)]
     associate: Option<isam::association::Mode>,
     /// With --associate: confidence of the chi-square gate.
-    #[arg(long, default_value_t = isam::association::AssociationParams::default().gate, value_name = "P")]
+    #[arg(long, default_value_t = isam::association::AssociationParams::default().gate, value_name = "P", requires = "associate")]
     gate: f64,
     /// With --associate: factor on the projected pose and landmark uncertainty in the Mahalanobis
     /// distance (1 = the paper's; larger for a noise model too confident for its loop closures).
-    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    #[arg(long, default_value_t = 1.0, value_name = "S", requires = "associate")]
     covariance_scale: f64,
     /// With --associate: write each landmark measurement's association as CSV
     /// (line,measured,decision,landmark: the file's id, and the decision when it arrived).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", requires = "associate")]
     associations: Option<PathBuf>,
     /// No summary on stdout.
     #[arg(long, short)]

@@ -161,3 +161,26 @@ fn resume_refuses_another_dataset_a_changed_robust_kernel_and_ignored_flags() {
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// A flag without effect in the chosen mode is an error, not ignored (issue 12, smaller items).
+#[test]
+fn flags_without_effect_are_refused() {
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../../datasets/sphere400.txt");
+    for args in [
+        vec!["--method", "lm"],
+        vec!["--max-iterations", "5"],
+        vec!["--factorization", "qr"],
+        vec!["--robust-width", "2"],
+        vec!["--checkpoint", "x.ckpt"],
+        vec!["--checkpoint-every", "5"],
+        vec!["--gate", "0.9"],
+        vec!["--associations", "a.csv"],
+    ] {
+        let mut all: Vec<&std::ffi::OsStr> = vec!["run".as_ref(), "-q".as_ref()];
+        all.extend(args.iter().map(std::ffi::OsStr::new));
+        all.push(data.as_ref());
+        let out = isam(&all);
+        assert!(!out.status.success(), "{args:?} accepted");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("required arguments were not provided"), "{args:?}");
+    }
+}

@@ -54,9 +54,12 @@ pub(crate) fn parse_error(file: &Path, line: usize, message: impl Into<String>) 
 }
 
 /// The records of a text: `(line number, record name, remaining tokens)` for every line that is not
-/// empty and not a `#` comment.
+/// empty and not a `#` comment. A UTF-8 byte-order mark at the start is skipped, and so is a `#`
+/// comment at the end of a record line.
 pub(crate) fn records(text: &str) -> impl Iterator<Item = (usize, &str, SplitAsciiWhitespace<'_>)> {
     text.lines().enumerate().filter_map(|(i, line)| {
+        let line = if i == 0 { line.strip_prefix('\u{feff}').unwrap_or(line) } else { line };
+        let line = line.split('#').next().unwrap_or("");
         let mut tokens = line.split_ascii_whitespace();
         let name = tokens.next()?;
         if name.starts_with('#') {
@@ -139,9 +142,9 @@ impl<'a> Record<'a> {
     pub fn num(&self, i: usize) -> Result<f64> {
         let token = self.fields.get(i).copied().unwrap_or("");
         let v = f64::from_str(token)
-            .map_err(|_| self.error(format!("field {} '{token}' is not a number", i + 1)))?;
+            .map_err(|_| self.error(format!("field {} '{}' is not a number", i + 1, shown(token))))?;
         if !v.is_finite() {
-            return Err(self.error(format!("field {} is not finite ('{token}')", i + 1)));
+            return Err(self.error(format!("field {} is not finite ('{}')", i + 1, shown(token))));
         }
         Ok(v)
     }
@@ -155,7 +158,7 @@ impl<'a> Record<'a> {
     pub fn id(&self, i: usize) -> Result<u64> {
         let token = self.fields.get(i).copied().unwrap_or("");
         let id = u64::from_str(token).map_err(|_| {
-            self.error(format!("field {} '{token}' is not a valid id (ids are non-negative integers)", i + 1))
+            self.error(format!("field {} '{}' is not a valid id (ids are non-negative integers)", i + 1, shown(token)))
         })?;
         if id > MAX_ID {
             return Err(self.error(format!("field {} id {id} is too large (ids must be at most {MAX_ID})", i + 1)));
@@ -169,9 +172,19 @@ impl<'a> Record<'a> {
     }
 }
 
+/// A token as shown in a message: whole up to 40 characters, else its start and its length (a 50 MB
+/// token is not echoed to the terminal).
+pub(crate) fn shown(token: &str) -> String {
+    const MAX: usize = 40;
+    match token.char_indices().nth(MAX) {
+        None => token.to_string(),
+        Some((cut, _)) => format!("{}… ({} bytes)", &token[..cut], token.len()),
+    }
+}
+
 /// The error for a record name the format does not know.
 pub(crate) fn unknown_record(file: &Path, line: usize, name: &str, known: &[&str]) -> Error {
-    parse_error(file, line, format!("unknown record '{name}'; expected one of {}", known.join(", ")))
+    parse_error(file, line, format!("unknown record '{}'; expected one of {}", shown(name), known.join(", ")))
 }
 
 /// Check that the diagonal of packed upper-triangular square-root information is positive.
@@ -198,5 +211,21 @@ pub(crate) fn text_path(name: &str) -> PathBuf {
         PathBuf::from("<input>")
     } else {
         PathBuf::from(name)
+    }
+}
+
+#[cfg(test)]
+mod lenient_tests {
+    use super::*;
+
+    #[test]
+    fn byte_order_mark_and_trailing_comments_are_accepted_and_long_tokens_cut() {
+        let text = "\u{feff}ODOMETRY 0 1 1 0 0 # a comment\n# whole line\nLANDMARK 1 2 3 4 # x\n";
+        let names: Vec<(usize, &str, usize)> = records(text).map(|(l, n, t)| (l, n, t.count())).collect();
+        assert_eq!(names, vec![(1, "ODOMETRY", 5), (3, "LANDMARK", 4)]);
+        let long = "x".repeat(100_000);
+        let s = shown(&long);
+        assert!(s.len() < 80 && s.contains("100000 bytes"), "{s}");
+        assert_eq!(shown("short"), "short");
     }
 }
