@@ -39,7 +39,25 @@ fn planar(v: &Variable) -> Option<crate::geometry::Pose3> {
 }
 
 /// Compare the poses of `estimate` with those of `ground_truth` (matched by key).
+///
+/// The two must describe the same trajectory: poses of the same kind (both planar or both in
+/// space) and the same pose count; otherwise the error says what differs (an RMSE over a
+/// mismatched file would be meaningless).
 pub fn trajectory_error(estimate: &Values, ground_truth: &Values, alignment: Alignment) -> Result<TrajectoryError> {
+    let poses = |v: &Values| v.iter().filter(|(k, _)| k.is_pose()).map(|(_, x)| x.kind()).collect::<Vec<_>>();
+    let (ours, truth) = (poses(estimate), poses(ground_truth));
+    if let (Some(a), Some(b)) = (ours.first(), truth.first()) {
+        if a != b {
+            return Err(Error::InvalidInput(format!("the ground truth has {b} poses, the estimate {a} poses: not the same problem")));
+        }
+    }
+    if ours.len() != truth.len() {
+        return Err(Error::InvalidInput(format!(
+            "the ground truth has {} poses, the estimate {}: not the same trajectory",
+            truth.len(),
+            ours.len()
+        )));
+    }
     let mut pairs = Vec::new();
     for (key, value) in estimate.iter() {
         if !key.is_pose() {
@@ -68,4 +86,32 @@ pub fn trajectory_error(estimate: &Values, ground_truth: &Values, alignment: Ali
     }
     let n = pairs.len() as f64;
     Ok(TrajectoryError { poses: pairs.len(), translation_rmse: (sum_t / n).sqrt(), translation_max: max_t, rotation_rmse: (sum_r / n).sqrt() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Point3, Pose2, Pose3};
+    use crate::key::Key;
+
+    #[test]
+    fn a_ground_truth_of_another_size_or_dimension_is_refused() {
+        let mut est = Values::new();
+        let mut truth = Values::new();
+        for i in 0..3u64 {
+            est.insert(Key::pose(i), Pose2::new(i as f64, 0.0, 0.0)).unwrap();
+            truth.insert(Key::pose(i), Pose2::new(i as f64, 0.1, 0.0)).unwrap();
+        }
+        let e = trajectory_error(&est, &truth, Alignment::None).unwrap();
+        assert_eq!(e.poses, 3);
+        assert!((e.translation_rmse - 0.1).abs() < 1e-12);
+        let mut short = truth.clone();
+        short.insert(Key::pose(7), Pose2::new(0.0, 0.0, 0.0)).unwrap();
+        assert!(trajectory_error(&est, &short, Alignment::None).unwrap_err().to_string().contains("4 poses"));
+        let mut space = Values::new();
+        for i in 0..3u64 {
+            space.insert(Key::pose(i), Pose3::new(crate::geometry::Rot3::from_ypr(0.0, 0.0, 0.0), Point3::new(i as f64, 0.0, 0.0))).unwrap();
+        }
+        assert!(trajectory_error(&est, &space, Alignment::None).unwrap_err().to_string().contains("Pose3"));
+    }
 }
