@@ -64,11 +64,26 @@ enum RobustArg {
     PseudoHuber,
 }
 
+/// An input format (`--format`, of `run` and `stream`).
 #[derive(ValueEnum, Clone, Copy, Debug)]
-enum FormatArg {
+pub(crate) enum FormatArg {
+    /// iSAM text (ODOMETRY, LANDMARK, EDGE2, EDGE3).
     Isam,
+    /// g2o.
     G2o,
+    /// TORO.
     Toro,
+}
+
+impl FormatArg {
+    /// The library's format.
+    fn format(self) -> Format {
+        match self {
+            FormatArg::Isam => Format::Isam,
+            FormatArg::G2o => Format::G2o,
+            FormatArg::Toro => Format::Toro,
+        }
+    }
 }
 
 /// `--method`: a [`Method`] by its name (the library's one mapping).
@@ -192,7 +207,7 @@ struct RunArgs {
 }
 
 /// `--associate`: an association mode by its name (the library's one mapping).
-fn parse_association(s: &str) -> Result<isam::association::Mode, String> {
+pub(crate) fn parse_association(s: &str) -> Result<isam::association::Mode, String> {
     s.parse().map_err(|e: isam::Error| e.to_string())
 }
 
@@ -268,11 +283,7 @@ fn progress_bar(total: usize) -> ProgressBar {
 }
 
 fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
-    let format = args.format.map(|f| match f {
-        FormatArg::Isam => Format::Isam,
-        FormatArg::G2o => Format::G2o,
-        FormatArg::Toro => Format::Toro,
-    });
+    let format = args.format.map(FormatArg::format);
     let t_read = std::time::Instant::now();
     let dataset = io::read(&args.file, format).map_err(|e| e.to_string())?;
     let read_seconds = t_read.elapsed().as_secs_f64();

@@ -16,7 +16,6 @@
 
 use clap::{Args, ValueEnum};
 use isam::association::{AssociationParams, Mode};
-use isam::io::Format;
 use isam::runner::{RecordStream, StepReport};
 use isam::{Isam, IsamParams};
 use std::io::{BufRead, Write};
@@ -29,20 +28,10 @@ pub enum StreamCovariance {
     Last,
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug)]
-pub enum StreamFormat {
-    /// iSAM text (ODOMETRY, LANDMARK, EDGE2, EDGE3).
-    Isam,
-    /// g2o.
-    G2o,
-    /// TORO.
-    Toro,
-}
-
 #[derive(Args, Debug)]
 pub struct StreamArgs {
     /// Associate the landmark measurements online (their ids are ignored): nn, ml, ml-exact, ml-full.
-    #[arg(long, value_name = "MODE", value_parser = parse_mode)]
+    #[arg(long, value_name = "MODE", value_parser = crate::parse_association)]
     associate: Option<Mode>,
     /// With --associate: confidence of the chi-square gate.
     #[arg(long, default_value_t = AssociationParams::default().gate, value_name = "P")]
@@ -55,7 +44,7 @@ pub struct StreamArgs {
     covariance: StreamCovariance,
     /// The record format of the input.
     #[arg(long, value_enum, default_value = "isam")]
-    format: StreamFormat,
+    format: crate::FormatArg,
     /// Batch step (relinearize, reorder, refactor) every N steps; 0 = never.
     #[arg(long, default_value_t = IsamParams::default().reorder_every)]
     reorder_every: usize,
@@ -64,17 +53,9 @@ pub struct StreamArgs {
     no_final_batch: bool,
 }
 
-fn parse_mode(s: &str) -> Result<Mode, String> {
-    s.parse().map_err(|e: isam::Error| e.to_string())
-}
-
 /// Run the stream until standard input ends.
 pub fn run(args: StreamArgs) -> Result<(), String> {
-    let format = match args.format {
-        StreamFormat::Isam => Format::Isam,
-        StreamFormat::G2o => Format::G2o,
-        StreamFormat::Toro => Format::Toro,
-    };
+    let format = args.format.format();
     let params = IsamParams { reorder_every: args.reorder_every, final_batch: !args.no_final_batch, ..IsamParams::default() };
     let associate = args
         .associate

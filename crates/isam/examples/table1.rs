@@ -34,7 +34,7 @@ fn main() -> isam::Result<()> {
         let options = IncrementalOptions { associate: Some(AssociationParams { mode, ..Default::default() }), ..Default::default() };
         let run = run_incremental_with(&dataset, &IsamParams::default(), options, |_, _| {})?;
         let association = run.association.as_ref().expect("associated");
-        let pairs: Vec<(Option<Key>, Option<Key>)> = association.measurements.iter().map(|&(line, _, ours)| (truth[&line], ours)).collect();
+        let pairs: Vec<(Option<Key>, Option<Key>)> = association.measurements().into_iter().map(|(line, _, ours)| (truth[&line], ours)).collect();
         let a = accuracy(&pairs);
         let steps = &run.per_step;
         let max = steps.iter().map(|s| s.seconds_total).fold(0.0, f64::max);

@@ -30,7 +30,7 @@ fn associate(dataset: &isam::io::Dataset, mode: Mode) -> IncrementalRun {
 
 fn score(run: &IncrementalRun, truth: &HashMap<usize, Option<Key>>) -> Accuracy {
     let pairs: Vec<(Option<Key>, Option<Key>)> =
-        run.association.as_ref().unwrap().measurements.iter().map(|&(line, _, ours)| (truth[&line], ours)).collect();
+        run.association.as_ref().unwrap().measurements().into_iter().map(|(line, _, ours)| (truth[&line], ours)).collect();
     accuracy(&pairs)
 }
 

@@ -82,6 +82,14 @@ fn pose_identity(dimension: usize) -> Variable {
     }
 }
 
+/// The gauge prior a reader adds on the first pose (iSAM 1.7's): at its vertex value if it has one,
+/// else at the origin of a `dimension`-D pose, with square-root information 100·I; line 0.
+pub fn gauge_entry(pose: Key, vertex: Option<&Variable>, dimension: usize) -> Result<Entry> {
+    let value = vertex.cloned().unwrap_or_else(|| pose_identity(dimension));
+    let noise = scaled_identity(value.dim(), 100.0)?;
+    Ok(Entry { line: 0, factor: Box::new(factors::Prior::new(pose, value, noise)?) })
+}
+
 /// Square-root information `scale · I` of dimension `dim`.
 pub(crate) fn scaled_identity(dim: usize, scale: f64) -> Result<Gaussian> {
     Gaussian::from_sigmas(&vec![1.0 / scale; dim])
@@ -258,9 +266,7 @@ pub(crate) fn assemble(path: PathBuf, parsed: Parsed) -> Result<Dataset> {
     if !has_fix {
         let first = entries.iter().flat_map(|e| e.keys().iter().copied()).find(|k| k.is_pose());
         if let Some(key) = first {
-            let value = vertices.get(key).cloned().unwrap_or_else(|| pose_identity(dimension));
-            let noise = super::dataset_gauge_noise(value.dim())?;
-            entries.insert(0, Entry { line: 0, factor: Box::new(factors::Prior::new(key, value, noise)?) });
+            entries.insert(0, gauge_entry(key, vertices.get(key), dimension)?);
         }
     }
     // Validate the replay: every variable gets a value from a vertex or by dead reckoning.

@@ -25,7 +25,7 @@ pub mod toro;
 pub mod trajectory;
 pub mod writers;
 
-pub use dataset::{Dataset, Entry};
+pub use dataset::{gauge_entry, Dataset, Entry};
 pub use trajectory::{write_kitti, write_kitti_to, write_tum, write_tum_to};
 pub use graph::{read_graph, write_graph, Graph};
 pub use writers::{write_g2o, write_g2o_to};
@@ -107,12 +107,6 @@ pub fn detect_format(text: &str) -> Option<Format> {
         return Some(if toro { Format::Toro } else { Format::Isam });
     }
     None
-}
-
-/// The noise of the gauge prior a reader adds on the first pose (iSAM 1.7's: square-root
-/// information 100·I of dimension `dim`).
-pub fn dataset_gauge_noise(dim: usize) -> Result<crate::noise::Gaussian> {
-    dataset::scaled_identity(dim, 100.0)
 }
 
 /// The records of one line of text as they arrive (for streams): its entries, in the line's order,

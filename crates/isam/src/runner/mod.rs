@@ -183,15 +183,25 @@ pub struct AssociationRun {
     /// Seconds deciding the associations, per step.
     pub seconds: Vec<f64>,
     /// Per landmark measurement of the file, in replay order: its line, the file's landmark key, and
-    /// the landmark it was associated with in the end (`None`: rejected, or a tentative landmark
-    /// never confirmed).
-    pub measurements: Vec<(usize, Key, Option<Key>)>,
-    /// The same measurements with the decision made when they arrived.
+    /// the decision made when it arrived.
     pub decisions: Vec<(usize, Key, crate::association::Decision)>,
     /// The run's counters.
     pub stats: AssociationStats,
     /// The landmarks created, in creation order.
     pub landmarks: Vec<Key>,
+}
+
+impl AssociationRun {
+    /// Per landmark measurement, in replay order: its line, the file's landmark key, and the
+    /// landmark it belongs to in the end (`None`: rejected, or the single sighting of a tentative
+    /// landmark never confirmed), derived from the decisions and the map.
+    pub fn measurements(&self) -> Vec<(usize, Key, Option<Key>)> {
+        let map: std::collections::HashSet<Key> = self.landmarks.iter().copied().collect();
+        self.decisions
+            .iter()
+            .map(|&(line, file_key, d)| (line, file_key, d.landmark().filter(|k| map.contains(k))))
+            .collect()
+    }
 }
 
 /// The result of a batch run.
@@ -430,7 +440,7 @@ pub fn run_incremental_with(
         stats.associated = Some(a.associated);
         stats.new_landmarks = Some(a.new_landmarks);
         stats.rejected = Some(a.rejected);
-        let pairs: Vec<(Key, Option<Key>)> = association_run.measurements.iter().map(|&(_, f, o)| (f, o)).collect();
+        let pairs: Vec<(Key, Option<Key>)> = association_run.measurements().into_iter().map(|(_, f, o)| (f, o)).collect();
         stats.association_agreement = Some(association::agreement(&pairs));
         association_run
     });

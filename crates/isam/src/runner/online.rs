@@ -14,7 +14,6 @@ use crate::io::Entry;
 use crate::key::Key;
 use crate::solver::{Isam, UpdateStats};
 use crate::values::Values;
-use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -37,8 +36,6 @@ pub struct OnlineRun {
     associator: Option<Associator>,
     robust: Option<RobustKernel>,
     association: AssociationRun,
-    /// Tentative landmark -> index of its first measurement in `association.measurements`.
-    tentative_measurement: HashMap<Key, usize>,
 }
 
 impl OnlineRun {
@@ -49,7 +46,7 @@ impl OnlineRun {
             kernel.validate()?;
         }
         let associator = associate.map(Associator::new).transpose()?;
-        Ok(OnlineRun { solver, associator, robust, association: AssociationRun::default(), tentative_measurement: HashMap::new() })
+        Ok(OnlineRun { solver, associator, robust, association: AssociationRun::default() })
     }
 
     /// The solver.
@@ -85,7 +82,7 @@ impl OnlineRun {
             true => Some(self.solver.incorporate()?),
             false => None,
         };
-        self.associate(&observations, &mut outcome, file)?;
+        self.associate(observations, &mut outcome, file)?;
         let mut stats = self.solver.update()?;
         if let Some(part) = &part {
             stats.include_part(part);
@@ -149,44 +146,34 @@ impl OnlineRun {
     }
 
     /// One frame per observing pose (normally the step's new pose).
-    fn associate(&mut self, observations: &[(usize, Key, Key, Box<dyn Factor>)], outcome: &mut StepOutcome, file: &Path) -> Result<()> {
+    fn associate(&mut self, observations: Vec<(usize, Key, Key, Box<dyn Factor>)>, outcome: &mut StepOutcome, file: &Path) -> Result<()> {
         let Some(associator) = self.associator.as_mut() else { return Ok(()) };
-        let mut poses: Vec<Key> = Vec::new();
-        for o in observations {
-            if !poses.contains(&o.1) {
-                poses.push(o.1);
-            }
+        // frames in order of their pose's first measurement: (pose, (line, file's landmark) each, factors)
+        let mut frames: Vec<(Key, Vec<(usize, Key)>, Vec<Box<dyn Factor>>)> = Vec::new();
+        for (line, pose, file_key, factor) in observations {
+            let i = match frames.iter().position(|f| f.0 == pose) {
+                Some(i) => i,
+                None => {
+                    frames.push((pose, Vec::new(), Vec::new()));
+                    frames.len() - 1
+                }
+            };
+            frames[i].1.push((line, file_key));
+            frames[i].2.push(factor);
         }
-        for pose in poses {
-            let frame: Vec<&(usize, Key, Key, Box<dyn Factor>)> = observations.iter().filter(|o| o.1 == pose).collect();
+        for (pose, origins, measurements) in frames {
             if self.solver.graph().index_of(pose).is_none() {
                 return Err(at_line(
                     file,
-                    frame[0].0,
+                    origins[0].0,
                     Error::InvalidInput(format!(
                         "a landmark measurement from pose {pose}, which no earlier record introduced: measurements must arrive in time order (odometry to a pose before what it observes)"
                     )),
                 ));
             }
-            let measurements: Vec<Box<dyn Factor>> = frame.iter().map(|o| o.3.clone()).collect();
-            let decided = associator.associate(&mut self.solver, pose, &measurements).map_err(|e| at_line(file, frame[0].0, e))?;
+            let decided = associator.associate(&mut self.solver, pose, &measurements).map_err(|e| at_line(file, origins[0].0, e))?;
             outcome.association_seconds += decided.seconds;
-            for (&&(line, _, file_key, _), &decision) in frame.iter().zip(&decided.decisions) {
-                let ours = match decision {
-                    Decision::Landmark(key) => Some(key),
-                    Decision::Confirmed(key) => {
-                        if let Some(i) = self.tentative_measurement.remove(&key) {
-                            self.association.measurements[i].2 = Some(key);
-                        }
-                        Some(key)
-                    }
-                    Decision::Tentative(key) => {
-                        self.tentative_measurement.insert(key, self.association.measurements.len());
-                        None
-                    }
-                    Decision::Rejected => None,
-                };
-                self.association.measurements.push((line, file_key, ours));
+            for (&(line, file_key), &decision) in origins.iter().zip(&decided.decisions) {
                 self.association.decisions.push((line, file_key, decision));
                 outcome.decisions.push((line, file_key, decision));
             }

@@ -9,8 +9,7 @@ use super::online::OnlineRun;
 use crate::association::{AssociationParams, Decision};
 use crate::covariance::Covariances;
 use crate::error::Result;
-use crate::factors::Prior;
-use crate::io::{parse_line, Entry, Format};
+use crate::io::{gauge_entry, parse_line, Entry, Format};
 use crate::key::Key;
 use crate::solver::Isam;
 use crate::values::{Values, Variable};
@@ -153,13 +152,9 @@ impl RecordStream {
             return Ok(());
         }
         if let Some(&pose) = entry.keys().iter().find(|k| k.is_pose()) {
-            let origin: Variable = match self.vertices.get(pose) {
-                Some(v) => v.clone(),
-                None if entry.factor.noise().dim() == 6 => crate::geometry::Pose3::IDENTITY.into(),
-                None => crate::geometry::Pose2::IDENTITY.into(),
-            };
-            let noise = crate::io::dataset_gauge_noise(origin.dim())?;
-            self.pending.push(Entry { line: 0, factor: Box::new(Prior::new(pose, origin, noise)?) });
+            // a 6-dimensional measurement is between poses in space
+            let dimension = if entry.factor.noise().dim() == 6 { 3 } else { 2 };
+            self.pending.push(gauge_entry(pose, self.vertices.get(pose), dimension)?);
             self.seen.insert(pose);
             self.gauge = true;
         }

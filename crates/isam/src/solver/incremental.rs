@@ -146,26 +146,16 @@ impl Isam {
         stats.new_variables = self.problem.graph.num_variables() - self.pending.variables;
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
         self.apply_removals()?;
-        let n_factors = self.problem.graph.num_factors();
-        // 1. New variables at the end of the ordering.
-        let first_new = self.linear.r.len();
-        self.push_pending_variables();
-        let new_dims = self.linear.r.dim() - self.linear.r.scalar_offset(first_new);
         let batch = self.pending.needs_batch
             || (self.params.reorder_every > 0 && self.counters.steps > 0 && self.counters.steps % self.params.reorder_every == 0);
         if batch {
+            // 1. New variables at the end of the ordering, then relinearize, reorder, refactor.
+            self.push_pending_variables();
             self.batch_step_inner(&mut stats)?;
-            self.pending.factors = n_factors;
+            self.pending.factors = self.problem.graph.num_factors();
         } else {
-            // 2. Givens updates for the new factors.
-            let new_rows = self.add_pending_factors(n_factors, &mut stats)?;
-            // As many new rows as new unknowns: the new variables can satisfy the new rows exactly
-            // whatever the older variables are (the new variables' block of the new rows is square,
-            // and nonsingular unless the solve's pivot check fails), so the minimum over the older
-            // variables is where it was. Otherwise every position may have moved.
-            if new_rows != new_dims {
-                self.linear.solved_positions = 0;
-            }
+            // 1-2. New variables and the Givens updates of the new factors.
+            self.extend(&mut stats)?;
             // 3. Back-substitution.
             if (self.counters.steps + 1) % self.params.solve_every == 0 {
                 let ts = Instant::now();
@@ -195,26 +185,23 @@ impl Isam {
         }
         stats.new_variables = self.problem.graph.num_variables() - self.pending.variables;
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
-        let first_new = self.linear.r.len();
-        self.push_pending_variables();
-        let new_dims = self.linear.r.dim() - self.linear.r.scalar_offset(first_new);
-        let n_factors = self.problem.graph.num_factors();
-        let new_rows = self.add_pending_factors(n_factors, &mut stats).map_err(|e| {
+        self.extend(&mut stats).map_err(|e| {
             self.linear.solved_positions = 0;
             self.explain_under_constrained(e)
         })?;
-        if new_rows != new_dims {
-            self.linear.solved_positions = 0;
-        }
         self.counters.givens_rotations += stats.givens_rotations;
         stats.nnz_r = self.linear.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
     }
 
-    /// Givens updates (eqs. 10-11) for the factors from the first pending one up to `n_factors`;
-    /// returns the number of rows added.
-    fn add_pending_factors(&mut self, n_factors: usize, stats: &mut UpdateStats) -> Result<usize> {
+    /// The incremental part of a step: the new variables at the end of the ordering (paper III-B),
+    /// then the Givens updates (eqs. 10-11) of every pending factor, and the partial-solve rule.
+    fn extend(&mut self, stats: &mut UpdateStats) -> Result<()> {
+        let first_new = self.linear.r.len();
+        self.push_pending_variables();
+        let new_dims = self.linear.r.dim() - self.linear.r.scalar_offset(first_new);
+        let n_factors = self.problem.graph.num_factors();
         let mut new_rows = 0;
         for f in self.pending.factors..n_factors {
             let tl = Instant::now();
@@ -238,7 +225,14 @@ impl Isam {
             self.linear.solved = false;
             self.pending.factors = f + 1;
         }
-        Ok(new_rows)
+        // As many new rows as new unknowns: the new variables can satisfy the new rows exactly
+        // whatever the older variables are (the new variables' block of the new rows is square,
+        // and nonsingular unless the solve's pivot check fails), so the minimum over the older
+        // variables is where it was. Otherwise every position may have moved.
+        if new_rows != new_dims {
+            self.linear.solved_positions = 0;
+        }
+        Ok(())
     }
 
     /// A batch step now (relinearize, reorder, refactor, solve), outside the step schedule. Any
