@@ -117,9 +117,11 @@ struct RunArgs {
     /// Batch optimization instead of incremental iSAM.
     #[arg(long)]
     batch: bool,
-    /// Batch method.
-    #[arg(long, default_value = "gn", value_parser = parse_method, requires = "batch")]
-    method: Method,
+    /// Optimization method: gn (Gauss-Newton), lm (Levenberg-Marquardt, batch only) or dogleg
+    /// (Powell's dog leg; incrementally the RISE algorithm, a trust-region step from the same R).
+    /// Default gn.
+    #[arg(long, value_parser = parse_method)]
+    method: Option<Method>,
     /// Force the input format (default: detected from the content).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
@@ -292,8 +294,8 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         // the one parameter a resumed run may change: it affects speed, not the solution
         solver.set_full_back_substitution(true);
     }
-    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch) {
-        return Err("--solve-every, --reorder-every and --no-final-batch are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
+    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some()) {
+        return Err("--solve-every, --reorder-every, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
     }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
@@ -317,7 +319,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
     }
     if args.batch {
         let params = BatchParams {
-            method: args.method,
+            method: args.method.unwrap_or(Method::GaussNewton),
             max_iterations: args.max_iterations,
             factorization: match args.factorization {
                 FactorizationArg::Cholesky => isam::Factorization::Cholesky,
@@ -343,6 +345,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             reorder_every: args.reorder_every.unwrap_or(IsamParams::default().reorder_every),
             final_batch: !args.no_final_batch,
             full_back_substitution: args.full_back_substitution,
+            method: args.method.unwrap_or(Method::GaussNewton),
             ..IsamParams::default()
         };
         params.validate().map_err(|e| e.to_string())?;

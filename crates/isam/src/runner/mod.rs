@@ -109,6 +109,20 @@ pub struct RunStats {
     /// whole life, like `givens_rotations` (a resumed run counts the steps before the checkpoint).
     #[serde(default)]
     pub partial_solves: usize,
+    /// Incremental: how each solve moved the estimate, "gn" (Gauss-Newton) or "dogleg" (RISE).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub incremental_method: Option<Method>,
+    /// Incremental dog leg: trial steps rejected by their gain ratio over the run.
+    #[serde(default)]
+    pub rejected_steps: usize,
+    /// Incremental Gauss-Newton: batch steps whose relinearization was rejected because their step
+    /// would have increased the cost (the previous linearization point was kept).
+    #[serde(default)]
+    pub rejected_relinearizations: usize,
+    /// Incremental: solves that met pivots small against their columns at variables the factors
+    /// determine by structure (ill-scaled, typically a diverging iterate), and went on.
+    #[serde(default)]
+    pub ill_scaled_solves: usize,
     /// The slowest step's seconds.
     pub max_step_seconds: f64,
     /// Seconds reading and parsing the file.
@@ -432,6 +446,11 @@ pub fn run_incremental_with(
     stats.batch_steps = solver.batch_steps();
     stats.givens_rotations = solver.total_givens_rotations();
     stats.partial_solves = solver.partial_solves();
+    stats.incremental_method = Some(solver.params().method);
+    let counters = solver.counters();
+    stats.rejected_steps = counters.rejected_steps;
+    stats.rejected_relinearizations = counters.rejected_relinearizations;
+    stats.ill_scaled_solves = counters.ill_scaled_solves;
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
     let association = association_run.map(|association_run| {

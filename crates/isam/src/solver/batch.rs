@@ -8,6 +8,7 @@
 
 use super::params::{BatchParams, Factorization, Method};
 use super::stats::BatchStats;
+use super::determined::structurally_determined;
 use super::system::{placed_positions, FactorGraph};
 use crate::error::{Error, Result};
 use crate::factors::Linearization;
@@ -64,19 +65,9 @@ pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<L
     Ok(out)
 }
 
-/// Factor the linearized system under `ordering`, mapping a singular pivot to the variable.
-pub(crate) fn factor_system(
-    graph: &FactorGraph,
-    ordering: &Ordering,
-    positions: &[Vec<usize>],
-    lins: &[Linearization],
-    damping: Option<Damping>,
-) -> Result<SqrtInformation> {
-    let dims = graph.dims_by_position(&ordering.order);
-    let symbolic = Symbolic::new(&dims, positions.iter().map(|p| p.as_slice()));
-    let placed: Vec<PlacedRows<'_>> =
-        positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
-    symbolic.into_factor(&placed, damping).map_err(|p| singular(graph, ordering, p))
+/// The linearized system as the factorizations take it.
+fn placed_rows<'a>(positions: &'a [Vec<usize>], lins: &'a [Linearization]) -> Vec<PlacedRows<'a>> {
+    positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect()
 }
 
 fn singular(graph: &FactorGraph, ordering: &Ordering, p: crate::sparse::solve::SingularPivot) -> crate::Error {
@@ -86,58 +77,71 @@ fn singular(graph: &FactorGraph, ordering: &Ordering, p: crate::sparse::solve::S
     )
 }
 
-/// [`factor_system`] with the symbolic phase done once for all iterations.
-fn factor_symbolic(
+/// Factor the linearized system (at `values`) under `ordering` by `method`. Block Cholesky squares
+/// the condition number of A: where it meets a negligible pivot at a variable the factors determine
+/// by structure ([`super::determined`]: its columns are merely large, as the lever arms of a
+/// diverging iterate make them), R comes from QR of A instead. A negligible pivot of a variable
+/// that is not determined is an under-constrained error naming it.
+pub(crate) fn factor_system(
     graph: &FactorGraph,
     ordering: &Ordering,
     symbolic: &Symbolic,
     positions: &[Vec<usize>],
     lins: &[Linearization],
-    damping: Option<Damping>,
-) -> Result<SqrtInformation> {
-    let placed: Vec<PlacedRows<'_>> =
-        positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
-    symbolic.factor(&placed, damping).map_err(|p| singular(graph, ordering, p))
-}
-
-/// Factor by the chosen method (QR never sees damping).
-fn factor_with(
-    graph: &FactorGraph,
-    ordering: &Ordering,
-    symbolic: &Symbolic,
-    positions: &[Vec<usize>],
-    lins: &[Linearization],
+    values: &[Variable],
     method: Factorization,
 ) -> Result<SqrtInformation> {
-    match method {
-        Factorization::Cholesky => factor_symbolic(graph, ordering, symbolic, positions, lins, None),
-        Factorization::Qr => {
-            let dims = graph.dims_by_position(&ordering.order);
-            let placed: Vec<PlacedRows<'_>> =
-                positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
-            let r = crate::sparse::qr::factor(&dims, &placed);
-            // Givens rounding leaves tiny nonzero pivots where a column is dependent: compare each
-            // pivot with its column of A, as the incremental solver does.
-            let mut column_norms_squared = vec![0.0; r.dim()];
-            for (pos, lin) in positions.iter().zip(lins) {
-                add_column_norms(&mut column_norms_squared, &r, pos, lin);
-            }
-            for k in 0..r.len() {
-                let row = r.row(k);
-                for i in 0..row.dim() {
-                    let pivot = row.diag(i, i);
-                    let scale = column_norms_squared[r.scalar_offset(k) + i];
-                    if !(pivot * pivot > 1e-14 * scale) {
-                        return Err(graph.under_constrained(
-                            ordering.order[k],
-                            format!("pivot {i} of its block in R (QR) is {pivot:e} against a column norm {:e}", scale.sqrt()),
-                        ));
-                    }
+    let placed = placed_rows(positions, lins);
+    let mut determined = None;
+    if method == Factorization::Cholesky {
+        match symbolic.factor(&placed, None) {
+            Ok(r) => return Ok(r),
+            Err(p) => {
+                let d = structurally_determined(graph, values)?;
+                if !d[ordering.order[p.position]] {
+                    return Err(singular(graph, ordering, p));
                 }
+                determined = Some(d);
             }
-            Ok(r)
         }
     }
+    let r = crate::sparse::qr::factor(&graph.dims_by_position(&ordering.order), &placed);
+    // Givens rounding leaves tiny nonzero pivots where a column is dependent: compare each pivot
+    // with its column of A, as the incremental solver does.
+    let mut column_norms_squared = vec![0.0; r.dim()];
+    for (pos, lin) in positions.iter().zip(lins) {
+        add_column_norms(&mut column_norms_squared, &r, pos, lin);
+    }
+    for k in 0..r.len() {
+        let row = r.row(k);
+        for i in 0..row.dim() {
+            let pivot = row.diag(i, i);
+            let scale = column_norms_squared[r.scalar_offset(k) + i];
+            if !(pivot * pivot > 1e-14 * scale) {
+                let v = ordering.order[k];
+                if pivot != 0.0 && determined.get_or_insert(structurally_determined(graph, values)?)[v] {
+                    continue;
+                }
+                return Err(graph.under_constrained(
+                    v,
+                    format!("pivot {i} of its block in R (QR) is {pivot:e} against a column norm {:e}", scale.sqrt()),
+                ));
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// [`factor_system`] for damped systems (Levenberg-Marquardt): block Cholesky of AᵀA + λD.
+fn factor_damped(
+    graph: &FactorGraph,
+    ordering: &Ordering,
+    symbolic: &Symbolic,
+    positions: &[Vec<usize>],
+    lins: &[Linearization],
+    damping: Damping,
+) -> Result<SqrtInformation> {
+    symbolic.factor(&placed_rows(positions, lins), Some(damping)).map_err(|p| singular(graph, ordering, p))
 }
 
 /// Accumulate the squared column norms of A, (AᵀA)_ii, of one linearized factor placed at
@@ -243,7 +247,7 @@ pub(crate) fn optimize_indexed(
     let mut chi2 = check_chi2(graph.chi2(&x)?, "at the initial values")?;
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
     let mut lins = linearize_all(graph, &x)?;
-    let mut r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
+    let mut r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
     // x ⊕ δ of each step, swapped with x when accepted
     let mut candidate: Vec<Variable> = Vec::new();
     let converged_by = |old: f64, new: f64, step: f64| -> bool {
@@ -267,7 +271,7 @@ pub(crate) fn optimize_indexed(
                     break;
                 }
                 lins = linearize_all(graph, &x)?;
-                r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
+                r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
             }
         }
         Method::LevenbergMarquardt => {
@@ -277,7 +281,7 @@ pub(crate) fn optimize_indexed(
                 loop {
                     attempts += 1;
                     let damping = Damping { lambda, min_diagonal: 1e-6, max_diagonal: 1e32 };
-                    let step = factor_symbolic(graph, &ordering, &symbolic, &positions, &lins, Some(damping))
+                    let step = factor_damped(graph, &ordering, &symbolic, &positions, &lins, damping)
                         .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
                         retract_all(&ordering, &rd, &x, &delta, &mut candidate);
@@ -304,7 +308,7 @@ pub(crate) fn optimize_indexed(
                     }
                 }
             }
-            r = factor_symbolic(graph, &ordering, &symbolic, &positions, &lins, None)?;
+            r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, Factorization::Cholesky)?;
         }
         Method::DogLeg => {
             let mut radius = params.trust_region_initial;
@@ -356,7 +360,7 @@ pub(crate) fn optimize_indexed(
                     let done = converged_by(chi2, new, max_abs(&delta));
                     chi2 = new;
                     lins = linearize_all(graph, &x)?;
-                    r = factor_with(graph, &ordering, &symbolic, &positions, &lins, params.factorization)?;
+                    r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
                     if done {
                         stats.converged = true;
                         break;

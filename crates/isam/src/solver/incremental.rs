@@ -22,10 +22,12 @@
 //! removal takes effect by a batch step at the next update (see [`FactorId`]). The complete solver
 //! state can be saved and restored bit for bit ([`Isam::save`], [`Isam::load`]).
 
-use super::batch::{add_column_norms, factor_system, last_poses, linearize_all, order, solve};
-use super::params::IsamParams;
+use super::batch::{add_column_norms, factor_system, last_poses, linearize_all, order, retract_all, solve};
+use super::params::{Factorization, IsamParams, Method};
+use crate::sparse::cholesky::Symbolic;
 use super::stats::UpdateStats;
 use super::state::{Counters, LinearState, PendingChanges, Problem};
+use super::determined::Determination;
 use super::system::placed_positions;
 use crate::error::{Error, Result};
 use crate::factors::Factor;
@@ -48,6 +50,9 @@ pub struct Isam {
     pub(super) linear: LinearState,
     pub(super) pending: PendingChanges,
     pub(super) counters: Counters,
+    /// Which variables the factors determine by structure, extended lazily when a pivot test needs
+    /// it (derived from the graph, never saved; reset when removals renumber the graph).
+    pub(super) structure: Determination,
 }
 
 /// One pass for both: whether every entry is finite, and the largest |entry| (for
@@ -62,6 +67,11 @@ fn finite_and_largest(values: &[f64]) -> (bool, f64) {
     (finite, largest)
 }
 
+/// The final batch step of the dog leg is repeated at most this many times in all ...
+const FINAL_DOGLEG_STEPS: usize = 10;
+/// ... while each one lowers the cost by more than this fraction.
+const FINAL_DOGLEG_TOLERANCE: f64 = 1e-6;
+
 /// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
 const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-7;
 
@@ -75,6 +85,7 @@ impl Isam {
             linear: LinearState::new(),
             pending: PendingChanges::default(),
             counters: Counters::default(),
+            structure: Determination::default(),
         })
     }
 
@@ -148,20 +159,12 @@ impl Isam {
         self.apply_removals()?;
         let batch = self.pending.needs_batch
             || (self.params.reorder_every > 0 && self.counters.steps > 0 && self.counters.steps % self.params.reorder_every == 0);
-        if batch {
-            // 1. New variables at the end of the ordering, then relinearize, reorder, refactor.
-            self.push_pending_variables();
-            self.batch_step_inner(&mut stats)?;
-            self.pending.factors = self.problem.graph.num_factors();
-        } else {
-            // 1-2. New variables and the Givens updates of the new factors.
+        // 1. New variables at the end of the ordering, then relinearize, reorder, refactor; or
+        // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution.
+        if !(batch && self.batch_step_or_keep(&mut stats)?) {
             self.extend(&mut stats)?;
-            // 3. Back-substitution.
-            if (self.counters.steps + 1) % self.params.solve_every == 0 {
-                let ts = Instant::now();
-                stats.solved_rows = self.solve_now()?;
-                stats.solved = true;
-                stats.seconds_solve = ts.elapsed().as_secs_f64();
+            if stats.batch || (self.counters.steps + 1) % self.params.solve_every == 0 {
+                self.solve_timed(&mut stats)?;
             }
         }
         self.counters.givens_rotations += stats.givens_rotations;
@@ -251,9 +254,10 @@ impl Isam {
         stats.new_variables = self.problem.graph.num_variables() - self.pending.variables;
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
         self.apply_removals()?;
-        self.push_pending_variables();
-        self.batch_step_inner(&mut stats)?;
-        self.pending.factors = self.problem.graph.num_factors();
+        if !self.batch_step_or_keep(&mut stats)? {
+            self.extend(&mut stats)?;
+            self.solve_timed(&mut stats)?;
+        }
         stats.nnz_r = self.linear.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
@@ -276,15 +280,70 @@ impl Isam {
     /// End of a run: the final batch step if `final_batch` is set, else a solve if one is due.
     pub fn finish(&mut self) -> Result<Option<UpdateStats>> {
         if self.params.final_batch {
-            return self.batch_step().map(Some);
+            let mut stats = self.batch_step()?;
+            if self.params.method == Method::DogLeg {
+                // A trust-region step may stop short of the model's minimum: relinearize and step
+                // again while the cost still falls (at most FINAL_DOGLEG_STEPS steps in all).
+                let mut cost = self.cost_of(&self.estimate_vec()?)?;
+                for _ in 1..FINAL_DOGLEG_STEPS {
+                    let more = self.batch_step()?;
+                    stats.include_batch(&more);
+                    let new = self.cost_of(&self.estimate_vec()?)?;
+                    let done = !(cost - new > FINAL_DOGLEG_TOLERANCE * cost);
+                    cost = new;
+                    if done {
+                        break;
+                    }
+                }
+            }
+            return Ok(Some(stats));
         }
         if !self.linear.solved {
-            self.solve_now()?;
+            let mut stats = UpdateStats::default();
+            self.solve_timed(&mut stats)?;
         }
         Ok(None)
     }
 
-    fn batch_step_inner(&mut self, stats: &mut UpdateStats) -> Result<()> {
+    /// The solve of a step (Gauss-Newton or dog leg, [`IsamParams::method`]), timed into `stats`.
+    fn solve_timed(&mut self, stats: &mut UpdateStats) -> Result<()> {
+        let ts = Instant::now();
+        stats.solved_rows = match self.params.method {
+            Method::DogLeg => {
+                let gauss_newton = self.back_substitute_all()?;
+                let outcome = self.dogleg_solve(gauss_newton)?;
+                stats.rejected_steps += outcome.rejected;
+                self.counters.rejected_steps += outcome.rejected;
+                self.linear.solved = true;
+                self.linear.solved_positions = 0; // δ is the dog leg's, not R⁻¹d
+                self.check_estimate_finite()?;
+                self.linear.r.len()
+            }
+            _ => self.solve_now()?,
+        };
+        stats.solved = true;
+        stats.seconds_solve += ts.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// A batch step (the pending variables pushed first, every factor relinearized), unless it is a
+    /// Gauss-Newton one whose relinearized step would increase the cost: then nothing changes, and
+    /// `false` asks the caller for an ordinary incremental step instead (Givens updates of the
+    /// pending factors at the previous linearization point, and a solve). Steps that must
+    /// relinearize (after removals) are always taken.
+    fn batch_step_or_keep(&mut self, stats: &mut UpdateStats) -> Result<bool> {
+        self.push_pending_variables();
+        let taken = self.batch_step_inner(stats)?;
+        if taken {
+            self.pending.factors = self.problem.graph.num_factors();
+        } else {
+            stats.relinearization_rejected = true;
+            self.counters.rejected_relinearizations += 1;
+        }
+        Ok(taken)
+    }
+
+    fn batch_step_inner(&mut self, stats: &mut UpdateStats) -> Result<bool> {
         stats.batch = true;
         self.check_gauge()?;
         // x⁰ ← current estimate.
@@ -298,11 +357,23 @@ impl Isam {
         let positions = placed_positions(&self.problem.graph, &ordering.position);
         stats.seconds_ordering = to.elapsed().as_secs_f64();
         let tf = Instant::now();
-        let r = factor_system(&self.problem.graph, &ordering, &positions, &lins, None)?;
+        let symbolic = Symbolic::new(&self.problem.graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
+        let r = factor_system(&self.problem.graph, &ordering, &symbolic, &positions, &lins, &estimate, Factorization::Cholesky)?;
         stats.seconds_factor = tf.elapsed().as_secs_f64();
         let ts = Instant::now();
         let delta = solve(&self.problem.graph, &ordering, &r)?;
         stats.seconds_solve = ts.elapsed().as_secs_f64();
+        let dogleg = self.params.method == Method::DogLeg;
+        if !dogleg && !self.pending.needs_batch && self.params.reject_worse_relinearizations {
+            // Gauss-Newton from the relinearized point must not end above where it starts.
+            let before = self.cost_of(&estimate)?;
+            let mut after = Vec::new();
+            retract_all(&ordering, &r, &estimate, &delta, &mut after);
+            let after = self.cost_of(&after).unwrap_or(f64::INFINITY);
+            if !(after <= before) {
+                return Ok(false);
+            }
+        }
         let mut column_norms_squared = vec![0.0; r.dim()];
         for (pos, lin) in positions.iter().zip(&lins) {
             add_column_norms(&mut column_norms_squared, &r, pos, lin);
@@ -313,15 +384,39 @@ impl Isam {
         self.pending.linearizations.clear();
         self.linear.ordering = ordering;
         self.linear.r = r;
-        self.linear.delta = delta;
-        self.linear.solved = true;
-        self.linear.solved_positions = self.linear.r.len();
-        stats.solved_rows = self.linear.r.len();
         self.pending.needs_batch = false;
-        stats.solved = true;
         self.counters.batch_steps += 1;
+        self.linear.cost = None;
+        if dogleg {
+            // δ_c = 0 at the new x⁰ (the estimate is unchanged), then a dog-leg step from there
+            self.linear.delta = vec![0.0; delta.len()];
+            self.linear.trust_radius = self.linear.trust_radius.max(self.params.trust_region_initial);
+            let outcome = self.dogleg_solve(delta)?;
+            stats.rejected_steps += outcome.rejected;
+            self.counters.rejected_steps += outcome.rejected;
+            self.linear.solved_positions = 0;
+        } else {
+            self.linear.delta = delta;
+            self.linear.solved_positions = self.linear.r.len();
+        }
+        self.linear.solved = true;
+        stats.solved_rows = self.linear.r.len();
+        stats.solved = true;
         self.check_estimate_finite()?;
-        Ok(())
+        Ok(true)
+    }
+
+    /// The cost F = Σ ρ(‖S e‖) of all factors (chi2 without robust kernels) at `values`.
+    pub(super) fn cost_of(&self, values: &[Variable]) -> Result<f64> {
+        let graph = &self.problem.graph;
+        let mut total = 0.0;
+        let mut vars = Vec::new();
+        for f in 0..graph.num_factors() {
+            vars.clear();
+            vars.extend(graph.factor_variables(f).iter().map(|&v| &values[v]));
+            total += crate::factors::robust_chi2(graph.factor(f), &vars)?;
+        }
+        Ok(total)
     }
 
     /// Back-substitution of the rows not solved yet (all of them, or only the new variables' rows,
@@ -347,7 +442,10 @@ impl Isam {
         self.linear.scratch.clear();
         self.linear.scratch.extend_from_slice(&self.linear.delta[offset..]);
         let scale = Some((self.linear.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
-        let solved = self.linear.r.back_substitute_from(&mut self.linear.delta, first, scale).is_ok();
+        let mut solved = self.linear.r.back_substitute_from(&mut self.linear.delta, first, scale).is_ok();
+        if !solved && self.small_pivots_are_determined()? {
+            solved = self.linear.r.back_substitute_from(&mut self.linear.delta, first, None).is_ok();
+        }
         let (finite, largest) = finite_and_largest(&self.linear.delta[offset..]);
         if !solved || !finite {
             self.linear.delta[offset..].copy_from_slice(&self.linear.scratch);
@@ -366,19 +464,40 @@ impl Isam {
     }
 
     fn solve_all(&mut self) -> Result<()> {
+        let (theta, largest) = self.back_substitute_all_largest()?;
+        self.linear.scratch = std::mem::replace(&mut self.linear.delta, theta);
+        self.linear.solved = true;
+        self.check_estimate_finite_with(largest)
+    }
+
+    /// δ_gn = R⁻¹d by a full back-substitution, checked (pivots, finiteness); the state is unchanged.
+    pub(super) fn back_substitute_all(&mut self) -> Result<Vec<f64>> {
+        self.back_substitute_all_largest().map(|(theta, _)| theta)
+    }
+
+    /// [`Isam::back_substitute_all`] and the largest |δ_i|.
+    fn back_substitute_all_largest(&mut self) -> Result<(Vec<f64>, f64)> {
         // Solve into a spare buffer so that a failure leaves the previous solution intact.
         let mut theta = std::mem::take(&mut self.linear.scratch);
         theta.resize(self.linear.r.dim(), 0.0);
         let scale = Some((self.linear.column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE));
-        let solved = self.linear.r.back_substitute_checked(&mut theta, scale).is_ok();
+        let mut solved = self.linear.r.back_substitute_checked(&mut theta, scale).is_ok();
+        if !solved {
+            match self.small_pivots_are_determined() {
+                Ok(true) => solved = self.linear.r.back_substitute_checked(&mut theta, None).is_ok(),
+                Ok(false) => {}
+                Err(e) => {
+                    self.linear.scratch = theta;
+                    return Err(e);
+                }
+            }
+        }
         let (finite, largest) = finite_and_largest(&theta);
         if !solved || !finite {
             self.linear.scratch = theta;
-            return self.solve_failed();
+            return Err(self.solve_failed().err().unwrap_or_else(|| Error::Numerical("back-substitution failed".into())));
         }
-        self.linear.scratch = std::mem::replace(&mut self.linear.delta, theta);
-        self.linear.solved = true;
-        self.check_estimate_finite_with(largest)
+        Ok((theta, largest))
     }
 
     /// δ is finite (checked by the solve), but x⁰ ⊕ δ may still overflow for a huge δ, and the
@@ -403,29 +522,29 @@ impl Isam {
         Ok(())
     }
 
-    /// Under-constrained variables: pivots of R negligible against their column of A. Rounding leaves
-    /// such pivots tiny but nonzero after Givens rotations, so an exact-zero test is not enough.
-    fn check_pivots(&self) -> Result<()> {
-        let mut bad = Vec::new();
-        let mut worst = (0.0f64, 0usize);
-        for k in 0..self.linear.r.len() {
-            let row = self.linear.r.row(k);
-            let o = self.linear.r.scalar_offset(k);
-            for i in 0..row.dim() {
-                let scale = self.linear.column_norms_squared[o + i].sqrt();
-                let pivot = row.diag(i, i).abs();
-                if !(pivot * pivot > RELATIVE_PIVOT_TOLERANCE * RELATIVE_PIVOT_TOLERANCE * scale * scale) || scale == 0.0 {
-                    let v = self.linear.ordering.order[k];
-                    if bad.last() != Some(&v) {
-                        bad.push(v);
-                    }
-                    let ratio = if scale > 0.0 { pivot / scale } else { 0.0 };
-                    if bad.len() == 1 {
-                        worst = (ratio, i);
-                    }
-                }
-            }
+    /// After a back-substitution refused a pivot negligible against its column of A: `Ok(true)` if
+    /// every such pivot belongs to a variable that the factors determine by structure
+    /// ([`super::determined`]: its column is merely large, as the lever arms of a diverging iterate
+    /// make it), so that the solve may go on with the exact-singularity test alone; `Ok(false)` if no
+    /// pivot is negligible (the refusal had another cause); an under-constrained error naming the
+    /// variables that are not determined otherwise.
+    fn small_pivots_are_determined(&mut self) -> Result<bool> {
+        let (bad, _) = self.negligible_pivots(false);
+        if bad.is_empty() {
+            return Ok(false);
         }
+        self.structure.extend(&self.problem.graph, &self.problem.linpoint)?;
+        self.check_pivots()?;
+        self.counters.ill_scaled_solves += 1;
+        Ok(true)
+    }
+
+    /// Under-constrained variables: pivots of R negligible against their column of A, of variables
+    /// the factors do not determine by structure (see [`Isam::small_pivots_are_determined`]; only
+    /// the variables the last structural pass covered are exempt). Rounding leaves such pivots tiny
+    /// but nonzero after Givens rotations, so an exact-zero test is not enough.
+    fn check_pivots(&self) -> Result<()> {
+        let (bad, worst) = self.negligible_pivots(true);
         if bad.is_empty() {
             return Ok(());
         }
@@ -442,6 +561,35 @@ impl Isam {
                 worst.1
             ),
         })
+    }
+
+    /// The variables (by index) with a pivot of R negligible against its column of A, skipping
+    /// those structurally determined when `skip_determined`, and the first one's ratio and coordinate.
+    fn negligible_pivots(&self, skip_determined: bool) -> (Vec<usize>, (f64, usize)) {
+        let mut bad = Vec::new();
+        let mut worst = (0.0f64, 0usize);
+        for k in 0..self.linear.r.len() {
+            let row = self.linear.r.row(k);
+            let o = self.linear.r.scalar_offset(k);
+            for i in 0..row.dim() {
+                let scale = self.linear.column_norms_squared[o + i].sqrt();
+                let pivot = row.diag(i, i).abs();
+                if !(pivot * pivot > RELATIVE_PIVOT_TOLERANCE * RELATIVE_PIVOT_TOLERANCE * scale * scale) || scale == 0.0 {
+                    let v = self.linear.ordering.order[k];
+                    if skip_determined && pivot != 0.0 && scale > 0.0 && self.structure.is_determined(v) {
+                        continue;
+                    }
+                    if bad.last() != Some(&v) {
+                        bad.push(v);
+                    }
+                    let ratio = if scale > 0.0 { pivot / scale } else { 0.0 };
+                    if bad.len() == 1 {
+                        worst = (ratio, i);
+                    }
+                }
+            }
+        }
+        (bad, worst)
     }
 
     fn value_at(&self, v: usize) -> Variable {
@@ -529,6 +677,11 @@ impl Isam {
     /// variables being determined as before; see [`IsamParams::full_back_substitution`]).
     pub fn partial_solves(&self) -> usize {
         self.counters.partial_solves
+    }
+
+    /// What the solver counted over its whole life (steps, batch steps, rotations, rejected steps).
+    pub fn counters(&self) -> &Counters {
+        &self.counters
     }
 
     /// Givens rotations applied over the whole run.

@@ -3,6 +3,8 @@
 
 mod batch;
 mod checkpoint;
+mod determined;
+mod dogleg;
 mod incremental;
 mod params;
 mod removal;
@@ -14,6 +16,7 @@ pub use batch::{optimize, BatchResult};
 pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
 pub use incremental::Isam;
 pub use removal::FactorId;
+pub use state::Counters;
 pub use params::{BatchParams, Factorization, IsamParams, Method};
 pub use stats::{BatchStats, UpdateStats};
 pub use system::FactorGraph;

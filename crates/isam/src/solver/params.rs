@@ -172,11 +172,48 @@ pub struct IsamParams {
     /// back-substitution, for comparison.
     #[serde(default)]
     pub full_back_substitution: bool,
+    /// How each solve moves the estimate: [`Method::GaussNewton`] (the default, the paper's: the
+    /// estimate is x⁰ ⊕ R⁻¹d) or [`Method::DogLeg`] (RISE, see [`crate::solver`]'s `dogleg`
+    /// module: a trust-region step from the same R, accepted by its gain ratio, for problems where
+    /// Gauss-Newton diverges). Levenberg-Marquardt is batch-only.
+    #[serde(default = "default_method")]
+    pub method: Method,
+    /// Initial trust-region radius of the incremental dog leg (in the units of δ: metres and
+    /// radians). Default 1.
+    #[serde(default = "default_trust_region")]
+    pub trust_region_initial: f64,
+    /// A Gauss-Newton batch step (relinearization) whose step from the relinearized point would
+    /// increase the cost keeps the previous linearization point, and the step is an ordinary
+    /// incremental one (counted as `rejected_relinearizations`). Default true; false takes every
+    /// relinearization, as iSAM 1.7 does.
+    #[serde(default = "default_true")]
+    pub reject_worse_relinearizations: bool,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_method() -> Method {
+    Method::GaussNewton
+}
+
+fn default_trust_region() -> f64 {
+    1.0
 }
 
 impl Default for IsamParams {
     fn default() -> Self {
-        IsamParams { solve_every: 1, reorder_every: 100, final_batch: true, keep_last_poses: 1, full_back_substitution: false }
+        IsamParams {
+            solve_every: 1,
+            reorder_every: 100,
+            final_batch: true,
+            keep_last_poses: 1,
+            full_back_substitution: false,
+            method: default_method(),
+            trust_region_initial: default_trust_region(),
+            reject_worse_relinearizations: true,
+        }
     }
 }
 
@@ -186,6 +223,12 @@ impl IsamParams {
         if self.solve_every == 0 {
             return Err(Error::InvalidParameter { name: "solve_every", message: "must be at least 1".into() });
         }
-        Ok(())
+        if self.method == Method::LevenbergMarquardt {
+            return Err(Error::InvalidParameter {
+                name: "method",
+                message: "incremental solves take gn (Gauss-Newton) or dogleg (Powell's dog leg, RISE); lm is for batch solves".into(),
+            });
+        }
+        positive("trust_region_initial", self.trust_region_initial)
     }
 }

@@ -100,6 +100,8 @@ impl Isam {
             .collect();
         let keep_variable: Vec<bool> = (0..self.problem.graph.num_variables()).map(|v| !removed_vars.contains(&v)).collect();
         self.problem.graph.retain(&keep_variable, &keep_factor)?;
+        // the graph is renumbered: the structural determination starts again when needed
+        self.structure = Default::default();
         self.pending.removals = PendingRemovals::default();
         let linpoint: Vec<_> = estimate.into_iter().zip(&keep_variable).filter(|(_, &keep)| keep).map(|(x, _)| x).collect();
         let factor_ids: Vec<FactorId> = self.problem.factor_ids.iter().zip(&keep_factor).filter(|(_, &keep)| keep).map(|(&id, _)| id).collect();

@@ -116,6 +116,10 @@ impl Problem {
     }
 }
 
+fn initial_trust_radius() -> f64 {
+    super::params::IsamParams::default().trust_region_initial
+}
+
 /// The linear system at x⁰: R and d, the ordering, δ = R⁻¹d of the last solve and what it covers.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
 pub(crate) struct LinearState {
@@ -134,6 +138,13 @@ pub(crate) struct LinearState {
     /// [`super::IsamParams::full_back_substitution`]). The next solve back-substitutes from here on;
     /// 0 forces a full solve (after a step that was not absorbed, a failed update, a removal).
     pub solved_positions: usize,
+    /// The dog leg's trust-region radius Δ (in the units of δ; see [`super::dogleg`]).
+    #[serde(default = "initial_trust_radius")]
+    pub trust_radius: f64,
+    /// The dog leg's cost F at the estimate x⁰ ⊕ δ over the first `.0` factors (a cache: later
+    /// factors are added to it as they arrive; dropped by batch steps).
+    #[serde(skip)]
+    pub cost: Option<(usize, f64)>,
     /// Spare solution buffer (no allocation per solve).
     #[serde(skip)]
     pub scratch: Vec<f64>,
@@ -152,6 +163,8 @@ impl LinearState {
             column_norms_squared: Vec::new(),
             solved: true,
             solved_positions: 0,
+            trust_radius: initial_trust_radius(),
+            cost: None,
             scratch: Vec::new(),
             workspace: Workspace::default(),
         }
@@ -239,7 +252,7 @@ impl PendingChanges {
 
 /// Counters over the whole run.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub(crate) struct Counters {
+pub struct Counters {
     /// Steps processed.
     pub steps: usize,
     /// Batch steps performed.
@@ -248,4 +261,15 @@ pub(crate) struct Counters {
     pub givens_rotations: usize,
     /// Solves that back-substituted only part of R.
     pub partial_solves: usize,
+    /// Dog-leg trial steps rejected by their gain ratio ([`super::IsamParams::method`]).
+    #[serde(default)]
+    pub rejected_steps: usize,
+    /// Gauss-Newton batch steps whose relinearized step would have increased the cost, and that
+    /// kept the previous linearization point instead.
+    #[serde(default)]
+    pub rejected_relinearizations: usize,
+    /// Solves that met pivots negligible against their columns of A at variables the factors
+    /// determine by structure, and went on ([`super::determined`]).
+    #[serde(default)]
+    pub ill_scaled_solves: usize,
 }

@@ -13,6 +13,14 @@ pub struct UpdateStats {
     /// [`crate::IsamParams::full_back_substitution`]), or 0 without a solve.
     #[serde(default)]
     pub solved_rows: usize,
+    /// Dog-leg trial steps rejected by their gain ratio in this step ([`crate::IsamParams::method`]).
+    #[serde(default)]
+    pub rejected_steps: usize,
+    /// Whether this step's relinearization was rejected (its Gauss-Newton step would have increased
+    /// the cost; see [`crate::IsamParams::reject_worse_relinearizations`]): the step was then an
+    /// ordinary incremental one.
+    #[serde(default)]
+    pub relinearization_rejected: bool,
     /// Givens rotations applied (0 in batch steps).
     pub givens_rotations: usize,
     /// Structural nonzeros of R after the step.
@@ -45,6 +53,18 @@ impl UpdateStats {
         self.seconds_linearize += part.seconds_linearize;
         self.seconds_givens += part.seconds_givens;
         self.seconds_total += part.seconds_total;
+    }
+}
+
+impl UpdateStats {
+    /// Add the work of a further batch step of the same step (the dog leg's final steps).
+    pub fn include_batch(&mut self, more: &UpdateStats) {
+        self.include_part(more);
+        self.rejected_steps += more.rejected_steps;
+        self.seconds_ordering += more.seconds_ordering;
+        self.seconds_factor += more.seconds_factor;
+        self.seconds_solve += more.seconds_solve;
+        self.nnz_r = more.nnz_r;
     }
 }
 

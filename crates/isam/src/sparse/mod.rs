@@ -36,6 +36,7 @@
 
 pub(crate) mod cholesky;
 pub(crate) mod givens;
+mod product;
 pub(crate) mod qr;
 mod reconstruct;
 mod simd;
@@ -219,7 +220,7 @@ impl SqrtInformation {
     }
 
     /// The θ indices of row `k`'s off-diagonal panel columns.
-    fn compute_theta_index(&self, k: usize) -> Vec<u32> {
+    pub(super) fn compute_theta_index(&self, k: usize) -> Vec<u32> {
         let mut index = Vec::new();
         fill_theta_index(&self.rows[k], &self.scalar_offsets, &mut index);
         index
