@@ -12,7 +12,7 @@ benchmarks of pose-graph solvers from a poor start.
 `generate` writes DIR/manhattan-sigma{S}-seed{N}.txt (bit-reproducible: Python's Mersenne Twister
 seeded per file). `table` generates the files (into a temporary directory unless --out is given),
 runs each of: incremental Gauss-Newton, incremental dog leg, batch LM from odometry, batch LM from
-chordal, with the isam CLI (default: target/release/isam), and prints a Markdown table of the final
+chordal, batch dog leg from chordal, with the isam CLI (default: target/release/isam), and prints a Markdown table of the final
 normalized chi2, the wall time and any error. With --isam17, Kaess's iSAM 1.7 (its default mode and
 its dog leg mode -P) is run on the same files side by side.
 """
@@ -75,6 +75,7 @@ RUNS = [
     ("incremental dog leg", ["--method", "dogleg"]),
     ("batch LM, odometry", ["--batch", "--method", "lm", "--init", "odometry"]),
     ("batch LM, chordal", ["--batch", "--method", "lm", "--init", "chordal"]),
+    ("batch dog leg, chordal", ["--batch", "--method", "dogleg", "--init", "chordal"]),
 ]
 
 

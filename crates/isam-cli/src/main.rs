@@ -11,7 +11,7 @@ mod stream;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use isam::io::{self, Format};
-use isam::runner::{run_batch, run_incremental_with, IncrementalOptions};
+use isam::runner::{run_batch_from, run_incremental_with, IncrementalOptions};
 use isam::{BatchParams, IsamParams, Method};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -86,6 +86,11 @@ impl FormatArg {
     }
 }
 
+/// `--init`: an [`isam::runner::Initialization`] by its name.
+fn parse_init(s: &str) -> Result<isam::runner::Initialization, String> {
+    s.parse().map_err(|e: isam::Error| e.to_string())
+}
+
 /// `--method`: a [`Method`] by its name (the library's one mapping).
 fn parse_method(s: &str) -> Result<Method, String> {
     s.parse().map_err(|e: isam::Error| e.to_string())
@@ -122,6 +127,12 @@ struct RunArgs {
     /// Default gn.
     #[arg(long, value_parser = parse_method)]
     method: Option<Method>,
+    /// Batch: initial values: odometry (dead reckoning), file (the file's vertices), chordal
+    /// (rotations first by chordal relaxation, then translations; landmarks from their first
+    /// sighting) or incremental (an incremental run's estimate). Default: the file's vertices when
+    /// it has them, else dead reckoning.
+    #[arg(long, value_name = "INIT", value_parser = parse_init, requires = "batch")]
+    init: Option<isam::runner::Initialization>,
     /// Force the input format (default: detected from the content).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
@@ -327,7 +338,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             },
             ..BatchParams::default()
         };
-        let mut run = run_batch(&dataset, &params).map_err(|e| e.to_string())?;
+        let mut run = run_batch_from(&dataset, &params, args.init).map_err(|e| e.to_string())?;
         run.stats.read_seconds = read_seconds;
         run.stats.trajectory_error = trajectory_error(&args.ground_truth, &run.values)?;
         if !args.quiet {

@@ -25,15 +25,28 @@ fn header(s: &RunStats) {
     );
 }
 
+/// What stopped a batch optimizer, as a reader wants it.
+fn stop_sentence(b: &isam::solver::BatchStats) -> String {
+    use isam::solver::StopReason::*;
+    match b.stop_reason {
+        AbsoluteTolerance => "converged (chi2 below the absolute tolerance)".into(),
+        RelativeDecrease => "converged (relative decrease below tolerance)".into(),
+        StepSize => "converged (step below tolerance)".into(),
+        ZeroGradient => "converged (zero gradient)".into(),
+        MaxIterations => "NOT converged: iteration limit reached (raise --max-iterations)".into(),
+        NoDecrease => "NOT converged: stalled, no step lowers chi2 (try --init chordal or another --method)".into(),
+    }
+}
+
 /// Summary of a batch run.
 pub fn print_batch(run: &BatchRun) {
     let s = &run.stats;
     header(s);
     println!(
-        "batch {}: {} iterations{}, chi2 {:.6} -> {:.6}, normalized chi2 {:.6}",
+        "batch {}: {} iterations, {}, chi2 {:.6} -> {:.6}, normalized chi2 {:.6}",
         s.method.map_or("isam", |m| m.name()),
         s.iterations,
-        if s.converged { "" } else { " (iteration limit)" },
+        stop_sentence(&run.batch),
         s.initial_chi2,
         s.chi2,
         s.normalized_chi2

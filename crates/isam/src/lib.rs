@@ -53,6 +53,7 @@ pub mod evaluation;
 pub mod factors;
 pub mod files;
 pub mod geometry;
+pub mod initialization;
 pub mod io;
 pub mod key;
 pub mod noise;

@@ -34,6 +34,7 @@ const LAYERS: &[(&str, usize)] = &[
     ("covariance", 7),
     ("evaluation", 7),
     ("simulation", 7),
+    ("initialization", 7),
     ("association", 8),
     ("runner", 9),
 ];

@@ -141,6 +141,14 @@ impl Dataset {
         Ok(values)
     }
 
+    /// Initial values by dead reckoning alone: every variable derived while replaying the entries in
+    /// order ([`Entry::initialize`]), the file's vertex values ignored.
+    pub fn dead_reckoning(&self) -> Result<Values> {
+        let mut values = Values::new();
+        replay(&self.path, &self.entries, &mut values)?;
+        Ok(values)
+    }
+
     /// Number of distinct pose keys the entries use.
     pub fn num_poses(&self) -> usize {
         self.distinct(|k| k.is_pose())

@@ -96,6 +96,15 @@ pub struct RunStats {
     pub iterations: usize,
     /// Whether the batch optimizer met a convergence criterion.
     pub converged: bool,
+    /// Batch: where the solve started (`None`: the file's vertices or dead reckoning).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub initialization: Option<Initialization>,
+    /// Batch: seconds computing the initial values (part of `total_seconds`).
+    #[serde(default)]
+    pub initialization_seconds: f64,
+    /// Batch: what stopped the optimizer ([`crate::solver::StopReason`]).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub stop_reason: Option<crate::solver::StopReason>,
     /// Wall-clock seconds of the solve (reading the file excluded).
     pub total_seconds: f64,
     /// Incremental steps (0 for batch).
@@ -285,11 +294,77 @@ pub fn build_graph(dataset: &Dataset, initial: &Values) -> Result<FactorGraph> {
     Ok(graph)
 }
 
+/// Where a batch solve starts ([`run_batch_from`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Initialization {
+    /// Dead reckoning: the measurements composed in file order ([`Dataset::dead_reckoning`]),
+    /// the file's vertex values ignored.
+    Odometry,
+    /// The file's vertex values (g2o and TORO files have them), dead reckoning for variables
+    /// without one; an error for a file without vertices.
+    File,
+    /// Rotations first by chordal relaxation, then translations by one linear solve, landmarks from
+    /// their first sighting ([`crate::initialization::chordal`]).
+    Chordal,
+    /// The estimate of an incremental run with the default parameters.
+    Incremental,
+}
+
+impl Initialization {
+    /// Every initialization, in the order of their names in messages.
+    pub const ALL: [Initialization; 4] = [Initialization::Odometry, Initialization::File, Initialization::Chordal, Initialization::Incremental];
+    /// "odometry", "file", "chordal" or "incremental".
+    pub const fn name(self) -> &'static str {
+        match self {
+            Initialization::Odometry => "odometry",
+            Initialization::File => "file",
+            Initialization::Chordal => "chordal",
+            Initialization::Incremental => "incremental",
+        }
+    }
+}
+
+impl std::str::FromStr for Initialization {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Initialization> {
+        Initialization::ALL.into_iter().find(|i| i.name() == s.to_ascii_lowercase()).ok_or_else(|| {
+            let names: Vec<&str> = Initialization::ALL.iter().map(|i| i.name()).collect();
+            Error::InvalidParameter { name: "init", message: format!("unknown initialization '{s}', expected {}", names.join(", ")) }
+        })
+    }
+}
+
+/// The initial values of a batch solve of `dataset` (its graph built from `fallback`, the values
+/// of [`Dataset::initial_values`]).
+fn initial_values(dataset: &Dataset, init: Option<Initialization>) -> Result<Values> {
+    let fallback = dataset.initial_values()?;
+    match init {
+        None => Ok(fallback),
+        Some(Initialization::Odometry) => dataset.dead_reckoning(),
+        Some(Initialization::File) if dataset.vertices.is_empty() => Err(Error::InvalidParameter {
+            name: "init",
+            message: format!("{} has no vertex records to start from: use odometry, chordal or incremental", dataset.path.display()),
+        }),
+        Some(Initialization::File) => Ok(fallback),
+        Some(Initialization::Chordal) => crate::initialization::chordal(&build_graph(dataset, &fallback)?, &fallback),
+        Some(Initialization::Incremental) => Ok(run_incremental(dataset, &IsamParams::default(), |_, _| {})?.solver.estimate()),
+    }
+}
+
 /// Batch optimization of a dataset from its initial values ([`Dataset::initial_values`]).
 pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
+    run_batch_from(dataset, params, None)
+}
+
+/// Batch optimization of a dataset from the initial values `init` gives (`None`: those of
+/// [`Dataset::initial_values`], the file's vertices or dead reckoning). The time to initialize
+/// counts in the run's `total_seconds` and is also given alone (`initialization_seconds`).
+pub fn run_batch_from(dataset: &Dataset, params: &BatchParams, init: Option<Initialization>) -> Result<BatchRun> {
     params.validate()?;
     let start = Instant::now();
-    let initial = dataset.initial_values()?;
+    let initial = initial_values(dataset, init)?;
+    let initialization_seconds = start.elapsed().as_secs_f64();
     let graph = build_graph(dataset, &initial)?;
     let result = optimize(&graph, &initial, params)?;
     let mut stats = base_stats(dataset, &graph);
@@ -301,6 +376,9 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
     stats.nnz_r = result.stats.nnz_r;
     stats.iterations = result.stats.iterations;
     stats.converged = result.stats.converged;
+    stats.stop_reason = Some(result.stats.stop_reason);
+    stats.initialization = init;
+    stats.initialization_seconds = initialization_seconds;
     stats.total_seconds = start.elapsed().as_secs_f64();
     Ok(BatchRun {
         values: result.values,

@@ -3,11 +3,21 @@
 //! Each iteration linearizes every factor at the current values into A, b (paper eqs. 24-31), orders
 //! the variables by block COLAMD (once per call: the pattern does not change), factors AᵀA = RᵀR with
 //! Rᵀd = Aᵀb ([`crate::sparse::cholesky`]) and solves Rδ = d (eq. 9). Gauss-Newton takes δ;
-//! Levenberg-Marquardt damps AᵀA + λ·diag(AᵀA); Powell's dog leg blends δ with the steepest-descent
+//! Levenberg-Marquardt damps AᵀA + λ·diag(AᵀA) (λ by Nielsen's rule); Powell's dog leg blends δ with the steepest-descent
 //! (Cauchy) step α·g, g = Aᵀb, α = |g|²/|Ag|², inside a trust region.
 
 use super::params::{BatchParams, Factorization, Method};
-use super::stats::BatchStats;
+use super::stats::{BatchStats, StopReason};
+
+/// Levenberg-Marquardt steps with λ at most this are Gauss-Newton steps for the convergence tests
+/// (AᵀA + λ·diag(AᵀA) differs from AᵀA by at most 0.1 % on its diagonal).
+const UNDAMPED_LAMBDA: f64 = 1e-3;
+/// A relative decrease below tolerance counts as convergence when the model predicted at most this
+/// many times the tolerance.
+const PREDICTED_FACTOR: f64 = 10.0;
+/// Levenberg-Marquardt damps with λ·clamp((AᵀA)_ii, these bounds).
+const LM_MIN_DIAGONAL: f64 = 1e-6;
+const LM_MAX_DIAGONAL: f64 = 1e32;
 use super::determined::structurally_determined;
 use super::system::{placed_positions, FactorGraph};
 use crate::error::{Error, Result};
@@ -250,24 +260,39 @@ pub(crate) fn optimize_indexed(
     let mut r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
     // x ⊕ δ of each step, swapped with x when accepted
     let mut candidate: Vec<Variable> = Vec::new();
-    let converged_by = |old: f64, new: f64, step: f64| -> bool {
-        new <= params.absolute_tolerance
-            || (old - new).abs() <= params.relative_tolerance * old
-            || step <= params.step_tolerance
+    // The convergence tests of an accepted step. A damped or trust-region-limited step (`full`
+    // false) that barely lowers chi2 or barely moves says the damping holds it back, not that the
+    // minimum is reached: only the absolute test applies to it.
+    // A relative decrease below tolerance is convergence only when the model, too, predicted
+    // little (`predicted`, the decrease the linearized model promised for the step): an actual
+    // decrease far below a large prediction means the model is poor there, not that the minimum is
+    // reached.
+    let converged_by = |old: f64, new: f64, step: f64, full: bool, predicted: f64| -> Option<StopReason> {
+        if new <= params.absolute_tolerance {
+            Some(StopReason::AbsoluteTolerance)
+        } else if full && (old - new).abs() <= params.relative_tolerance * old && predicted <= PREDICTED_FACTOR * params.relative_tolerance * old {
+            Some(StopReason::RelativeDecrease)
+        } else if full && step <= params.step_tolerance {
+            Some(StopReason::StepSize)
+        } else {
+            None
+        }
     };
     match params.method {
         Method::GaussNewton => {
             for _ in 0..params.max_iterations {
                 let delta = solve(graph, &ordering, &r)?;
+                // the model's decrease for the Gauss-Newton step, ‖b‖² - ‖b - Aδ‖² = ‖d‖²
+                let predicted: f64 = r.rhs().iter().map(|v| v * v).sum();
                 retract_all(&ordering, &r, &x, &delta, &mut candidate);
                 std::mem::swap(&mut x, &mut candidate);
                 let new = check_chi2(graph.chi2(&x)?, "after a Gauss-Newton step")?;
                 stats.iterations += 1;
                 stats.chi2_history.push(new);
-                let done = converged_by(chi2, new, max_abs(&delta));
+                let done = converged_by(chi2, new, max_abs(&delta), true, predicted);
                 chi2 = new;
-                if done {
-                    stats.converged = true;
+                if let Some(reason) = done {
+                    stats.stop_reason = reason;
                     break;
                 }
                 lins = linearize_all(graph, &x)?;
@@ -275,35 +300,57 @@ pub(crate) fn optimize_indexed(
             }
         }
         Method::LevenbergMarquardt => {
+            // Nielsen's λ update (Madsen, Nielsen, Tingleff 2004, "Methods for non-linear least
+            // squares problems", 3.2): an accepted step scales λ by max(1/3, 1 - (2ρ - 1)³) with
+            // ρ = actual / predicted decrease, a rejected one by ν, which doubles on each rejection
+            // in a row (starting from `lambda_factor`).
             let mut lambda = params.lambda_initial;
+            let mut nu = params.lambda_factor;
             let mut attempts = 0usize;
+            let damping_diagonal = |lins: &[Linearization]| {
+                let mut d = vec![0.0; r.dim()];
+                for (pos, lin) in positions.iter().zip(lins) {
+                    add_column_norms(&mut d, &r, pos, lin);
+                }
+                d.iter_mut().for_each(|v| *v = v.clamp(LM_MIN_DIAGONAL, LM_MAX_DIAGONAL));
+                d
+            };
+            let mut g = gradient(&lins, &positions, &r);
+            let mut diagonal = damping_diagonal(&lins);
             'outer: while stats.iterations < params.max_iterations {
                 loop {
                     attempts += 1;
-                    let damping = Damping { lambda, min_diagonal: 1e-6, max_diagonal: 1e32 };
+                    let damping = Damping { lambda, min_diagonal: LM_MIN_DIAGONAL, max_diagonal: LM_MAX_DIAGONAL };
                     let step = factor_damped(graph, &ordering, &symbolic, &positions, &lins, damping)
                         .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
                         retract_all(&ordering, &rd, &x, &delta, &mut candidate);
                         let new = graph.chi2(&candidate)?;
-                        if new.is_finite() && new <= chi2 {
+                        // (AᵀA + λD)δ = Aᵀb gives the model's decrease 2δᵀg - δᵀAᵀAδ = δᵀ(g + λDδ)
+                        let predicted: f64 = delta.iter().zip(&g).zip(&diagonal).map(|((d, g), h)| d * (g + lambda * h * d)).sum();
+                        let rho = if predicted > 0.0 && new.is_finite() { (chi2 - new) / predicted } else { -1.0 };
+                        if rho > 0.0 && new <= chi2 {
                             std::mem::swap(&mut x, &mut candidate);
                             stats.iterations += 1;
                             stats.chi2_history.push(new);
-                            let done = converged_by(chi2, new, max_abs(&delta));
+                            let done = converged_by(chi2, new, max_abs(&delta), lambda <= UNDAMPED_LAMBDA, predicted);
                             chi2 = new;
-                            lambda = (lambda / params.lambda_factor).max(1e-15);
+                            lambda = (lambda * (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-15);
+                            nu = params.lambda_factor;
                             lins = linearize_all(graph, &x)?;
-                            if done {
-                                stats.converged = true;
+                            if let Some(reason) = done {
+                                stats.stop_reason = reason;
                                 break 'outer;
                             }
+                            g = gradient(&lins, &positions, &r);
+                            diagonal = damping_diagonal(&lins);
                             break;
                         }
                     }
-                    lambda *= params.lambda_factor;
+                    lambda *= nu;
+                    nu *= 2.0;
                     if lambda > params.lambda_max || attempts > 10 * params.max_iterations {
-                        stats.converged = false; // stalled: no damping gives a decrease
+                        stats.stop_reason = StopReason::NoDecrease; // no damping gives a decrease
                         break 'outer;
                     }
                 }
@@ -319,12 +366,13 @@ pub(crate) fn optimize_indexed(
                 attempts += 1;
                 let g_norm = norm(&g);
                 if g_norm == 0.0 {
-                    stats.converged = true;
+                    stats.stop_reason = StopReason::ZeroGradient;
                     break;
                 }
                 let ag = jacobian_times(&lins, &positions, &r, &g);
                 let alpha = g_norm * g_norm / ag.iter().map(|v| v * v).sum::<f64>().max(f64::MIN_POSITIVE);
                 let gn_norm = norm(&gn);
+                let radius_used = radius;
                 let delta: Vec<f64> = if gn_norm <= radius {
                     gn.clone()
                 } else if alpha * g_norm >= radius {
@@ -357,23 +405,24 @@ pub(crate) fn optimize_indexed(
                     std::mem::swap(&mut x, &mut candidate);
                     stats.iterations += 1;
                     stats.chi2_history.push(new);
-                    let done = converged_by(chi2, new, max_abs(&delta));
+                    let done = converged_by(chi2, new, max_abs(&delta), gn_norm <= radius_used, predicted);
                     chi2 = new;
                     lins = linearize_all(graph, &x)?;
                     r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
-                    if done {
-                        stats.converged = true;
+                    if let Some(reason) = done {
+                        stats.stop_reason = reason;
                         break;
                     }
                     g = gradient(&lins, &positions, &r);
                     gn = solve(graph, &ordering, &r)?;
                 } else if radius < 1e-12 || attempts > 10 * params.max_iterations {
-                    stats.converged = false; // stalled: the trust region collapsed
+                    stats.stop_reason = StopReason::NoDecrease; // the trust region collapsed
                     break;
                 }
             }
         }
     }
+    stats.converged = stats.stop_reason.is_convergence();
     stats.final_chi2 = chi2;
     stats.nnz_r = r.nnz();
     stats.seconds = start.elapsed().as_secs_f64();

@@ -84,7 +84,9 @@ pub struct BatchParams {
     pub step_tolerance: f64,
     /// Initial λ of Levenberg-Marquardt. Default 1e-5.
     pub lambda_initial: f64,
-    /// Factor by which λ grows after a rejected step and shrinks after an accepted one. Default 10.
+    /// Factor by which λ grows after a rejected step, doubled after each further rejection in a row
+    /// (Nielsen's rule; an accepted step scales λ by max(1/3, 1 - (2ρ - 1)³), ρ the ratio of the
+    /// actual to the predicted decrease). Default 2.
     pub lambda_factor: f64,
     /// λ above which Levenberg-Marquardt gives up. Default 1e10.
     pub lambda_max: f64,
@@ -107,7 +109,7 @@ impl Default for BatchParams {
             absolute_tolerance: 1e-12,
             step_tolerance: 1e-9,
             lambda_initial: 1e-5,
-            lambda_factor: 10.0,
+            lambda_factor: 2.0,
             lambda_max: 1e10,
             trust_region_initial: 1.0,
             keep_last_poses: 1,

@@ -142,8 +142,9 @@ pub(crate) struct LinearState {
     #[serde(default = "initial_trust_radius")]
     pub trust_radius: f64,
     /// The dog leg's cost F at the estimate x⁰ ⊕ δ over the first `.0` factors (a cache: later
-    /// factors are added to it as they arrive; dropped by batch steps).
-    #[serde(skip)]
+    /// factors are added to it as they arrive; dropped by batch steps). Saved, so that a resumed
+    /// run sums the same numbers as one that never stopped.
+    #[serde(default)]
     pub cost: Option<(usize, f64)>,
     /// Spare solution buffer (no allocation per solve).
     #[serde(skip)]

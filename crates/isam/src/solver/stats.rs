@@ -79,10 +79,55 @@ pub struct BatchStats {
     pub final_chi2: f64,
     /// chi2 after each iteration.
     pub chi2_history: Vec<f64>,
-    /// Whether a convergence criterion was met (rather than the iteration limit).
+    /// Whether a convergence criterion was met ([`StopReason::is_convergence`]), rather than the
+    /// iteration limit or a stall.
     pub converged: bool,
+    /// What stopped the optimization.
+    #[serde(default)]
+    pub stop_reason: StopReason,
     /// Structural nonzeros of the last R.
     pub nnz_r: usize,
     /// Seconds in total.
     pub seconds: f64,
+}
+
+/// What stopped a batch optimization ([`BatchStats::stop_reason`]). The names are those of the run
+/// statistics' `stop_reason`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// chi2 fell below [`crate::BatchParams::absolute_tolerance`].
+    AbsoluteTolerance,
+    /// An undamped step (Gauss-Newton; Levenberg-Marquardt with λ ≤ 1e-3; a dog-leg step inside its
+    /// trust region) lowered chi2 by less than [`crate::BatchParams::relative_tolerance`] of it.
+    RelativeDecrease,
+    /// The largest component of an undamped step was below [`crate::BatchParams::step_tolerance`].
+    StepSize,
+    /// The gradient Aᵀb is zero (dog leg).
+    ZeroGradient,
+    /// [`crate::BatchParams::max_iterations`] iterations were taken without convergence.
+    #[default]
+    MaxIterations,
+    /// No step lowers chi2 any more: Levenberg-Marquardt's λ passed `lambda_max`, or the dog leg's
+    /// trust region collapsed. A stall, not convergence.
+    NoDecrease,
+}
+
+impl StopReason {
+    /// Whether this is a convergence criterion (not the iteration limit, not a stall).
+    pub const fn is_convergence(self) -> bool {
+        matches!(self, StopReason::AbsoluteTolerance | StopReason::RelativeDecrease | StopReason::StepSize | StopReason::ZeroGradient)
+    }
+
+    /// The name used in the run statistics.
+    pub const fn name(self) -> &'static str {
+        match self {
+            StopReason::AbsoluteTolerance => "absolute_tolerance",
+            StopReason::RelativeDecrease => "relative_decrease",
+            StopReason::StepSize => "step_size",
+            StopReason::ZeroGradient => "zero_gradient",
+            StopReason::MaxIterations => "max_iterations",
+            StopReason::NoDecrease => "no_decrease",
+        }
+    }
 }
