@@ -167,7 +167,7 @@ fn resume_refuses_another_dataset_a_changed_robust_kernel_and_ignored_flags() {
 fn flags_without_effect_are_refused() {
     let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../../datasets/sphere400.txt");
     for args in [
-        vec!["--method", "lm"],
+        vec!["--init", "chordal"],
         vec!["--max-iterations", "5"],
         vec!["--factorization", "qr"],
         vec!["--robust-width", "2"],
@@ -183,4 +183,9 @@ fn flags_without_effect_are_refused() {
         assert!(!out.status.success(), "{args:?} accepted");
         assert!(String::from_utf8_lossy(&out.stderr).contains("required arguments were not provided"), "{args:?}");
     }
+    // a method incremental solves do not have
+    let out = isam(&["run".as_ref(), "-q".as_ref(), "--method".as_ref(), "lm".as_ref(), data.as_ref()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("lm is for batch solves") && err.contains("dogleg"), "{err}");
 }
