@@ -14,6 +14,7 @@ STATS_KEYS = {
     "dataset", "mode", "method", "poses", "landmarks", "factors", "variables", "measurement_rows", "chi2",
     "normalized_chi2", "initial_chi2", "nnz_r", "iterations", "converged", "total_seconds", "steps",
     "batch_steps", "givens_rotations", "partial_solves", "max_step_seconds", "read_seconds", "phase_seconds",
+    "unknowns", "skipped_records", "repaired_records",
 }
 
 
@@ -90,7 +91,7 @@ def test_run_incremental_matches_cli_stats(datasets, tmp_path):
         subprocess.run([cli, "run", str(datasets / "manhattanOlson3500.txt"), "--stats", str(out)], check=True, capture_output=True)
         cs = json.loads(out.read_text())
         assert set(cs) == STATS_KEYS
-        for k in ("poses", "factors", "variables", "measurement_rows", "nnz_r", "steps", "batch_steps", "givens_rotations"):
+        for k in ("poses", "factors", "variables", "unknowns", "measurement_rows", "nnz_r", "steps", "batch_steps", "givens_rotations"):
             assert cs[k] == s[k], k
         assert cs["chi2"] == pytest.approx(s["chi2"], rel=1e-9)
 

@@ -86,6 +86,32 @@ impl FormatArg {
     }
 }
 
+/// `--bad-records`: what to do with a record that is faulty but leaves the rest of the file usable
+/// (the library's [`io::BadRecords`]).
+#[derive(ValueEnum, Clone, Copy, Debug, Default)]
+pub(crate) enum BadRecordsArg {
+    /// Refuse the file, naming the file, the line and what is wrong.
+    #[default]
+    Error,
+    /// Drop such records (and say so on stderr, with the first line numbers).
+    Skip,
+    /// Replace an information matrix that is not positive definite by the nearest positive-definite
+    /// one (Frobenius norm: eigenvalues below 1e-6 of the largest raised to that floor); drop the
+    /// other faulty records, as skip does.
+    Repair,
+}
+
+impl BadRecordsArg {
+    /// The library's policy.
+    pub(crate) fn policy(self) -> io::BadRecords {
+        match self {
+            BadRecordsArg::Error => io::BadRecords::Error,
+            BadRecordsArg::Skip => io::BadRecords::Skip,
+            BadRecordsArg::Repair => io::BadRecords::Repair,
+        }
+    }
+}
+
 /// `--method`: a [`Method`] by its name (the library's one mapping).
 fn parse_method(s: &str) -> Result<Method, String> {
     s.parse().map_err(|e: isam::Error| e.to_string())
@@ -123,6 +149,13 @@ struct RunArgs {
     /// Force the input format (default: detected from the content).
     #[arg(long, value_enum)]
     format: Option<FormatArg>,
+    /// What to do with a record that is faulty but leaves the rest of the file usable: an
+    /// information matrix that is not positive definite (iSAM text: a square-root information
+    /// diagonal entry that is not positive) or has a non-finite entry, a vertex id given twice, an
+    /// edge from a vertex to itself. `skip` and `repair` warn once per kind of fault on stderr
+    /// (count and first lines) and count them in --stats (skipped_records, repaired_records).
+    #[arg(long, value_enum, default_value = "error", value_name = "POLICY")]
+    bad_records: BadRecordsArg,
     /// Batch: factorization of the Gauss-Newton / dog-leg steps.
     #[arg(long, value_enum, default_value = "cholesky", requires = "batch")]
     factorization: FactorizationArg,
@@ -285,8 +318,9 @@ fn progress_bar(total: usize) -> ProgressBar {
 fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
     let format = args.format.map(FormatArg::format);
     let t_read = std::time::Instant::now();
-    let dataset = io::read(&args.file, format).map_err(|e| e.to_string())?;
+    let dataset = io::read_with(&args.file, format, args.bad_records.policy()).map_err(|e| e.to_string())?;
     let read_seconds = t_read.elapsed().as_secs_f64();
+    report::warn_bad_records(&args.file, &dataset.bad_records);
     let mut resume = resume;
     if let (Some(solver), true) = (resume.as_mut(), args.full_back_substitution) {
         // the one parameter a resumed run may change: it affects speed, not the solution
@@ -331,7 +365,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         if !args.quiet {
             report::print_batch(&run);
         }
-        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.graph.factors(), &run.values, &run.stats)?;
+        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.graph.factors(), &run.values, &dataset.vertices, &run.stats)?;
         let covariances = covariance::compute(args.covariances, &run.sqrt_information, &run.ordering, &run.keys)?;
         covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {
@@ -375,7 +409,9 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         if !args.quiet {
             report::print_incremental(&run);
         }
-        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.solver.graph().factors(), &values, &run.stats)?;
+                // with association the file's landmark ids are not the map's: its vertices are not merged
+        let isolated = if args.associate.is_some() { isam::Values::new() } else { dataset.vertices.clone() };
+        report::write_outputs(&args.stats, &args.output, &args.trajectory, matches!(args.trajectory_format, TrajectoryFormat::Kitti), run.solver.graph().factors(), &values, &isolated, &run.stats)?;
         if let Some(path) = &args.per_step {
             report::write_per_step(path, &run.per_step, run.association.as_ref().map(|a| a.seconds.as_slice()))?;
         }

@@ -20,8 +20,8 @@ fn accuracy(s: &RunStats) {
 
 fn header(s: &RunStats) {
     println!(
-        "{}: {} poses, {} landmarks, {} factors (n = {}, m = {})",
-        s.dataset, s.poses, s.landmarks, s.factors, s.variables, s.measurement_rows
+        "{}: {} poses, {} landmarks, {} factors ({} variables, n = {} unknowns, m = {} measurement rows)",
+        s.dataset, s.poses, s.landmarks, s.factors, s.variables, s.unknowns, s.measurement_rows
     );
 }
 
@@ -34,7 +34,7 @@ pub fn print_batch(run: &BatchRun) {
         s.method.map_or("isam", |m| m.name()),
         s.iterations,
         if s.converged { "" } else { " (iteration limit)" },
-        s.initial_chi2,
+        s.initial_chi2.unwrap_or(f64::NAN),
         s.chi2,
         s.normalized_chi2
     );
@@ -75,7 +75,10 @@ fn save(path: &PathBuf, bytes: &[u8]) -> Result<(), String> {
     isam::files::write_atomically(path, bytes).map_err(|e| e.to_string())
 }
 
-/// Write `--stats`, `--output`, `--trajectory` when asked.
+/// Write `--stats`, `--output`, `--trajectory` when asked. `--output` holds `values` and the file's
+/// `isolated` vertices (those no measurement uses, with their file values); the trajectory holds the
+/// estimated poses only.
+#[allow(clippy::too_many_arguments)]
 pub fn write_outputs(
     stats_path: &Option<PathBuf>,
     output: &Option<PathBuf>,
@@ -83,6 +86,7 @@ pub fn write_outputs(
     kitti: bool,
     factors: &[Box<dyn Factor>],
     values: &Values,
+    isolated: &Values,
     stats: &RunStats,
 ) -> Result<(), String> {
     if let Some(path) = stats_path {
@@ -94,7 +98,13 @@ pub fn write_outputs(
     if let Some(path) = output {
         // the solver's own graph and estimate: g2o, or a graph file (every kind) for .json
         let is_graph = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
-        let written = if is_graph { io::write_graph(path, factors, values) } else { io::write_g2o(path, factors, values) };
+        let mut all = values.clone();
+        for (key, value) in isolated.iter() {
+            if !all.contains(key) {
+                all.insert(key, value.clone()).map_err(|e| e.to_string())?;
+            }
+        }
+        let written = if is_graph { io::write_graph(path, factors, &all) } else { io::write_g2o(path, factors, &all) };
         written.map_err(|e| e.to_string())?;
     }
     if let Some(path) = trajectory {
@@ -135,4 +145,27 @@ pub fn write_associations(path: &PathBuf, decisions: &[(usize, isam::Key, isam::
         writeln!(f, "{line},{measured},{},{landmark}", d.name()).map_err(io_err)?;
     }
     save(path, &f)
+}
+
+/// One warning on stderr per kind of faulty record that `--bad-records skip|repair` got past: the
+/// count, what was done and the first line numbers.
+pub fn warn_bad_records(file: &std::path::Path, report: &io::BadRecordReport) {
+    for g in report.groups() {
+        let lines: Vec<String> = g.first_lines.iter().map(|l| l.to_string()).collect();
+        let more = if g.count > g.first_lines.len() { ", ..." } else { "" };
+        let what = match g.action {
+            io::Action::Repaired => " (replaced by the nearest positive-definite matrix)",
+            io::Action::Skipped => "",
+        };
+        eprintln!(
+            "warning: {}: {} {} record{} with {}{what}: line{} {}{more}",
+            file.display(),
+            g.action.name(),
+            g.count,
+            if g.count == 1 { "" } else { "s" },
+            g.fault.describe(),
+            if g.count == 1 { "" } else { "s" },
+            lines.join(", ")
+        );
+    }
 }

@@ -51,6 +51,9 @@ pub struct StreamArgs {
     /// Skip the final batch step at the end of the input.
     #[arg(long)]
     no_final_batch: bool,
+    /// What to do with a faulty record (as for `isam run`): error, skip or repair.
+    #[arg(long, value_enum, default_value = "error", value_name = "POLICY")]
+    bad_records: crate::BadRecordsArg,
 }
 
 /// Run the stream until standard input ends.
@@ -64,7 +67,9 @@ pub fn run(args: StreamArgs) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let solver = Isam::new(params).map_err(|e| e.to_string())?;
     let associating = associate.is_some();
-    let mut stream = RecordStream::new(solver, format, associate, args.covariance == StreamCovariance::Last).map_err(|e| e.to_string())?;
+    let mut stream = RecordStream::new(solver, format, associate, args.covariance == StreamCovariance::Last)
+        .map_err(|e| e.to_string())?
+        .with_bad_records(args.bad_records.policy());
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     for (i, line) in std::io::stdin().lock().lines().enumerate() {
@@ -73,6 +78,8 @@ pub fn run(args: StreamArgs) -> Result<(), String> {
             write_report(&mut out, &report, associating)?;
         }
     }
+    let bad_records = stream.bad_records().clone();
+    crate::report::warn_bad_records(std::path::Path::new("<stdin>"), &bad_records);
     let (last, end) = stream.finish().map_err(|e| e.to_string())?;
     if let Some(report) = last {
         write_report(&mut out, &report, associating)?;
@@ -80,7 +87,8 @@ pub fn run(args: StreamArgs) -> Result<(), String> {
     let chi2 = end.solver.chi2().map_err(|e| e.to_string())?;
     let g = end.solver.graph();
     let dof = g.measurement_rows().saturating_sub(g.dim()).max(1);
-    let summary = serde_json::json!({"final": true, "steps": end.steps, "chi2": chi2, "normalized_chi2": chi2 / dof as f64, "landmarks": end.landmarks});
+    let summary = serde_json::json!({"final": true, "steps": end.steps, "chi2": chi2, "normalized_chi2": chi2 / dof as f64, "landmarks": end.landmarks,
+        "skipped_records": bad_records.skipped(), "repaired_records": bad_records.repaired()});
     writeln!(out, "{summary}").and_then(|_| out.flush()).map_err(|e| format!("<stdout>: {e}"))
 }
 

@@ -332,6 +332,40 @@ pub fn unpack_upper(dim: usize, upper: &[f64], symmetric: bool) -> Result<DMatri
     Ok(m)
 }
 
+/// Floor of [`nearest_positive_definite`], relative to the largest eigenvalue: the repaired
+/// matrix's eigenvalues are at least `REPAIR_EIGENVALUE_FLOOR · λ_max` (condition number at most 10⁶).
+pub const REPAIR_EIGENVALUE_FLOOR: f64 = 1e-6;
+
+/// Whether a symmetric matrix is positive definite in the sense of [`Gaussian::from_information`]
+/// (its Cholesky factorization succeeds).
+pub fn is_positive_definite(m: &DMatrix<f64>) -> bool {
+    check_square_symmetric("information", m).is_ok() && upper_cholesky("information matrix", m).is_ok()
+}
+
+/// The nearest symmetric matrix, in the Frobenius norm, whose eigenvalues are all at least
+/// ε = [`REPAIR_EIGENVALUE_FLOOR`] · λ_max, λ_max the largest eigenvalue of `m`: with the symmetric
+/// eigen-decomposition m = V Λ Vᵀ, the result is V max(Λ, ε) Vᵀ (each eigenvalue below ε raised to
+/// ε; Higham 1988). A positive-definite `m` whose eigenvalues are all above ε is returned unchanged
+/// up to rounding. `m` must be square, finite and symmetric (it is symmetrized as (m + mᵀ)/2 against
+/// rounding); an error if it has no positive eigenvalue (it carries no information to keep).
+pub fn nearest_positive_definite(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    check_square_symmetric("information", m)?;
+    Gaussian::check_dim(m.nrows())?;
+    let sym = (m + m.transpose()) * 0.5;
+    let eig = nalgebra::SymmetricEigen::new(sym);
+    let largest = eig.eigenvalues.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !(largest > 0.0) || !largest.is_finite() {
+        return Err(Error::InvalidInput(format!(
+            "the information matrix has no positive eigenvalue (the largest is {largest:e}): it carries no information to repair"
+        )));
+    }
+    let floor = REPAIR_EIGENVALUE_FLOOR * largest;
+    let clamped = eig.eigenvalues.map(|v| v.max(floor));
+    let v = &eig.eigenvectors;
+    let out = v * DMatrix::from_diagonal(&clamped) * v.transpose();
+    Ok((&out + out.transpose()) * 0.5)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

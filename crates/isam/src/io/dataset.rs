@@ -9,13 +9,16 @@
 //! or an earlier entry), and a landmark must be seen from a known pose; otherwise reading fails with
 //! the line of the first entry that cannot be replayed.
 
+use super::bad_records::{Action, BadRecordReport, BadRecords, Fault};
 use super::lexer::parse_error;
 use super::Format;
 use crate::error::{Error, Result};
 use crate::factors::{self, Factor};
 use crate::geometry::{Pose2, Pose3};
 use crate::key::Key;
-use crate::noise::Gaussian;
+use crate::noise::{nearest_positive_definite, unpack_upper, Gaussian};
+use super::lexer::check_sqrt_diagonal;
+use nalgebra::DMatrix;
 use crate::values::{Values, Variable};
 use std::collections::HashSet;
 use std::ops::Range;
@@ -72,6 +75,8 @@ pub struct Dataset {
     pub vertices: Values,
     /// Whether a stable sort by newest pose id was applied to the file order.
     pub reordered: bool,
+    /// The records skipped or repaired under the reader's [`BadRecords`] policy (empty by default).
+    pub bad_records: BadRecordReport,
 }
 
 fn pose_identity(dimension: usize) -> Variable {
@@ -211,11 +216,23 @@ pub(crate) struct Parsed {
     pub vertices: Values,
     /// Whether the file fixes poses itself (then no gauge prior is added).
     pub has_fix: bool,
+    /// What to do with a faulty record.
+    pub policy: BadRecords,
+    /// What was skipped or repaired.
+    pub report: BadRecordReport,
 }
 
 impl Parsed {
-    pub fn new(format: Format) -> Parsed {
-        Parsed { format, dimension: None, entries: Vec::new(), vertices: Values::new(), has_fix: false }
+    pub fn new(format: Format, policy: BadRecords) -> Parsed {
+        Parsed {
+            format,
+            dimension: None,
+            entries: Vec::new(),
+            vertices: Values::new(),
+            has_fix: false,
+            policy,
+            report: BadRecordReport::default(),
+        }
     }
 
     /// Record the dimension of a record; mixing 2D and 3D records is an error.
@@ -240,18 +257,120 @@ impl Parsed {
         Ok(())
     }
 
-    /// Add a vertex value; a duplicate id is an error at the record.
+    /// Under [`BadRecords::Error`] the error `error` of a record with `fault`; otherwise the record
+    /// is noted as skipped and `Ok(())` returned.
+    fn skip(&mut self, record: &super::lexer::Record<'_>, fault: Fault, error: Error) -> Result<()> {
+        if self.policy == BadRecords::Error {
+            return Err(error);
+        }
+        self.report.note(record.line, fault, Action::Skipped, error.to_string());
+        Ok(())
+    }
+
+    /// Add a vertex value; a duplicate id is an error at the record (or the record is skipped, the
+    /// first value kept, under [`BadRecords::Skip`] / [`BadRecords::Repair`]).
     pub fn vertex(&mut self, record: &super::lexer::Record<'_>, key: Key, value: Variable) -> Result<()> {
         if self.vertices.contains(key) {
-            return Err(record.error(format!("{}: vertex {} is given twice", record.name, key.index())));
+            let error = record.error(format!("{}: vertex {} is given twice", record.name, key.index()));
+            return self.skip(record, Fault::DuplicateVertex, error);
         }
         self.vertices.insert(key, value).map_err(|e| record.wrap(e))
+    }
+
+    /// Fields 1 and 2 as two distinct pose keys; `None` for an edge to itself that the policy skips.
+    pub fn pose_pair(&mut self, record: &super::lexer::Record<'_>) -> Result<Option<(Key, Key)>> {
+        let i = record.id(0)?;
+        let j = record.id(1)?;
+        if i == j {
+            let error = record.error(format!("{}: edge from pose {i} to itself", record.name));
+            self.skip(record, Fault::SelfEdge, error)?;
+            return Ok(None);
+        }
+        Ok(Some((Key::pose(i), Key::pose(j))))
+    }
+
+    /// The `n` numbers of fields `start..start + n`; `None` when one is not finite and the policy
+    /// skips the record (an information matrix with a nan or inf).
+    fn information_fields(&mut self, record: &super::lexer::Record<'_>, start: usize, n: usize) -> Result<Option<Vec<f64>>> {
+        match record.nums(start, n) {
+            Ok(v) => Ok(Some(v)),
+            Err(error) => {
+                let all_numbers = (start..start + n).all(|i| record.fields.get(i).is_some_and(|t| t.parse::<f64>().is_ok()));
+                if !all_numbers {
+                    return Err(error);
+                }
+                self.skip(record, Fault::NonFiniteInformation, error)?;
+                Ok(None)
+            }
+        }
+    }
+
+    /// The information matrix Ω of a record from its `n` fields at `start` (`build` arranges them
+    /// into the symmetric matrix), checked to be positive definite. Under the policy, a faulty one is
+    /// refused, skipped (`None`) or replaced by [`crate::noise::nearest_positive_definite`].
+    pub fn information(
+        &mut self,
+        record: &super::lexer::Record<'_>,
+        start: usize,
+        n: usize,
+        build: impl Fn(&[f64]) -> Result<DMatrix<f64>>,
+    ) -> Result<Option<DMatrix<f64>>> {
+        let Some(values) = self.information_fields(record, start, n)? else { return Ok(None) };
+        let omega = build(&values).map_err(|e| record.wrap(e))?;
+        let error = match Gaussian::from_information(&omega) {
+            Ok(_) => return Ok(Some(omega)),
+            Err(e) => record.wrap(e),
+        };
+        self.repair(record, error, || nearest_positive_definite(&omega))
+    }
+
+    /// The packed upper-triangular square-root information S (`dim` rows) of an iSAM text record
+    /// from its fields at `start`, with a positive diagonal. Under the policy, one with a diagonal
+    /// entry that is not positive is refused, skipped (`None`) or repaired: S' = chol(Ω'), Ω' the
+    /// nearest positive-definite matrix to Ω = SᵀS (for a negative entry Ω itself: only the sign
+    /// changes).
+    pub fn sqrt_information(&mut self, record: &super::lexer::Record<'_>, dim: usize, start: usize) -> Result<Option<Vec<f64>>> {
+        let n = dim * (dim + 1) / 2;
+        let Some(s) = self.information_fields(record, start, n)? else { return Ok(None) };
+        let error = match check_sqrt_diagonal(record, dim, &s, start) {
+            Ok(()) => return Ok(Some(s)),
+            Err(e) => e,
+        };
+        let repaired = self.repair(record, error, || {
+            let m = unpack_upper(dim, &s, false)?;
+            nearest_positive_definite(&(m.transpose() * m))
+        })?;
+        let Some(omega) = repaired else { return Ok(None) };
+        let root = Gaussian::from_information(&omega).map_err(|e| record.wrap(e))?.sqrt_information();
+        Ok(Some((0..dim).flat_map(|i| (i..dim).map(move |j| (i, j))).map(|(i, j)| root[(i, j)]).collect()))
+    }
+
+    /// A faulty information matrix (`error` under [`BadRecords::Error`]): skipped, or `repair`ed
+    /// and noted (a repair that fails is an error at the record).
+    fn repair(
+        &mut self,
+        record: &super::lexer::Record<'_>,
+        error: Error,
+        repair: impl FnOnce() -> Result<DMatrix<f64>>,
+    ) -> Result<Option<DMatrix<f64>>> {
+        match self.policy {
+            BadRecords::Error => Err(error),
+            BadRecords::Skip => {
+                self.report.note(record.line, Fault::NotPositiveDefinite, Action::Skipped, error.to_string());
+                Ok(None)
+            }
+            BadRecords::Repair => {
+                let repaired = repair().map_err(|e| record.wrap(e))?;
+                self.report.note(record.line, Fault::NotPositiveDefinite, Action::Repaired, error.to_string());
+                Ok(Some(repaired))
+            }
+        }
     }
 }
 
 /// Order, add the gauge and validate: the common tail of every reader.
 pub(crate) fn assemble(path: PathBuf, parsed: Parsed) -> Result<Dataset> {
-    let Parsed { format, dimension, mut entries, vertices, has_fix } = parsed;
+    let Parsed { format, dimension, mut entries, vertices, has_fix, report, .. } = parsed;
     let fixes_only = entries.iter().all(Entry::is_prior);
     if entries.is_empty() || fixes_only {
         return Err(parse_error(&path, 0, "no measurements in file"));
@@ -271,5 +390,5 @@ pub(crate) fn assemble(path: PathBuf, parsed: Parsed) -> Result<Dataset> {
     }
     // Validate the replay: every variable gets a value from a vertex or by dead reckoning.
     replay(&path, &entries, &mut vertices.clone())?;
-    Ok(Dataset { path, format, dimension, entries, vertices, reordered })
+    Ok(Dataset { path, format, dimension, entries, vertices, reordered, bad_records: report })
 }

@@ -20,7 +20,7 @@
 //! `Key::landmark(id)`.
 
 use super::dataset::{scaled_identity, Entry, Parsed};
-use super::isam_text::pose_pair;
+use super::bad_records::BadRecords;
 use super::lexer::{records, unknown_record, Arity, Record};
 use super::Format;
 use crate::error::Result;
@@ -29,7 +29,6 @@ use crate::geometry::{Point2, Point3, Pose2, Pose3, Rot3};
 use crate::key::Key;
 use crate::noise::{unpack_upper, Gaussian};
 use crate::values::Variable;
-use nalgebra::DMatrix;
 use std::path::Path;
 
 /// The record names read.
@@ -55,8 +54,8 @@ pub const FIX_SQRT_INFORMATION: f64 = 1e6;
 const QUAT_SCALE: f64 = 0.5;
 
 /// Parse g2o text into entries in file order and vertices.
-pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
-    let mut parsed = Parsed::new(Format::G2o);
+pub(crate) fn parse(file: &Path, text: &str, policy: BadRecords) -> Result<Parsed> {
+    let mut parsed = Parsed::new(Format::G2o, policy);
     let mut fixes: Vec<(usize, usize, u64)> = Vec::new(); // (insert position, line, id)
     for (line, name, tokens) in records(text) {
         if IGNORED.contains(&name) {
@@ -103,9 +102,9 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
             }
             "EDGE_SE2" => {
                 parsed.set_dimension(&r, 2)?;
-                let (from, to) = pose_pair(&r)?;
+                let Some((from, to)) = parsed.pose_pair(&r)? else { continue };
                 let z = r.nums(2, 3)?;
-                let noise = information(&r, 3, 5)?;
+                let Some(noise) = information(&mut parsed, &r, 3, 5)? else { continue };
                 parsed.push(&r, factors::BetweenPose2::new(from, to, Pose2::new(z[0], z[1], z[2]), noise))?;
             }
             "EDGE_SE2_XY" => {
@@ -113,16 +112,15 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let pose = Key::pose(r.id(0)?);
                 let landmark = Key::landmark(r.id(1)?);
                 let z = r.nums(2, 2)?;
-                let noise = information(&r, 2, 4)?;
+                let Some(noise) = information(&mut parsed, &r, 2, 4)? else { continue };
                 parsed.push(&r, factors::PosePoint2::new(pose, landmark, Point2::new(z[0], z[1]), noise))?;
             }
             "EDGE_SE3:QUAT" => {
                 parsed.set_dimension(&r, 3)?;
-                let (from, to) = pose_pair(&r)?;
+                let Some((from, to)) = parsed.pose_pair(&r)? else { continue };
                 let z = r.nums(2, 7)?;
                 let measured = pose3(&r, &z)?;
-                let upper = r.nums(9, 21)?;
-                let mut omega = unpack_upper(6, &upper, true).map_err(|e| r.wrap(e))?;
+                let Some(mut omega) = parsed.information(&r, 9, 21, |v| unpack_upper(6, v, true))? else { continue };
                 for i in 0..6 {
                     for j in 0..6 {
                         omega[(i, j)] *= scale(i) * scale(j);
@@ -137,7 +135,7 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let landmark = Key::landmark(r.id(1)?);
                 r.id(2)?;
                 let z = r.nums(3, 3)?;
-                let noise = information(&r, 3, 6)?;
+                let Some(noise) = information(&mut parsed, &r, 3, 6)? else { continue };
                 parsed.push(&r, factors::PosePoint3::new(pose, landmark, Point3::new(z[0], z[1], z[2]), noise))?;
             }
             "FIX" => {
@@ -177,9 +175,9 @@ fn pose3(r: &Record<'_>, v: &[f64]) -> Result<Pose3> {
     Ok(Pose3::new(rotation, Point3::new(v[0], v[1], v[2])))
 }
 
-/// Noise from `dim(dim+1)/2` information entries starting at field index `start`.
-fn information(r: &Record<'_>, dim: usize, start: usize) -> Result<Gaussian> {
-    let upper = r.nums(start, dim * (dim + 1) / 2)?;
-    let omega: DMatrix<f64> = unpack_upper(dim, &upper, true).map_err(|e| r.wrap(e))?;
-    Gaussian::from_information(&omega).map_err(|e| r.wrap(e))
+/// Noise from `dim(dim+1)/2` information entries starting at field index `start`; `None` when the
+/// record is skipped under the reader's [`BadRecords`] policy (a repaired matrix is used as given).
+fn information(parsed: &mut Parsed, r: &Record<'_>, dim: usize, start: usize) -> Result<Option<Gaussian>> {
+    let Some(omega) = parsed.information(r, start, dim * (dim + 1) / 2, |v| unpack_upper(dim, v, true))? else { return Ok(None) };
+    Gaussian::from_information(&omega).map(Some).map_err(|e| r.wrap(e))
 }

@@ -15,7 +15,8 @@
 //! from dead reckoning and a gauge prior at the origin is added on the first pose (iSAM 1.7).
 
 use super::dataset::Parsed;
-use super::lexer::{check_sqrt_diagonal, records, unknown_record, Arity, Record};
+use super::bad_records::BadRecords;
+use super::lexer::{records, unknown_record, Arity, Record};
 use super::Format;
 use crate::error::Result;
 use crate::factors;
@@ -29,18 +30,17 @@ use std::path::Path;
 pub const RECORDS: &[&str] = &["ODOMETRY", "EDGE2", "Constraint2", "LANDMARK", "EDGE3"];
 
 /// Parse iSAM text into entries in file order.
-pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
-    let mut parsed = Parsed::new(Format::Isam);
+pub(crate) fn parse(file: &Path, text: &str, policy: BadRecords) -> Result<Parsed> {
+    let mut parsed = Parsed::new(Format::Isam, policy);
     for (line, name, tokens) in records(text) {
         match name {
             "ODOMETRY" | "EDGE2" | "Constraint2" => {
                 let r = Record::read(file, line, name, tokens, Arity::OneOf(&[11]))?;
                 parsed.set_dimension(&r, 2)?;
-                let (i, j) = pose_pair(&r)?;
+                let Some((i, j)) = parsed.pose_pair(&r)? else { continue };
                 let z = r.nums(2, 3)?;
                 let measured = Pose2::new(z[0], z[1], z[2]);
-                let s = r.nums(5, 6)?;
-                check_sqrt_diagonal(&r, 3, &s, 5)?;
+                let Some(s) = parsed.sqrt_information(&r, 3, 5)? else { continue };
                 let noise = pose2_noise(&s, &measured).map_err(|e| r.wrap(e))?;
                 parsed.push(&r, factors::BetweenPose2::new(i, j, measured, noise))?;
             }
@@ -50,20 +50,18 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
                 let pose = Key::pose(r.id(0)?);
                 let landmark = Key::landmark(r.id(1)?);
                 let z = r.nums(2, 2)?;
-                let s = r.nums(4, 3)?;
-                check_sqrt_diagonal(&r, 2, &s, 4)?;
+                let Some(s) = parsed.sqrt_information(&r, 2, 4)? else { continue };
                 let noise = Gaussian::from_sqrt_information_upper(2, &s).map_err(|e| r.wrap(e))?;
                 parsed.push(&r, factors::PosePoint2::new(pose, landmark, Point2::new(z[0], z[1]), noise))?;
             }
             "EDGE3" => {
                 let r = Record::read(file, line, name, tokens, Arity::OneOf(&[8, 29]))?;
                 parsed.set_dimension(&r, 3)?;
-                let (mut i, mut j) = pose_pair(&r)?;
+                let Some((mut i, mut j)) = parsed.pose_pair(&r)? else { continue };
                 let z = r.nums(2, 6)?;
                 let mut measured = Pose3::new(Rot3::from_ypr(z[5], z[4], z[3]), Point3::new(z[0], z[1], z[2]));
                 let s = if r.len() == 29 {
-                    let s = r.nums(8, 21)?;
-                    check_sqrt_diagonal(&r, 6, &s, 8)?;
+                    let Some(s) = parsed.sqrt_information(&r, 6, 8)? else { continue };
                     unpack_upper(6, &s, false).map_err(|e| r.wrap(e))?
                 } else {
                     DMatrix::identity(6, 6)
@@ -79,16 +77,6 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
         }
     }
     Ok(parsed)
-}
-
-/// Fields 1 and 2 as two distinct pose keys.
-pub(crate) fn pose_pair(r: &Record<'_>) -> Result<(Key, Key)> {
-    let i = r.id(0)?;
-    let j = r.id(1)?;
-    if i == j {
-        return Err(r.error(format!("{}: edge from pose {i} to itself", r.name)));
-    }
-    Ok((Key::pose(i), Key::pose(j)))
 }
 
 /// Noise of an iSAM 2D odometry/loop closure: QR of S·blockdiag(R(θ_z), 1), `upper` the 6 packed

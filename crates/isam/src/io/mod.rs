@@ -16,6 +16,7 @@
 //! - [`writers`]: g2o output; [`graph`]: graph files holding every registered kind (read and
 //!   write); [`trajectory`]: TUM and KITTI trajectories.
 
+pub mod bad_records;
 pub mod dataset;
 pub mod g2o;
 pub mod graph;
@@ -25,6 +26,7 @@ pub mod toro;
 pub mod trajectory;
 pub mod writers;
 
+pub use bad_records::{Action, BadRecord, BadRecordGroup, BadRecordReport, BadRecords, Fault};
 pub use dataset::{gauge_entry, Dataset, Entry};
 pub use trajectory::{write_kitti, write_kitti_to, write_tum, write_tum_to};
 pub use graph::{read_graph, write_graph, Graph};
@@ -113,33 +115,61 @@ pub fn detect_format(text: &str) -> Option<Format> {
 /// with their line set to `line`, and its vertex values. Nothing is sorted, validated for replay
 /// or added (no gauge prior; see [`read`] for whole files). An empty or comment line gives nothing.
 pub fn parse_line(text: &str, format: Format, file: &Path, line: usize) -> Result<(Vec<Entry>, crate::values::Values)> {
+    parse_line_with(text, format, file, line, BadRecords::Error).map(|(entries, vertices, _)| (entries, vertices))
+}
+
+/// [`parse_line`] under a [`BadRecords`] policy: also what was skipped or repaired (its lines set
+/// to `line`).
+pub fn parse_line_with(
+    text: &str,
+    format: Format,
+    file: &Path,
+    line: usize,
+    policy: BadRecords,
+) -> Result<(Vec<Entry>, crate::values::Values, BadRecordReport)> {
     let parsed = match format {
-        Format::Isam => isam_text::parse(file, text),
-        Format::G2o => g2o::parse(file, text),
-        Format::Toro => toro::parse(file, text),
+        Format::Isam => isam_text::parse(file, text, policy),
+        Format::G2o => g2o::parse(file, text, policy),
+        Format::Toro => toro::parse(file, text, policy),
     }
     .map_err(|e| match e {
         Error::Parse { file, message, .. } => Error::Parse { file, line, message },
         other => other,
     })?;
     let entries = parsed.entries.into_iter().map(|e| Entry { line, ..e }).collect();
-    Ok((entries, parsed.vertices))
+    let mut report = parsed.report;
+    for r in &mut report.records {
+        r.line = line;
+    }
+    Ok((entries, parsed.vertices, report))
 }
 
-/// Read a dataset file; `format` `None` detects it from the content.
+/// Read a dataset file; `format` `None` detects it from the content. A faulty record (see
+/// [`bad_records`]) is an error; [`read_with`] can skip or repair such records.
 pub fn read(path: &Path, format: Option<Format>) -> Result<Dataset> {
+    read_with(path, format, BadRecords::Error)
+}
+
+/// [`read`] under a [`BadRecords`] policy; what was skipped or repaired is in
+/// [`Dataset::bad_records`].
+pub fn read_with(path: &Path, format: Option<Format>, policy: BadRecords) -> Result<Dataset> {
     let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
     let text = lexer::decode(path, bytes)?;
-    read_text(path, &text, format)
+    read_text(path, &text, format, policy)
 }
 
 /// Read a dataset from text; `name` is used as its path in errors and [`Dataset::name`]
 /// (`<input>` when empty).
 pub fn read_str(text: &str, name: &str, format: Option<Format>) -> Result<Dataset> {
-    read_text(&lexer::text_path(name), text, format)
+    read_str_with(text, name, format, BadRecords::Error)
 }
 
-fn read_text(path: &Path, text: &str, format: Option<Format>) -> Result<Dataset> {
+/// [`read_str`] under a [`BadRecords`] policy.
+pub fn read_str_with(text: &str, name: &str, format: Option<Format>, policy: BadRecords) -> Result<Dataset> {
+    read_text(&lexer::text_path(name), text, format, policy)
+}
+
+fn read_text(path: &Path, text: &str, format: Option<Format>, policy: BadRecords) -> Result<Dataset> {
     let format = match format.or_else(|| detect_format(text)) {
         Some(f) => f,
         None => {
@@ -155,9 +185,9 @@ fn read_text(path: &Path, text: &str, format: Option<Format>) -> Result<Dataset>
         }
     };
     let parsed = match format {
-        Format::Isam => isam_text::parse(path, text)?,
-        Format::G2o => g2o::parse(path, text)?,
-        Format::Toro => toro::parse(path, text)?,
+        Format::Isam => isam_text::parse(path, text, policy)?,
+        Format::G2o => g2o::parse(path, text, policy)?,
+        Format::Toro => toro::parse(path, text, policy)?,
     };
     dataset::assemble(path.to_path_buf(), parsed)
 }

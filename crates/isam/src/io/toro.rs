@@ -9,7 +9,8 @@
 //! direction); the replay sort orders them.
 
 use super::dataset::Parsed;
-use super::isam_text::{pose3_noise, pose_pair};
+use super::bad_records::BadRecords;
+use super::isam_text::pose3_noise;
 use super::lexer::{records, unknown_record, Arity, Record};
 use super::Format;
 use crate::error::Result;
@@ -25,8 +26,8 @@ use std::path::Path;
 pub const RECORDS: &[&str] = &["VERTEX2", "EDGE2", "VERTEX3", "EDGE3"];
 
 /// Parse TORO text into entries in file order and vertices.
-pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
-    let mut parsed = Parsed::new(Format::Toro);
+pub(crate) fn parse(file: &Path, text: &str, policy: BadRecords) -> Result<Parsed> {
+    let mut parsed = Parsed::new(Format::Toro, policy);
     for (line, name, tokens) in records(text) {
         let arity = match name {
             "VERTEX2" => Arity::OneOf(&[4]),
@@ -49,20 +50,20 @@ pub(crate) fn parse(file: &Path, text: &str) -> Result<Parsed> {
             }
             "EDGE2" => {
                 parsed.set_dimension(&r, 2)?;
-                let (from, to) = pose_pair(&r)?;
+                let Some((from, to)) = parsed.pose_pair(&r)? else { continue };
                 let z = r.nums(2, 3)?;
-                let i = r.nums(5, 6)?; // xx xy yy tt xt yt
-                let omega = DMatrix::from_row_slice(3, 3, &[i[0], i[1], i[4], i[1], i[2], i[5], i[4], i[5], i[3]]);
+                // xx xy yy tt xt yt
+                let arrange = |i: &[f64]| Ok(DMatrix::from_row_slice(3, 3, &[i[0], i[1], i[4], i[1], i[2], i[5], i[4], i[5], i[3]]));
+                let Some(omega) = parsed.information(&r, 5, 6, arrange)? else { continue };
                 let noise = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?;
                 parsed.push(&r, factors::BetweenPose2::new(from, to, Pose2::new(z[0], z[1], z[2]), noise))?;
             }
             "EDGE3" => {
                 parsed.set_dimension(&r, 3)?;
-                let (from, to) = pose_pair(&r)?;
+                let Some((from, to)) = parsed.pose_pair(&r)? else { continue };
                 let z = r.nums(2, 6)?;
                 let measured = ypr_pose(&z);
-                let upper = r.nums(8, 21)?;
-                let omega = unpack_upper(6, &upper, true).map_err(|e| r.wrap(e))?;
+                let Some(omega) = parsed.information(&r, 8, 21, |v| unpack_upper(6, v, true))? else { continue };
                 let s = Gaussian::from_information(&omega).map_err(|e| r.wrap(e))?.sqrt_information();
                 let noise = pose3_noise(&s, &measured).map_err(|e| r.wrap(e))?;
                 parsed.push(&r, factors::BetweenPose3::new(from, to, measured, noise))?;

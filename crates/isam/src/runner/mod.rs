@@ -80,16 +80,23 @@ pub struct RunStats {
     pub landmarks: usize,
     /// Number of factors, priors included.
     pub factors: usize,
-    /// Scalar dimension n of the variables.
+    /// Number of variables (poses, landmarks and any other kind).
     pub variables: usize,
+    /// Scalar dimension n of the variables (the unknowns of the least-squares problem: 3 per
+    /// Pose2, 6 per Pose3, 2 per Point2...).
+    #[serde(default)]
+    pub unknowns: usize,
     /// Scalar measurement rows m, priors included.
     pub measurement_rows: usize,
     /// chi2 = Σ ||S e||² at the result.
     pub chi2: f64,
     /// chi2 / (m - n).
     pub normalized_chi2: f64,
-    /// chi2 at the initial values (batch) .
-    pub initial_chi2: f64,
+    /// chi2 over all factors at the dataset's initial values ([`Dataset::initial_values`]: the file's
+    /// vertices, else dead reckoning), where batch optimization starts; incremental runs compute it
+    /// once at the end for comparison. Absent with data association (its factors are not the file's).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub initial_chi2: Option<f64>,
     /// Structural nonzeros of R's upper triangle at the end.
     pub nnz_r: usize,
     /// Batch: optimizer iterations. Incremental: batch steps (each one Gauss-Newton iteration).
@@ -115,6 +122,14 @@ pub struct RunStats {
     pub read_seconds: f64,
     /// Seconds by phase over the run: linearize, givens, ordering, factor, solve.
     pub phase_seconds: PhaseSeconds,
+    /// Records of the file dropped under [`crate::io::BadRecords::Skip`] / `Repair`
+    /// ([`Dataset::bad_records`]); 0 by default.
+    #[serde(default)]
+    pub skipped_records: usize,
+    /// Records whose information matrix was replaced by the nearest positive-definite one under
+    /// [`crate::io::BadRecords::Repair`]; 0 by default.
+    #[serde(default)]
+    pub repaired_records: usize,
     /// Robust cost Σ ρ(||S e||) at the result, for runs with a robust kernel.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub robust_chi2: Option<f64>,
@@ -229,8 +244,11 @@ fn base_stats(dataset: &Dataset, graph: &FactorGraph) -> RunStats {
         poses: dataset.num_poses(),
         landmarks: dataset.num_landmarks(),
         factors: graph.num_factors(),
-        variables: graph.dim(),
+        variables: graph.num_variables(),
+        unknowns: graph.dim(),
         measurement_rows: graph.measurement_rows(),
+        skipped_records: dataset.bad_records.skipped(),
+        repaired_records: dataset.bad_records.repaired(),
         ..Default::default()
     }
 }
@@ -282,8 +300,8 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
     stats.mode = Mode::Batch;
     stats.method = Some(params.method);
     stats.chi2 = result.stats.final_chi2;
-    stats.initial_chi2 = result.stats.initial_chi2;
-    stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.variables);
+    stats.initial_chi2 = Some(result.stats.initial_chi2);
+    stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.unknowns);
     stats.nnz_r = result.stats.nnz_r;
     stats.iterations = result.stats.iterations;
     stats.converged = result.stats.converged;
@@ -423,7 +441,10 @@ pub fn run_incremental_with(
     if options.robust.is_some() || solver.graph().num_factors() > 0 && (0..solver.graph().num_factors()).any(|f| solver.graph().factor(f).robust_kernel().is_some()) {
         stats.robust_chi2 = Some(solver.robust_chi2()?);
     }
-    stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.variables);
+    stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.unknowns);
+    if options.associate.is_none() {
+        stats.initial_chi2 = initial_chi2(dataset, solver.graph());
+    }
     stats.nnz_r = solver.sqrt_information().nnz();
     stats.iterations = solver.batch_steps();
     stats.converged = true;
@@ -445,6 +466,14 @@ pub fn run_incremental_with(
         association_run
     });
     Ok(IncrementalRun { solver, per_step, association, stats })
+}
+
+/// chi2 of `graph` at the dataset's initial values (vertices, else dead reckoning); `None` if the
+/// graph's variables are not the dataset's (removals) or the chi2 is not finite.
+fn initial_chi2(dataset: &Dataset, graph: &FactorGraph) -> Option<f64> {
+    let initial = dataset.initial_values().ok()?;
+    let x = graph.values_from(&initial).ok()?;
+    graph.chi2(&x).ok().filter(|c| c.is_finite())
 }
 
 /// A resumed checkpoint must have consumed exactly the dataset's first `factors` entries, each as

@@ -9,7 +9,7 @@ use super::online::OnlineRun;
 use crate::association::{AssociationParams, Decision};
 use crate::covariance::Covariances;
 use crate::error::Result;
-use crate::io::{gauge_entry, parse_line, Entry, Format};
+use crate::io::{gauge_entry, parse_line_with, BadRecordReport, BadRecords, Entry, Format};
 use crate::key::Key;
 use crate::solver::Isam;
 use crate::values::{Values, Variable};
@@ -57,6 +57,8 @@ pub struct RecordStream {
     vertices: Values,
     gauge: bool,
     steps: usize,
+    policy: BadRecords,
+    bad_records: BadRecordReport,
 }
 
 impl RecordStream {
@@ -73,7 +75,21 @@ impl RecordStream {
             vertices: Values::new(),
             gauge: false,
             steps: 0,
+            policy: BadRecords::Error,
+            bad_records: BadRecordReport::default(),
         })
+    }
+
+    /// The same stream with a [`BadRecords`] policy for faulty records (default
+    /// [`BadRecords::Error`]: a faulty record is an error of [`RecordStream::push_line`]).
+    pub fn with_bad_records(mut self, policy: BadRecords) -> RecordStream {
+        self.policy = policy;
+        self
+    }
+
+    /// The records skipped or repaired so far.
+    pub fn bad_records(&self) -> &BadRecordReport {
+        &self.bad_records
     }
 
     /// The solver (its state after the last completed step).
@@ -89,7 +105,8 @@ impl RecordStream {
             reports.extend(self.end_step()?);
             return Ok(reports);
         }
-        let (entries, vertices) = parse_line(text, self.format, &self.file, number)?;
+        let (entries, vertices, report) = parse_line_with(text, self.format, &self.file, number, self.policy)?;
+        self.bad_records.records.extend(report.records);
         for (k, v) in vertices.iter() {
             if !self.vertices.contains(k) {
                 self.vertices.insert(k, v.clone())?;
