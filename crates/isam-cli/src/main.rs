@@ -3,6 +3,7 @@
 //! optimized graph as g2o, the trajectory as TUM/KITTI, and plots.
 
 mod covariance;
+mod glyphs;
 mod plot;
 mod report;
 mod simulate;
@@ -300,6 +301,9 @@ fn check_paths(args: &RunArgs, resumed: Option<&std::path::Path>) -> Result<(), 
         }
         isam::files::check_writable(path).map_err(|e| format!("{flag}: {e}"))?;
     }
+    if let Some(path) = &args.plot {
+        plot::check_extension(path)?;
+    }
     Ok(())
 }
 
@@ -369,7 +373,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         let covariances = covariance::compute(args.covariances, &run.sqrt_information, &run.ordering, &run.keys)?;
         covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {
-            plot::draw(path, &run.values, None, &covariances).map_err(|e| format!("{}: {e}", path.display()))?;
+            plot::draw(path, &run.values, None, &covariances)?;
         }
     } else {
         let params = IsamParams {
@@ -423,7 +427,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         let covariances = covariance::compute(args.covariances, run.solver.sqrt_information(), run.solver.ordering(), &keys)?;
         covariance::finish(&args.covariance_out, args.covariances, &covariances)?;
         if let Some(path) = &args.plot {
-            plot::draw(path, &values, Some(&run.per_step), &covariances).map_err(|e| format!("{}: {e}", path.display()))?;
+            plot::draw(path, &values, Some(&run.per_step), &covariances)?;
         }
     }
     Ok(())

@@ -6,41 +6,96 @@ use isam::{Key, Values, Variable};
 use nalgebra::DMatrix;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters_backend::DrawingErrorKind;
+use std::ops::Range;
 use std::path::Path;
 
-type DrawResult = Result<(), Box<dyn std::error::Error>>;
+/// The labels' font: DejaVu Sans, bundled (see `fonts/DejaVuSans-LICENSE`), so that every
+/// character renders the same on every machine.
+static FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 
-/// Draw the map and (if given) the per-step timing side by side.
-/// Draw to `path` (PNG, or SVG by extension), atomically: the picture is rendered beside it under a
-/// hidden temporary name, then moved into place by `isam::files::write_atomically`.
-pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> DrawResult {
-    let target = isam::files::write_target(path)?;
-    let mut name = std::ffi::OsString::from(".");
-    name.push(target.file_name().unwrap_or_default());
-    name.push(format!(".render.{}", std::process::id()));
-    let mut tmp = target.with_file_name(name);
-    if let Some(ext) = target.extension() {
-        tmp.set_extension(ext);
+
+/// A picture format by the extension of `path`: `Some(true)` for SVG, `Some(false)` for PNG,
+/// `None` for anything else.
+pub fn is_svg(path: &Path) -> Option<bool> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("svg") => Some(true),
+        Some("png") => Some(false),
+        _ => None,
     }
-    let drawn = draw_to(&tmp, values, steps, covariances).and_then(|()| Ok(std::fs::read(&tmp)?));
-    let _ = std::fs::remove_file(&tmp);
-    isam::files::write_atomically(path, &drawn?)?;
-    Ok(())
 }
 
-fn draw_to(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> DrawResult {
-    let size = if steps.is_some() { (1600, 800) } else { (900, 800) };
-    let svg = path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("svg")).unwrap_or(false);
-    if svg {
-        let root = SVGBackend::new(path, size).into_drawing_area();
-        draw_on(&root, values, steps, covariances)?;
-        root.present()?;
-    } else {
-        let root = BitMapBackend::new(path, size).into_drawing_area();
-        draw_on(&root, values, steps, covariances)?;
-        root.present()?;
+/// The refusal of a `--plot` path that is neither .png nor .svg (checked before the run).
+pub fn check_extension(path: &Path) -> Result<(), String> {
+    match is_svg(path) {
+        Some(_) => Ok(()),
+        None => Err(format!("--plot {}: a plot is written as PNG or SVG; give a path ending in .png or .svg", path.display())),
     }
-    Ok(())
+}
+
+/// Draw the map and (if given) the per-step timing side by side to `path` (PNG, or SVG by
+/// extension), rendered in memory and then written atomically (`isam::files::write_atomically`).
+/// An error is a sentence: "cannot write the plot PATH: reason".
+pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> Result<(), String> {
+    let fail = |reason: String| format!("cannot write the plot {}: {reason}", path.display());
+    let svg = is_svg(path).ok_or_else(|| fail("the file name must end in .png or .svg".into()))?;
+    register_font().map_err(fail)?;
+    let (width, height) = if steps.is_some() { (1600u32, 800u32) } else { (900u32, 800u32) };
+    let bytes = if svg {
+        let mut text = String::new();
+        {
+            let root = SVGBackend::with_string(&mut text, (width, height)).into_drawing_area();
+            draw_on(&root, values, steps, covariances).and_then(|()| root.present()).map_err(|e| fail(reason(e)))?;
+        }
+        text.into_bytes()
+    } else {
+        let mut pixels = vec![0u8; width as usize * height as usize * 3];
+        {
+            let backend = crate::glyphs::Glyphs::new(BitMapBackend::with_buffer(&mut pixels, (width, height)), FONT).map_err(fail)?;
+            let root = backend.into_drawing_area();
+            draw_on(&root, values, steps, covariances).and_then(|()| root.present()).map_err(|e| fail(reason(e)))?;
+        }
+        let mut png = Vec::new();
+        image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut png), &pixels, width, height, image::ColorType::Rgb8)
+            .map_err(|e| fail(format!("the PNG encoding failed ({e})")))?;
+        png
+    };
+    isam::files::write_atomically(path, &bytes).map_err(|e| match e {
+        isam::Error::Io { source, .. } => fail(source.to_string()),
+        other => fail(other.to_string()),
+    })
+}
+
+/// Register the bundled font as plotters' "sans-serif" (once).
+fn register_font() -> Result<(), String> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err("the bundled font DejaVu Sans cannot be read".into())
+    }
+}
+
+/// A plotters error as the reason of a sentence.
+fn reason<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> String {
+    match e {
+        DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(e)) => format!("drawing failed ({e})"),
+        DrawingAreaErrorKind::BackendError(DrawingErrorKind::FontError(e)) => format!("the labels' font cannot be used ({e})"),
+        DrawingAreaErrorKind::SharingError => "the drawing area was in use twice".into(),
+        DrawingAreaErrorKind::LayoutError => "the picture is too small for its layout".into(),
+    }
+}
+
+/// Ranges around the box `x`, `y` (5% margin) with one metre the same length on both axes of a
+/// plotting area of `width` x `height` pixels: the range that would be drawn denser is widened
+/// about its centre.
+pub fn equal_aspect(x: Range<f64>, y: Range<f64>, width: u32, height: u32) -> (Range<f64>, Range<f64>) {
+    let (w, h) = (f64::from(width.max(1)), f64::from(height.max(1)));
+    let per_pixel = ((x.end - x.start) / w).max((y.end - y.start) / h).max(1e-9) * 1.05;
+    let (cx, cy) = ((x.start + x.end) / 2.0, (y.start + y.end) / 2.0);
+    let (hx, hy) = (per_pixel * w / 2.0, per_pixel * h / 2.0);
+    (cx - hx..cx + hx, cy - hy..cy + hy)
 }
 
 fn draw_on<DB: DrawingBackend>(
@@ -48,10 +103,7 @@ fn draw_on<DB: DrawingBackend>(
     values: &Values,
     steps: Option<&[UpdateStats]>,
     covariances: &[(Key, DMatrix<f64>)],
-) -> DrawResult
-where
-    DB::ErrorType: 'static,
-{
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     let (map_area, time_area) = match steps {
         Some(_) => {
@@ -83,15 +135,21 @@ where
     if all.is_empty() {
         (x0, x1, y0, y1) = (-1.0, 1.0, -1.0, 1.0);
     }
-    // equal aspect
-    let span = (x1 - x0).max(y1 - y0).max(1e-9) * 1.05;
-    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let mut chart = ChartBuilder::on(&map_area)
-        .caption("map", ("sans-serif", 24))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)?;
+    if x1 - x0 < 1e-6 && y1 - y0 < 1e-6 {
+        // a single point: a metre around it
+        (x0, x1, y0, y1) = (x0 - 0.5, x1 + 0.5, y0 - 0.5, y1 + 0.5);
+    }
+    // equal axis scales: a first build (which draws nothing) gives the plotting area's pixel size,
+    // the ranges are widened to it, and the chart is built again with them
+    let map_area = map_area.titled("map", ("sans-serif", 24))?;
+    let builder = || {
+        let mut b = ChartBuilder::on(&map_area);
+        b.margin(10).x_label_area_size(30).y_label_area_size(50);
+        b
+    };
+    let (pw, ph) = builder().build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
+    let (xr, yr) = equal_aspect(x0..x1, y0..y1, pw, ph);
+    let mut chart = builder().build_cartesian_2d(xr, yr)?;
     chart.configure_mesh().disable_mesh().draw()?;
     chart
         .draw_series(LineSeries::new(poses.iter().map(|p| p.1), &BLUE))?
@@ -182,4 +240,29 @@ fn ellipse(value: Option<&Variable>, cov: &DMatrix<f64>) -> Option<Vec<(f64, f64
             })
             .collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_aspect_gives_one_scale_on_both_axes() {
+        for (x, y, w, h) in [(-47.0..43.0, -65.0..30.0, 740, 700), (0.0..20.0, 0.0..5.0, 740, 700), (0.0..1.0, 0.0..100.0, 1500, 300)] {
+            let (xr, yr) = equal_aspect(x.clone(), y.clone(), w, h);
+            let (sx, sy) = ((xr.end - xr.start) / w as f64, (yr.end - yr.start) / h as f64);
+            assert!((sx - sy).abs() < 1e-12 * sx, "{sx} vs {sy} m per pixel");
+            assert!(xr.start <= x.start && xr.end >= x.end && yr.start <= y.start && yr.end >= y.end, "the data must fit");
+        }
+    }
+
+    #[test]
+    fn other_extensions_are_refused_with_a_sentence() {
+        assert_eq!(is_svg(Path::new("a.SVG")), Some(true));
+        assert_eq!(is_svg(Path::new("a.png")), Some(false));
+        for p in ["a.pdf", "a", "a.jpg"] {
+            let e = check_extension(Path::new(p)).unwrap_err();
+            assert!(e.contains(".png or .svg") && e.starts_with("--plot "), "{e}");
+        }
+    }
 }

@@ -152,3 +152,69 @@ fn statistics_count_variables_and_unknowns_and_initial_chi2_is_the_starting_poin
     assert!(stats(&a).get("initial_chi2").is_none());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `--plot`: one metre is the same length on both axes (a 20 m x 5 m rectangle is drawn 4:1, not
+/// stretched to the panel), the labels are text ("trajectory" whole in the SVG), and a format other
+/// than PNG / SVG is refused before the run with a sentence.
+#[test]
+fn plots_have_equal_axis_scales_and_whole_labels() {
+    let d = dir("plot");
+    let file = d.join("rect.g2o");
+    let info = "100 0 0 100 0 400";
+    std::fs::write(
+        &file,
+        format!(
+            "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 20 0 0\nVERTEX_SE2 2 20 5 0\nVERTEX_SE2 3 0 5 0\n\
+             EDGE_SE2 0 1 20 0 0 {info}\nEDGE_SE2 1 2 0 5 0 {info}\nEDGE_SE2 2 3 -20 0 0 {info}\nEDGE_SE2 3 0 0 -5 0 {info}\n"
+        ),
+    )
+    .unwrap();
+    for batch in [true, false] {
+        let svg = d.join("p.svg");
+        let mut args = vec!["run", "-q", file.to_str().unwrap(), "--plot", svg.to_str().unwrap()];
+        if batch {
+            args.push("--batch");
+        }
+        let out = isam(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let labels: Vec<&str> = text
+            .split("<text")
+            .skip(1)
+            .filter_map(|t| t.split_once('>').and_then(|(_, rest)| rest.split_once("</text>")).map(|(label, _)| label.trim()))
+            .collect();
+        assert!(labels.contains(&"trajectory (4 poses)"), "the legend is not whole: {labels:?}");
+        // the trajectory: the blue polyline with the most points
+        let points: Vec<(f64, f64)> = text
+            .split("<polyline")
+            .skip(1)
+            .filter(|p| p.contains("stroke=\"#0000FF\""))
+            .map(|p| {
+                let start = p.find("points=\"").unwrap() + 8;
+                let end = start + p[start..].find('"').unwrap();
+                p[start..end]
+                    .split_whitespace()
+                    .map(|xy| {
+                        let (x, y) = xy.split_once(',').unwrap();
+                        (x.parse().unwrap(), y.parse().unwrap())
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .max_by_key(|p| p.len())
+            .unwrap();
+        let (xs, ys): (Vec<f64>, Vec<f64>) = points.iter().copied().unzip();
+        let span = |v: &[f64]| v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min);
+        let ratio = span(&xs) / span(&ys);
+        assert!((ratio - 4.0).abs() < 0.05, "the 20 m x 5 m rectangle is drawn {} x {} pixels (ratio {ratio})", span(&xs), span(&ys));
+    }
+    let out = isam(&["run", "-q", file.to_str().unwrap(), "--plot", d.join("p.pdf").to_str().unwrap(), "--stats", d.join("s.json").to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("p.pdf: a plot is written as PNG or SVG; give a path ending in .png or .svg"), "{err}");
+    assert!(!d.join("s.json").exists(), "refused after the run");
+    // a PNG is written too
+    let png = d.join("p.png");
+    assert!(isam(&["run", "-q", file.to_str().unwrap(), "--plot", png.to_str().unwrap()]).status.success());
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    std::fs::remove_dir_all(&d).unwrap();
+}
