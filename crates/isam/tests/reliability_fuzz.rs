@@ -20,7 +20,7 @@
 //!
 //! Each test prints its number of executions (see docs/fuzzing.md).
 
-use isam::io::{self, Format};
+use isam::io::{self, BadRecords, Format};
 use isam::runner::run_incremental;
 use isam::{Error, IsamParams};
 use proptest::prelude::*;
@@ -247,6 +247,9 @@ thread_local! {
     /// Executions and successful solves of the test running on this thread.
     static EXECUTIONS: Cell<usize> = const { Cell::new(0) };
     static SOLVED: Cell<usize> = const { Cell::new(0) };
+    /// Reads under `skip` / `repair`, and those that skipped or repaired something.
+    static LENIENT: Cell<usize> = const { Cell::new(0) };
+    static LENIENT_READ: Cell<usize> = const { Cell::new(0) };
 }
 
 fn bump(counter: &'static std::thread::LocalKey<Cell<usize>>) {
@@ -254,11 +257,39 @@ fn bump(counter: &'static std::thread::LocalKey<Cell<usize>>) {
 }
 
 /// The property: parse, and when that succeeds, a short incremental run; never a panic, never a
-/// silently non-finite result.
+/// silently non-finite result. The text is read under every [`BadRecords`] policy: `skip` and
+/// `repair` return a dataset or a parse error too, report only lines of the text, and what they
+/// return solves like any dataset.
 fn check(text: &str, format: Option<Format>) -> Result<(), TestCaseError> {
     bump(&EXECUTIONS);
     let lines = text.lines().count();
-    let dataset = match io::read_str(text, "fuzz.txt", format) {
+    let strict = io::read_str(text, "fuzz.txt", format);
+    let strict_ok = strict.is_ok();
+    check_read(strict, lines)?;
+    for policy in [BadRecords::Skip, BadRecords::Repair] {
+        bump(&LENIENT);
+        let read = io::read_str_with(text, "fuzz.txt", format, policy);
+        if let Ok(d) = &read {
+            if strict_ok {
+                prop_assert!(d.bad_records.is_empty(), "{policy}: a file read strictly has bad records {:?}", d.bad_records);
+                continue; // the same dataset as the strict one, solved already
+            }
+            for r in &d.bad_records.records {
+                prop_assert!(r.line >= 1 && r.line <= lines, "{policy}: bad record at line {} of {lines}", r.line);
+            }
+            if !d.bad_records.is_empty() {
+                bump(&LENIENT_READ);
+            }
+        }
+        check_read(read, lines)?;
+    }
+    Ok(())
+}
+
+/// A read's result: a parse error within the text, or a dataset that a short incremental run
+/// solves to finite values (or refuses).
+fn check_read(read: isam::Result<io::Dataset>, lines: usize) -> Result<(), TestCaseError> {
+    let dataset = match read {
         Ok(d) => d,
         Err(Error::Parse { line, message, .. }) => {
             prop_assert!(!message.is_empty());
@@ -340,10 +371,12 @@ fn fuzz_format(format: Format) {
         .unwrap_or_else(|e| panic!("{format} bytes: {e}"));
     let _ = std::fs::remove_dir_all(&dir);
     eprintln!(
-        "fuzz {format}: {} executions without a failure ({} cases per strategy; {} parsed and solved Ok)",
+        "fuzz {format}: {} executions without a failure ({} cases per strategy; {} solved Ok; also read {} times under skip/repair, {} of them skipping or repairing records)",
         EXECUTIONS.with(Cell::get),
         cases(),
-        SOLVED.with(Cell::get)
+        SOLVED.with(Cell::get),
+        LENIENT.with(Cell::get),
+        LENIENT_READ.with(Cell::get)
     );
 }
 
@@ -386,4 +419,119 @@ fn example_error_messages() {
         let shown: String = message.chars().take(200).collect();
         eprintln!("{what}: {shown}");
     }
+}
+
+/// One seeded mutation of a checkpoint's bytes, and its name for the counts.
+fn mutate_checkpoint(good: &[u8], rng: &mut isam::testing::Rng, strategy: usize) -> Vec<u8> {
+    let mut bad = good.to_vec();
+    let n = bad.len();
+    match strategy {
+        // 1 to 4 bytes xor a non-zero value
+        0 => {
+            for _ in 0..1 + rng.below(4) {
+                let at = rng.below(n);
+                bad[at] ^= 1 + rng.below(255) as u8;
+            }
+        }
+        // truncated anywhere
+        1 => bad.truncate(rng.below(n)),
+        // 1 to 16 bytes inserted: random, or characters that keep the text plausible
+        2 => {
+            let at = rng.below(n + 1);
+            let plausible = b"0123456789 ,.-e\n\"{}[]:";
+            let bytes: Vec<u8> = (0..1 + rng.below(16))
+                .map(|_| if rng.chance(0.5) { plausible[rng.below(plausible.len())] } else { rng.below(256) as u8 })
+                .collect();
+            bad.splice(at..at, bytes);
+        }
+        // 1 to 16 bytes deleted
+        3 => {
+            let at = rng.below(n);
+            let end = (at + 1 + rng.below(16)).min(n);
+            bad.drain(at..end);
+        }
+        // a chunk of the file copied elsewhere
+        4 => {
+            let from = rng.below(n);
+            let chunk: Vec<u8> = bad[from..(from + 1 + rng.below(64)).min(n)].to_vec();
+            let at = rng.below(n + 1);
+            bad.splice(at..at, chunk);
+        }
+        // one digit changed to another (an edited measurement, count or checksum)
+        _ => {
+            let digits: Vec<usize> = (0..n).filter(|&i| bad[i].is_ascii_digit()).collect();
+            let at = digits[rng.below(digits.len())];
+            bad[at] = b'0' + ((bad[at] - b'0' + 1 + rng.below(9) as u8) % 10);
+        }
+    }
+    bad
+}
+
+const CHECKPOINT_STRATEGIES: [&str; 6] = ["byte flips", "truncations", "insertions", "deletions", "splices", "digit edits"];
+
+/// Checkpoints as a fuzzed input (issue 12): seeded mutations of real checkpoint files (Manhattan
+/// after 60 steps, 2D; sphere400 after 30 steps with a Cauchy kernel, 3D), loaded from memory and,
+/// for every tenth, from a file. Every mutated checkpoint is refused with an error, or (when the
+/// mutation left the content the same) loads to the identical solver; nothing panics.
+#[test]
+fn fuzz_checkpoints() {
+    use isam::runner::OnlineRun;
+    use isam::Isam;
+    let data = |name: &str| {
+        io::read(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets").join(name), None).unwrap()
+    };
+    let mut checkpoints = Vec::new();
+    for (name, steps, robust) in [("manhattanOlson3500.txt", 60, None), ("sphere400.txt", 30, Some(isam::factors::RobustKernel::Cauchy(1.0)))] {
+        let d = data(name);
+        let solver = Isam::new(IsamParams { reorder_every: 20, ..IsamParams::default() }).unwrap();
+        let mut online = OnlineRun::new(solver, None, robust).unwrap();
+        for range in d.steps().into_iter().take(steps) {
+            online.step(&d.entries[range], &d.vertices, &d.path).unwrap();
+        }
+        let (solver, _) = online.finish().unwrap();
+        checkpoints.push((name, solver.to_checkpoint_bytes().unwrap()));
+    }
+    let dir = std::env::temp_dir().join(format!("isam-fuzz-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("mutated.ckpt");
+    let mut rng = isam::testing::Rng::new(0x1c4e_c0de);
+    let (mut executions, mut refused, mut identical) = (0usize, 0usize, 0usize);
+    let mut per_strategy = [0usize; 6];
+    for (name, good) in &checkpoints {
+        for (strategy, label) in CHECKPOINT_STRATEGIES.iter().enumerate() {
+            for case in 0..cases() as usize {
+                let bad = mutate_checkpoint(good, &mut rng, strategy);
+                let from_file = case % 10 == 0;
+                let loaded = std::panic::catch_unwind(|| {
+                    if from_file {
+                        std::fs::write(&file, &bad).unwrap();
+                        Isam::load(&file)
+                    } else {
+                        Isam::from_checkpoint_bytes(&bad)
+                    }
+                })
+                .unwrap_or_else(|_| panic!("{name}, {label} case {case}: loading panicked"));
+                executions += 1;
+                per_strategy[strategy] += 1;
+                match loaded {
+                    Err(e) => {
+                        assert!(!e.to_string().is_empty());
+                        refused += 1;
+                    }
+                    Ok(solver) => {
+                        let again = solver.to_checkpoint_bytes().unwrap();
+                        assert!(again == *good, "{name}, {label} case {case}: a mutated checkpoint loaded to a different solver");
+                        identical += 1;
+                    }
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let counts: Vec<String> = CHECKPOINT_STRATEGIES.iter().zip(per_strategy).map(|(l, n)| format!("{n} {l}")).collect();
+    eprintln!(
+        "fuzz checkpoint: {executions} executions without a failure ({}; {refused} refused, {identical} loaded identically)",
+        counts.join(", ")
+    );
+    assert_eq!(refused + identical, executions);
 }
