@@ -218,3 +218,52 @@ fn plots_have_equal_axis_scales_and_whole_labels() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `isam stream --bad-records skip` drops a self edge and counts it in the final line; by default
+/// the stream stops with the record's line.
+#[test]
+fn stream_skips_bad_records_on_request() {
+    use std::io::Write;
+    let input = "ODOMETRY 0 1 1 0 0 10 0 0 10 0 20\nEDGE2 1 1 0 0 0 10 0 0 10 0 20\nODOMETRY 1 2 1 0 0 10 0 0 10 0 20\n";
+    let run = |extra: &[&str]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_isam"))
+            .arg("stream")
+            .args(extra)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+        child.wait_with_output().unwrap()
+    };
+    let out = run(&[]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line 2: EDGE2: edge from pose 1 to itself"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = run(&["--bad-records", "skip"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!((last["final"].as_bool(), last["skipped_records"].as_u64(), last["repaired_records"].as_u64()), (Some(true), Some(1), Some(0)));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("warning: <stdin>: skipped 1 record with an edge from a vertex to itself: line 2"));
+}
+
+/// `isam resume` reads the file under the same --bad-records as the run that wrote the checkpoint;
+/// read strictly, the file is refused at the faulty line.
+#[test]
+fn resume_reads_with_the_same_policy() {
+    let d = dir("resume");
+    let file = d.join("office.g2o");
+    std::fs::write(&file, office()).unwrap();
+    let (f, c) = (file.to_str().unwrap(), d.join("s.ckpt"));
+    let out = isam(&["run", "-q", f, "--bad-records", "repair", "--checkpoint-every", "2", "--checkpoint", c.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = d.join("s.json");
+    let out = isam(&["resume", c.to_str().unwrap(), f, "-q", "--bad-records", "repair", "--stats", s.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(stats(&s)["repaired_records"].as_u64(), Some(1));
+    let out = isam(&["resume", c.to_str().unwrap(), f, "-q"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("office.g2o: line 7:"));
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -3,7 +3,9 @@
 //! [`read`] / [`read_str`] produce a [`Dataset`]: measurements in replay order (see [`dataset`]),
 //! the file's vertex values, and a gauge prior. The format is detected from the content by
 //! [`detect_format`] unless given. Every problem in a file is an [`crate::Error::Parse`] naming the
-//! file and the 1-based line; readers never panic.
+//! file and the 1-based line; readers never panic. [`read_with`] / [`read_str_with`] can instead
+//! skip or repair the faulty records that leave the rest of a file usable ([`bad_records`]), and
+//! report what they did in [`Dataset::bad_records`].
 //!
 //! Keys: pose ids map to [`Key::pose`](crate::key::Key::pose), landmark ids (iSAM `LANDMARK`'s second
 //! id, g2o `VERTEX_XY` / `EDGE_SE2_XY`'s second id, `VERTEX_TRACKXYZ`) to
