@@ -18,7 +18,7 @@ fn manhattan_batch_gn_and_lm_reach_isam17_optimum() {
     for method in [Method::GaussNewton, Method::LevenbergMarquardt, Method::DogLeg] {
         let run = run_batch(&d, &BatchParams { method, ..Default::default() }).unwrap();
         assert_eq!(run.stats.measurement_rows, 5599 * 3);
-        assert_eq!(run.stats.variables, 3500 * 3);
+        assert_eq!((run.stats.variables, run.stats.unknowns), (3500, 3500 * 3));
         // iSAM 1.7 batch: chi2 6532.74, normalized 1.03744 (paper VI-B: 1.0375 at convergence)
         assert!(rel(run.stats.normalized_chi2, 1.03744) < 2e-4, "{method:?}: {}", run.stats.normalized_chi2);
         assert!(rel(run.stats.chi2, 6532.74) < 2e-4, "{method:?}: {}", run.stats.chi2);
@@ -56,7 +56,8 @@ fn victoria_park_lm_and_dogleg_do_not_diverge() {
     for method in [Method::LevenbergMarquardt, Method::DogLeg] {
         let run = run_batch(&d, &BatchParams { method, ..Default::default() }).unwrap();
         let s = &run.stats;
-        assert!(s.chi2.is_finite() && s.chi2 < s.initial_chi2, "{method:?}: {} from {}", s.chi2, s.initial_chi2);
+        let initial = s.initial_chi2.expect("batch runs have an initial chi2");
+        assert!(s.chi2.is_finite() && s.chi2 < initial, "{method:?}: {} from {initial}", s.chi2);
         // every accepted step decreases chi2
         assert!(run.batch.chi2_history.windows(2).all(|w| w[1] <= w[0]), "{method:?}");
     }
