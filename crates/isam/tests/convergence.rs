@@ -69,7 +69,7 @@ fn heavy_orientation_noise_no_false_under_constrained_error_and_the_dog_leg_surv
     let from_odometry = run_batch_from(&dataset, &lm, Some(Initialization::Odometry)).unwrap();
     let dogleg_batch = BatchParams { method: Method::DogLeg, ..BatchParams::default() };
     let from_chordal = run_batch_from(&dataset, &dogleg_batch, Some(Initialization::Chordal)).unwrap();
-    assert!(from_chordal.stats.initial_chi2 < 0.05 * from_odometry.stats.initial_chi2, "chordal starts far lower");
+    assert!(from_chordal.stats.initial_chi2.unwrap() < 0.05 * from_odometry.stats.initial_chi2.unwrap(), "chordal starts far lower");
     assert!(from_chordal.stats.chi2 < from_odometry.stats.chi2);
     assert!(from_chordal.stats.chi2 <= dogleg.stats.chi2 * 1.0005, "batch from chordal {} vs incremental dog leg {}", from_chordal.stats.chi2, dogleg.stats.chi2);
     let reason = from_chordal.stats.stop_reason.unwrap();
