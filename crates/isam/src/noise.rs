@@ -354,7 +354,7 @@ pub fn nearest_positive_definite(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let sym = (m + m.transpose()) * 0.5;
     let eig = nalgebra::SymmetricEigen::new(sym);
     let largest = eig.eigenvalues.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !(largest > 0.0) || !largest.is_finite() {
+    if !largest.is_finite() || largest <= 0.0 {
         return Err(Error::InvalidInput(format!(
             "the information matrix has no positive eigenvalue (the largest is {largest:e}): it carries no information to repair"
         )));
