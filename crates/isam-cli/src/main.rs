@@ -322,7 +322,7 @@ fn progress_bar(total: usize) -> ProgressBar {
 fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
     let format = args.format.map(FormatArg::format);
     let t_read = std::time::Instant::now();
-    let dataset = io::read_with(&args.file, format, args.bad_records.policy()).map_err(|e| e.to_string())?;
+    let dataset = io::read_with(&args.file, format, args.bad_records.policy()).map_err(|e| with_bad_records_hint(e, &args.file, format))?;
     let read_seconds = t_read.elapsed().as_secs_f64();
     report::warn_bad_records(&args.file, &dataset.bad_records);
     let mut resume = resume;
@@ -431,6 +431,19 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// A read error as its message; when the record refused is one that `--bad-records skip` would
+/// drop (the file read again leniently reports that line), the message says so.
+fn with_bad_records_hint(e: isam::Error, file: &std::path::Path, format: Option<Format>) -> String {
+    let message = e.to_string();
+    let isam::Error::Parse { line, .. } = e else { return message };
+    match io::read_with(file, format, io::BadRecords::Skip) {
+        Ok(d) if d.bad_records.records.iter().any(|r| r.line == line) => {
+            format!("{message} (--bad-records skip drops such records, --bad-records repair repairs an information matrix)")
+        }
+        _ => message,
+    }
 }
 
 fn trajectory_error(path: &Option<PathBuf>, values: &isam::Values) -> Result<Option<isam::evaluation::TrajectoryError>, String> {

@@ -45,6 +45,7 @@ fn a_non_positive_definite_record_is_refused_by_default_skipped_or_repaired_on_r
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("office.g2o: line 7:") && err.contains("not positive definite"), "{err}");
+    assert!(err.contains("(--bad-records skip drops such records"), "{err}");
     assert!(!s.exists());
     for (policy, skipped, repaired) in [("skip", 1, 0), ("repair", 0, 1)] {
         let out = isam(&["run", "-q", f, "--bad-records", policy, "--stats", s.to_str().unwrap()]);
@@ -81,7 +82,7 @@ fn duplicate_vertices_and_self_edges_are_skipped_with_one_warning_per_kind() {
     let f = file.to_str().unwrap();
     let out = isam(&["run", "-q", f]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("dup.g2o: line 3: VERTEX_SE2: vertex 1 is given twice"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("dup.g2o: line 3: VERTEX_SE2: vertex 1 is given twice (--bad-records skip"));
     let s = d.join("s.json");
     let o = d.join("o.g2o");
     for policy in ["skip", "repair"] {
