@@ -12,16 +12,44 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// A float vector from any array-like; `want` checks the length.
+/// Why `obj` is not an array of `ndim` dimensions: an `InvalidInputError` (a `ValueError`) when it
+/// is numbers of another shape, a `TypeError` when it is not numbers at all.
+fn not_an_array(obj: &Bound<'_, PyAny>, ndim: usize, what: &str) -> PyErr {
+    let type_name = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+    let shape = obj
+        .py()
+        .import("numpy")
+        .and_then(|np| np.call_method1("asarray", (obj, "float64")))
+        .and_then(|a| a.getattr("shape"))
+        .and_then(|s| s.extract::<Vec<usize>>());
+    match shape {
+        Ok(shape) => invalid(format!(
+            "{what}: expected a {ndim}-D array of numbers, got shape {}",
+            shape_string(&shape)
+        )),
+        Err(_) => PyTypeError::new_err(format!(
+            "{what}: expected a {ndim}-D array-like of numbers, got {type_name}"
+        )),
+    }
+}
+
+fn shape_string(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => format!("({})", shape.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", ")),
+    }
+}
+
+/// A float vector from any array-like; `want` checks the length. A wrong shape or length is an
+/// `InvalidInputError` (a `ValueError`), something that is not numbers a `TypeError`.
 pub fn vector(obj: &Bound<'_, PyAny>, want: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
-    let arr: PyArrayLike1<'_, f64, AllowTypeChange> = obj.extract().map_err(|_| {
-        PyTypeError::new_err(format!("{what}: expected a 1-D array-like of numbers"))
-    })?;
+    let arr: PyArrayLike1<'_, f64, AllowTypeChange> =
+        obj.extract().map_err(|_| not_an_array(obj, 1, what))?;
     let v: Vec<f64> = arr.as_array().iter().copied().collect();
     if let Some(n) = want {
         if v.len() != n {
             return Err(invalid(format!(
-                "{what}: expected {n} numbers, got {}",
+                "{what}: expected {n} numbers (shape ({n},)), got {}",
                 v.len()
             )));
         }
@@ -29,11 +57,10 @@ pub fn vector(obj: &Bound<'_, PyAny>, want: Option<usize>, what: &str) -> PyResu
     Ok(v)
 }
 
-/// A float matrix (row-major values, rows, cols) from any 2-D array-like.
+/// A float matrix (row-major values, rows, cols) from any 2-D array-like (errors as [`vector`]).
 pub fn matrix(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<nalgebra::DMatrix<f64>> {
-    let arr: PyArrayLike2<'_, f64, AllowTypeChange> = obj.extract().map_err(|_| {
-        PyTypeError::new_err(format!("{what}: expected a 2-D array-like of numbers"))
-    })?;
+    let arr: PyArrayLike2<'_, f64, AllowTypeChange> =
+        obj.extract().map_err(|_| not_an_array(obj, 2, what))?;
     let shape = arr.shape();
     let (r, c) = (shape[0], shape[1]);
     let a = arr.as_array();
@@ -79,13 +106,16 @@ pub fn variable(obj: &Bound<'_, PyAny>) -> PyResult<Variable> {
     if let Ok(p) = obj.cast::<Pose3>() {
         return Ok(Variable::new(p.get().inner));
     }
-    let v =
-        vector(obj, None, "value").map_err(|_| {
+    let v = vector(obj, None, "value").map_err(|e| {
+        if e.is_instance_of::<PyTypeError>(obj.py()) {
             PyTypeError::new_err(format!(
-            "a value must be a Pose2, a Pose3 or an array-like of 2 or 3 numbers (a point), got {}",
-            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
-        ))
-        })?;
+                "a value must be a Pose2, a Pose3 or an array-like of 2 or 3 numbers (a point), got {}",
+                obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+            ))
+        } else {
+            e
+        }
+    })?;
     let value = match v.len() {
         2 => Variable::new(Point2::new(v[0], v[1])),
         3 => Variable::new(Point3::new(v[0], v[1], v[2])),
@@ -129,9 +159,7 @@ pub fn dict_to_values(obj: &Bound<'_, PyAny>) -> PyResult<Values> {
         .map_err(|_| PyTypeError::new_err("values must be a dict mapping keys (int) to values"))?;
     let mut values = Values::new();
     for (k, v) in d.iter() {
-        let key = isam::Key(k.extract::<u64>().map_err(|_| {
-            PyTypeError::new_err("keys must be non-negative ints (see isam.X, isam.L, isam.symbol)")
-        })?);
+        let key = key(&k)?;
         values
             .insert(key, variable(&v)?)
             .map_err(crate::errors::to_py)?;
@@ -191,9 +219,44 @@ fn keyed_rows<'py>(
     array2(py, items.len(), width, data)
 }
 
-/// Keys as Python ints.
+/// A key from a Python int: a `TypeError` for anything else, an `InvalidInputError` (a
+/// `ValueError`) for a negative int or one of 2**64 or more.
 pub fn key(obj: &Bound<'_, PyAny>) -> PyResult<isam::Key> {
-    obj.extract::<u64>().map(isam::Key).map_err(|_| {
-        PyTypeError::new_err("a key must be a non-negative int (see isam.X, isam.L, isam.symbol)")
+    if let Ok(k) = obj.extract::<u64>() {
+        return Ok(isam::Key(k));
+    }
+    if obj.is_instance_of::<pyo3::types::PyInt>() {
+        return Err(invalid(format!(
+            "a key must be an int in [0, 2**64), got {obj} (see isam.X, isam.L, isam.symbol)"
+        )));
+    }
+    Err(PyTypeError::new_err(format!(
+        "a key must be a non-negative int (see isam.X, isam.L, isam.symbol), got {}",
+        obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+    )))
+}
+
+/// Keys from any iterable of ints (a list, a tuple, a range, a numpy array...).
+pub fn keys(obj: &Bound<'_, PyAny>) -> PyResult<Vec<isam::Key>> {
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(PyTypeError::new_err("keys must be a sequence of ints, got a str"));
+    }
+    let iter = obj.try_iter().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "keys must be a sequence of ints, got {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+        ))
+    })?;
+    iter.map(|k| {
+        let k = k?;
+        // numpy integers are accepted through __index__
+        match k.extract::<u64>() {
+            Ok(v) => Ok(isam::Key(v)),
+            Err(_) => match k.call_method0("__index__").and_then(|i| i.extract::<u64>()) {
+                Ok(v) => Ok(isam::Key(v)),
+                Err(_) => key(&k),
+            },
+        }
     })
+    .collect()
 }

@@ -22,6 +22,7 @@ pub struct Dataset {
 
 #[pymethods]
 impl Dataset {
+    /// The path the dataset was read from (the `name` given to `loads`).
     #[getter]
     fn path(&self) -> String {
         self.inner.path.display().to_string()
@@ -41,10 +42,12 @@ impl Dataset {
     fn dimension(&self) -> usize {
         self.inner.dimension
     }
+    /// Number of pose variables.
     #[getter]
     fn num_poses(&self) -> usize {
         self.inner.num_poses()
     }
+    /// Number of landmark variables.
     #[getter]
     fn num_landmarks(&self) -> usize {
         self.inner.num_landmarks()
@@ -157,6 +160,12 @@ pub struct RunResult {
     associations: Option<Vec<(usize, u64, &'static str, Option<u64>)>>,
 }
 
+impl RunResult {
+    fn with_values<T>(&self, f: impl FnOnce(&Values) -> PyResult<T>) -> PyResult<T> {
+        f(&self.values)
+    }
+}
+
 #[pymethods]
 impl RunResult {
     /// With `associate=`: one tuple per landmark measurement in arrival order, `(line, measured,
@@ -232,6 +241,31 @@ impl RunResult {
     /// The result: dict key -> value.
     fn estimate<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         values_to_dict(py, &self.values)
+    }
+    /// The result of one variable, of any kind.
+    fn estimate_of<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let k = crate::convert::key(key)?;
+        crate::convert::variable_to_py(py, self.values.at(k).py()?)
+    }
+    /// The result of a Pose2 variable (`KindError`, a `TypeError`, for another kind).
+    fn estimate_pose2<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let k = crate::convert::key(key)?;
+        self.with_values(|values| crate::solver::typed_value(py, values, k, "Pose2"))
+    }
+    /// The result of a Pose3 variable (`KindError`, a `TypeError`, for another kind).
+    fn estimate_pose3<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let k = crate::convert::key(key)?;
+        self.with_values(|values| crate::solver::typed_value(py, values, k, "Pose3"))
+    }
+    /// The result of a Point2 variable as a numpy array (2,) (`KindError`, a `TypeError`, for another kind).
+    fn estimate_point2<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let k = crate::convert::key(key)?;
+        self.with_values(|values| crate::solver::typed_value(py, values, k, "Point2"))
+    }
+    /// The result of a Point3 variable as a numpy array (3,) (`KindError`, a `TypeError`, for another kind).
+    fn estimate_point3<'py>(&self, py: Python<'py>, key: &Bound<'_, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let k = crate::convert::key(key)?;
+        self.with_values(|values| crate::solver::typed_value(py, values, k, "Point3"))
     }
     /// Poses in pose-id order: (N, 3) [x y theta] in 2D, (N, 7) [x y z qx qy qz qw] in 3D.
     fn poses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -335,7 +369,7 @@ pub fn run(
         });
         r.stats.read_seconds = read_seconds;
         let values = r.solver.estimate();
-        let solver = Py::new(py, Isam { inner: r.solver })?;
+        let solver = Py::new(py, Isam::wrap(r.solver))?;
         Ok(RunResult {
             stats: r.stats,
             per_step: r.per_step,

@@ -17,7 +17,7 @@ use pyo3::PyClassInitializer;
 pub struct AnyFactor(pub Box<dyn f::Factor>);
 
 /// The initializer of the factor subclass `subclass` over the base [`Factor`] holding `inner`.
-fn with_base<T: pyo3::PyClass<BaseType = Factor>>(inner: impl f::Factor, subclass: T) -> PyClassInitializer<T> {
+pub(crate) fn with_base<T: pyo3::PyClass<BaseType = Factor>>(inner: impl f::Factor, subclass: T) -> PyClassInitializer<T> {
     PyClassInitializer::from(Factor { inner: AnyFactor(Box::new(inner)) }).add_subclass(subclass)
 }
 
@@ -47,6 +47,8 @@ impl AnyFactor {
             Py::new(py, base.add_subclass(RangeBearingFactor2))?.into_any()
         } else if f::downcast::<f::Bearing2>(plain).is_some() {
             Py::new(py, base.add_subclass(BearingFactor2))?.into_any()
+        } else if crate::custom::measured_of(plain).is_some() {
+            crate::custom::into_py(py, base)?
         } else {
             Py::new(py, base)?.into_any()
         })
@@ -97,6 +99,7 @@ impl Factor {
     fn name(&self) -> String {
         self.inner.as_dyn().name().to_string()
     }
+    /// The noise model (a Gaussian of dimension `dim`).
     #[getter]
     fn noise(&self) -> Gaussian {
         Gaussian {
@@ -104,7 +107,8 @@ impl Factor {
         }
     }
     /// The measurement: a value for priors and between factors, a point (array) for pose-point
-    /// factors, (bearing, range) for RangeBearingFactor2, the bearing for BearingFactor2.
+    /// factors, (bearing, range) for RangeBearingFactor2, the bearing for BearingFactor2, the
+    /// `measured` array for a CustomFactor.
     #[getter]
     fn measured<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let plain = self.inner.as_dyn();
@@ -123,6 +127,8 @@ impl Factor {
             (x.bearing(), x.range()).into_pyobject(py)?.into_any()
         } else if let Some(x) = f::downcast::<f::Bearing2>(plain) {
             x.bearing().into_pyobject(py)?.into_any()
+        } else if let Some(m) = crate::custom::measured_of(plain) {
+            array1(py, m.to_vec())
         } else {
             // any other kind: its saved measurement numbers, if it can be saved
             match isam::registry::save_factor(plain) {
@@ -152,6 +158,21 @@ impl Factor {
         let mut e = self.inner.as_dyn().error(&refs, None).py()?;
         self.inner.as_dyn().noise().whiten_in_place(&mut e);
         Ok(array1(py, e))
+    }
+    /// The unwhitened Jacobians d error / d δ_k at `values`, one (dim, d_k) array per key, for right
+    /// perturbations x_k ⊕ δ_k in the solver's chart (`retract`); what the solver linearizes with
+    /// (numerical for a CustomFactor without jacobian_fn).
+    fn jacobians<'py>(&self, py: Python<'py>, values: &Bound<'_, PyAny>) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        let vars = self.gather(values)?;
+        let refs: Vec<&Variable> = vars.iter().collect();
+        let rows = self.inner.as_dyn().dim();
+        let mut blocks: Vec<Vec<f64>> = refs.iter().map(|v| vec![0.0; rows * v.dim()]).collect();
+        self.inner.as_dyn().error(&refs, Some(&mut blocks)).py()?;
+        blocks
+            .into_iter()
+            .zip(&refs)
+            .map(|(b, v)| crate::convert::array2(py, rows, v.dim(), b))
+            .collect()
     }
     /// ||S (h(x) - z)||².
     fn chi2(&self, values: &Bound<'_, PyAny>) -> PyResult<f64> {

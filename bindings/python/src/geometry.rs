@@ -7,6 +7,24 @@ use nalgebra::{Matrix3, Vector3, Vector6};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
+/// A number for a `repr`: at most 9 decimals, trailing zeros dropped, `-0` and values below
+/// 5e-10 in magnitude printed as `0` (`1`, `0.5`, `-2.25`, `1234.56789`).
+pub fn short(v: f64) -> String {
+    if !v.is_finite() {
+        return v.to_string();
+    }
+    if v.abs() >= 1e15 {
+        return format!("{v:e}");
+    }
+    let s = format!("{v:.9}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" || s.is_empty() {
+        "0".to_string()
+    } else {
+        s.to_string()
+    }
+}
+
 fn finite(vals: &[f64], what: &str) -> PyResult<()> {
     if vals.iter().all(|v| v.is_finite()) {
         Ok(())
@@ -68,10 +86,12 @@ impl Pose2 {
         finite(&isam::Manifold::to_saved(&inner), "Pose2.exp (the result overflows)")?;
         Ok(Pose2 { inner })
     }
+    /// The x coordinate of the position (world frame).
     #[getter]
     fn x(&self) -> f64 {
         self.inner.x()
     }
+    /// The y coordinate of the position (world frame).
     #[getter]
     fn y(&self) -> f64 {
         self.inner.y()
@@ -145,7 +165,10 @@ impl Pose2 {
     fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         array1(py, self.inner.log().iter().copied().collect())
     }
-    /// self ⊕ delta = self * Exp(delta) in the chart the solver uses (tangent order x, y, theta).
+    /// self ⊕ delta, the solver's chart (tangent order x, y, theta, body frame): exactly
+    /// self * Pose2(delta[0], delta[1], delta[2]), i.e. translation t + R (dx, dy) and heading
+    /// theta + dtheta. This is not self * Pose2.exp(delta) (GTSAM's Pose2 retract); the two agree to
+    /// first order in delta, so Jacobians and covariances are the same at delta = 0.
     fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Pose2> {
         let d = vector(delta, Some(3), "Pose2.retract")?;
         finite(&d, "Pose2.retract")?;
@@ -153,7 +176,8 @@ impl Pose2 {
             inner: self.inner.retract(&d),
         })
     }
-    /// The chart coordinates of other around self (inverse of retract).
+    /// The chart coordinates of other around self (inverse of retract): [Rᵀ (t_o - t), wrap(theta_o - theta)],
+    /// i.e. self.between(other) as [x, y, theta] (not its Logmap).
     fn local<'py>(&self, py: Python<'py>, other: &Pose2) -> Bound<'py, PyAny> {
         array1(py, LieGroup::local(&self.inner, &other.inner))
     }
@@ -171,9 +195,9 @@ impl Pose2 {
     fn __repr__(&self) -> String {
         format!(
             "Pose2(x={}, y={}, theta={})",
-            self.inner.x(),
-            self.inner.y(),
-            self.inner.theta()
+            short(self.inner.x()),
+            short(self.inner.y()),
+            short(self.inner.theta())
         )
     }
     fn __getnewargs__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
@@ -203,7 +227,8 @@ fn rot3_from(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Rot3> {
 }
 
 /// A pose in space: rotation R (3x3) and translation t (3,). Tangent order [v; omega]
-/// (translation first, then rotation), perturbed on the right: x ⊕ δ = x * Exp(δ).
+/// (translation first, then rotation; GTSAM's is [omega; v]), perturbed on the right:
+/// x ⊕ [v; omega] = x * Pose3(Exp(omega), v) = (R Exp(omega), t + R v).
 #[pyclass(module = "isam._isam", frozen, eq, from_py_object)]
 #[derive(Clone, PartialEq)]
 pub struct Pose3 {
@@ -315,14 +340,17 @@ impl Pose3 {
         finite(&isam::Manifold::to_saved(&inner), "Pose3.exp (the result overflows)")?;
         Ok(Pose3 { inner })
     }
+    /// The x coordinate of the translation (world frame).
     #[getter]
     fn x(&self) -> f64 {
         self.inner.translation.x
     }
+    /// The y coordinate of the translation (world frame).
     #[getter]
     fn y(&self) -> f64 {
         self.inner.translation.y
     }
+    /// The z coordinate of the translation (world frame).
     #[getter]
     fn z(&self) -> f64 {
         self.inner.translation.z
@@ -395,7 +423,9 @@ impl Pose3 {
     fn log<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
         array1(py, self.inner.log().iter().copied().collect())
     }
-    /// self ⊕ delta (delta = [v; omega], 6 numbers).
+    /// self ⊕ delta, the solver's chart, for delta = [v; omega] (translation first): exactly
+    /// self * Pose3(Exp(omega), v) = (R Exp(omega), t + R v). This is not self * Pose3.exp(delta)
+    /// (GTSAM's Expmap retract, whose tangent order is [omega; v]); the two agree to first order.
     fn retract(&self, delta: &Bound<'_, PyAny>) -> PyResult<Pose3> {
         let d = vector(delta, Some(6), "Pose3.retract")?;
         finite(&d, "Pose3.retract")?;
@@ -403,7 +433,7 @@ impl Pose3 {
             inner: self.inner.retract(&d),
         })
     }
-    /// The chart coordinates of other around self (inverse of retract).
+    /// The chart coordinates of other around self (inverse of retract): [Rᵀ (t_o - t); Log(Rᵀ R_o)].
     fn local<'py>(&self, py: Python<'py>, other: &Pose3) -> Bound<'py, PyAny> {
         array1(py, LieGroup::local(&self.inner, &other.inner))
     }
@@ -421,8 +451,14 @@ impl Pose3 {
         let t = self.inner.translation;
         let q = self.inner.rotation.quaternion();
         format!(
-            "Pose3(t=[{}, {}, {}], q=[{}, {}, {}, {}])",
-            t.x, t.y, t.z, q[0], q[1], q[2], q[3]
+            "Pose3(x={}, y={}, z={}, qx={}, qy={}, qz={}, qw={})",
+            short(t.x),
+            short(t.y),
+            short(t.z),
+            short(q[0]),
+            short(q[1]),
+            short(q[2]),
+            short(q[3])
         )
     }
 }

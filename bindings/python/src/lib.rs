@@ -7,6 +7,7 @@
 //! - [`geometry`] — `Pose2`, `Pose3` (points are numpy arrays)
 //! - [`noise`] — `Gaussian`
 //! - [`factors`] — `Factor` and its subclasses
+//! - [`custom`] — `CustomFactor` (factors written in Python) and its name registry
 //! - [`solver`] — `Isam`, `optimize`, `BatchResult`
 //! - [`dataset`] — `load`, `loads`, `Dataset`, `run`, `RunResult`
 
@@ -19,6 +20,7 @@ use pyo3::prelude::*;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 mod convert;
+mod custom;
 mod dataset;
 mod errors;
 mod factors;
@@ -91,6 +93,10 @@ fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<factors::PosePoint3Factor>()?;
     m.add_class::<factors::RangeBearingFactor2>()?;
     m.add_class::<factors::BearingFactor2>()?;
+    m.add_class::<custom::CustomFactor>()?;
+    custom::register_kind()?;
+    m.add_function(wrap_pyfunction!(custom::register_custom_factor, m)?)?;
+    m.add_function(wrap_pyfunction!(custom::registered_custom_factors, m)?)?;
     m.add_class::<solver::Isam>()?;
     m.add_class::<solver::BatchResult>()?;
     m.add_class::<dataset::Dataset>()?;

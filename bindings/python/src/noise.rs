@@ -68,6 +68,7 @@ impl Gaussian {
             inner: isam::noise::Gaussian::try_unit(dim).py()?,
         })
     }
+    /// The dimension (number of error components).
     #[getter]
     fn dim(&self) -> usize {
         self.inner.dim()
@@ -95,10 +96,16 @@ impl Gaussian {
         Ok(crate::convert::array1(py, e))
     }
     fn __repr__(&self) -> String {
-        format!(
-            "Gaussian(dim={}, sqrt_information={:?})",
-            self.inner.dim(),
-            self.inner.sqrt_information_row_major()
-        )
+        let n = self.inner.dim();
+        let s = self.inner.sqrt_information_row_major();
+        let diagonal = (0..n).all(|i| (0..n).all(|j| i == j || s[i * n + j] == 0.0));
+        if diagonal && n <= 12 {
+            let sigmas: Vec<String> = (0..n).map(|i| crate::geometry::short(1.0 / s[i * n + i])).collect();
+            format!("Gaussian(dim={n}, sigmas=[{}])", sigmas.join(", "))
+        } else if diagonal {
+            format!("Gaussian(dim={n}, diagonal)")
+        } else {
+            format!("Gaussian(dim={n}, correlated)")
+        }
     }
 }

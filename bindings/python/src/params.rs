@@ -95,11 +95,10 @@ pub fn from_kwargs<T: Serialize + DeserializeOwned + Default>(
                 }
                 let i: i128 = val.extract().map_err(|_| type_err("a non-negative int"))?;
                 if i < 0 || i > u64::MAX as i128 {
-                    return Err(crate::errors::to_py(isam::Error::InvalidParameter {
-                        name: "parameter",
-                        message: format!("'{name}' must be a non-negative int, got {i}"),
-                    }))
-                    .map_err(|e| rename_param(kwargs.py(), e, &name));
+                    return Err(crate::errors::invalid_parameter(
+                        &name,
+                        format!("{caller}(): parameter '{name}' must be a non-negative int below 2**64, got {i}"),
+                    ));
                 }
                 Value::from(i as u64)
             }
@@ -111,14 +110,7 @@ pub fn from_kwargs<T: Serialize + DeserializeOwned + Default>(
                 serde_json::Number::from_f64(f)
                     .map(Value::Number)
                     .ok_or_else(|| {
-                        rename_param(
-                            kwargs.py(),
-                            crate::errors::to_py(isam::Error::InvalidParameter {
-                                name: "parameter",
-                                message: format!("'{name}' must be finite, got {f}"),
-                            }),
-                            &name,
-                        )
+                        crate::errors::invalid_parameter(&name, format!("{caller}(): parameter '{name}' must be finite, got {f}"))
                     })?
             }
             Value::String(_) if name == "method" => {
@@ -134,15 +126,17 @@ pub fn from_kwargs<T: Serialize + DeserializeOwned + Default>(
         };
         *slot = new;
     }
-    serde_json::from_value(v).map_err(|e| {
-        crate::errors::to_py(isam::Error::InvalidParameter {
-            name: "parameter",
-            message: format!("{caller}(): {e}"),
-        })
+    serde_json::from_value(v.clone()).map_err(|e| {
+        // name the keyword whose value the struct refuses (a string field with an unknown value)
+        let defaults = serde_json::to_value(T::default()).unwrap_or(Value::Null);
+        let culprit = v.as_object().and_then(|m| {
+            m.iter().find_map(|(k, val)| {
+                let mut one = defaults.clone();
+                one.as_object_mut()?.insert(k.clone(), val.clone());
+                serde_json::from_value::<T>(one).is_err().then(|| k.clone())
+            })
+        });
+        let name = culprit.unwrap_or_else(|| "parameters".to_string());
+        crate::errors::invalid_parameter(&name, format!("{caller}(): parameter '{name}': {e}"))
     })
-}
-
-fn rename_param(py: Python<'_>, e: PyErr, name: &str) -> PyErr {
-    let _ = e.value(py).setattr("name", name);
-    e
 }

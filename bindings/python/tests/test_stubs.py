@@ -62,8 +62,8 @@ def test_stub_signatures_match_runtime():
     for node in tree.body:
         if isinstance(node, ast.FunctionDef):
             rt = _runtime_params(getattr(ext, node.name))
-            if node.name == "optimize":  # **params at runtime, spelled out in the stub (checked below)
-                assert rt == ["factors", "initial", "**params"]
+            if node.name == "optimize":  # **params at runtime, spelled out in the stub and the text signature
+                assert rt == _params(node)
                 continue
             assert _params(node) == rt, node.name
             checked += 1
@@ -81,8 +81,8 @@ def test_stub_signatures_match_runtime():
                     continue
                 target = cls if item.name == "__new__" else getattr(cls, item.name)
                 if item.name == "__new__" and node.name == "Isam":
-                    # **params at runtime; the stub spells out every IsamParams field with its default
-                    assert _runtime_params(cls) == ["**params"]
+                    # **params at runtime; the stub and the text signature spell out every IsamParams field
+                    assert _runtime_params(cls) == _params(item)
                     defaults = {a.arg: ast.literal_eval(d) for a, d in zip(item.args.kwonlyargs, item.args.kw_defaults)}
                     assert defaults == ext.Isam.default_params()
                     continue

@@ -20,22 +20,32 @@ Conventions:
 - **Points** are numpy arrays of shape (2,) or (3,); any array-like of 2 or 3 numbers is accepted
   where a point is expected. ``Point2(x, y)`` and ``Point3(x, y, z)`` build such arrays.
 - **Poses** are ``Pose2(x, y, theta)`` and ``Pose3(rotation, translation)``. Tangent spaces are
-  perturbed on the right (x ⊕ δ = x · Exp(δ)); Pose2 tangent order (x, y, theta), Pose3 [v; omega].
+  perturbed on the right, in the solver's chart: Pose2 ``x ⊕ δ = x · Pose2(δx, δy, δθ)``, Pose3
+  ``x ⊕ [v; ω] = (R·Exp(ω), t + R v)`` — not ``x · Exp(δ)``; the two agree to first order. Pose2
+  tangent order (x, y, theta), Pose3 [v; omega] (GTSAM: [omega; v]; see ``isam.gtsam``).
+- **Typed access**: ``estimate_of(k)`` returns any kind; ``estimate_pose2(k)``, ``estimate_pose3(k)``,
+  ``estimate_point2(k)``, ``estimate_point3(k)`` return one (``KindError`` otherwise).
+- **Factors in Python**: ``CustomFactor(keys, noise, error_fn, jacobian_fn=None)``.
 - **Parameters** are keyword arguments named and defaulted as the fields of the Rust ``IsamParams`` /
   ``BatchParams`` (``Isam.default_params()``, ``default_batch_params()``); an unknown keyword raises
   ``TypeError``, an out-of-range value ``InvalidParameterError``.
-- **Errors** derive from ``IsamError``.
+- **Errors** derive from ``IsamError`` and from the matching built-in: ``VariableError`` is a
+  ``KeyError``, ``FileError`` an ``OSError``, ``InvalidInputError`` / ``InvalidParameterError`` /
+  ``ParseError`` ``ValueError`` subclasses, ``KindError`` a ``TypeError``, ``NumericalError`` an
+  ``ArithmeticError``, ``UnderConstrainedError`` a ``RuntimeError``.
 """
 
 from __future__ import annotations
 
 import numpy as _np
+import numpy.typing as _npt
 
 from ._isam import (
     BatchResult,
     BearingFactor2,
     BetweenFactorPose2,
     BetweenFactorPose3,
+    CustomFactor,
     Dataset,
     Factor,
     FileError,
@@ -44,6 +54,7 @@ from ._isam import (
     InvalidParameterError,
     Isam,
     IsamError,
+    KindError,
     L,
     NumericalError,
     ParseError,
@@ -67,6 +78,8 @@ from ._isam import (
     load,
     loads,
     optimize,
+    register_custom_factor,
+    registered_custom_factors,
     run,
     symbol,
 )
@@ -75,12 +88,12 @@ from ._isam import (
 HAS_COVARIANCE: bool = hasattr(Isam, "marginal_covariance")
 
 
-def Point2(x: float, y: float) -> _np.ndarray:
+def Point2(x: float, y: float) -> _npt.NDArray[_np.float64]:
     """A planar point as a numpy array of shape (2,)."""
     return _np.array([x, y], dtype=float)
 
 
-def Point3(x: float, y: float, z: float) -> _np.ndarray:
+def Point3(x: float, y: float, z: float) -> _npt.NDArray[_np.float64]:
     """A point in space as a numpy array of shape (3,)."""
     return _np.array([x, y, z], dtype=float)
 
@@ -90,6 +103,7 @@ __all__ = [
     "BearingFactor2",
     "BetweenFactorPose2",
     "BetweenFactorPose3",
+    "CustomFactor",
     "Dataset",
     "Factor",
     "FileError",
@@ -99,6 +113,7 @@ __all__ = [
     "InvalidParameterError",
     "Isam",
     "IsamError",
+    "KindError",
     "L",
     "NumericalError",
     "ParseError",
@@ -124,6 +139,8 @@ __all__ = [
     "load",
     "loads",
     "optimize",
+    "register_custom_factor",
+    "registered_custom_factors",
     "run",
     "symbol",
 ]
