@@ -314,12 +314,15 @@ impl SaveFactor for PyFactor {
             .map(|&b| if (0.0..=255.0).contains(&b) && b.fract() == 0.0 { Ok(b as u8) } else { Err(bad()) })
             .collect::<isam::Result<_>>()?;
         let name = String::from_utf8(bytes).map_err(|_| bad())?;
-        let callbacks = lookup(&name).ok_or_else(|| {
-            isam::Error::InvalidInput(format!(
+        let Some(callbacks) = lookup(&name) else {
+            let message = format!(
                 "the checkpoint holds CustomFactor '{name}' on {}, but no function is registered under that name in this process: call isam.register_custom_factor('{name}', error_fn, jacobian_fn) before Isam.load",
                 keys_string(keys)
-            ))
-        })?;
+            );
+            // raised as this InvalidInputError, not as the damaged-checkpoint error that carries it out
+            crate::errors::stash_callback_error(&message, invalid(message.clone()));
+            return Err(isam::Error::InvalidInput(message));
+        };
         Python::attach(|py| PyFactor::build(py, keys.to_vec(), noise, m.numbers[n + 1..].to_vec(), callbacks, Some(name)))
             .map_err(|e| isam::Error::InvalidInput(format!("CustomFactor: {e}")))
     }
