@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ def main() -> None:
         # Step by step through the Python API: a step per new pose, as isam.run does.
         solver = isam.Isam()
         factors = data.factors()
-        per_step = []
+        per_step: Any = []  # a list of update() dicts here, a dict of arrays from isam.run
         for start, end in data.steps()[: args.steps]:
             for f in factors[start:end]:
                 known = set(solver.keys())
@@ -41,9 +42,9 @@ def main() -> None:
                     if isinstance(f, isam.PriorFactor):
                         solver.add_variable(k, f.measured)
                     elif isinstance(f, isam.BetweenFactorPose2):
-                        solver.add_variable(k, solver.estimate_of(f.keys[0]) * f.measured)
+                        solver.add_variable(k, solver.estimate_pose2(f.keys[0]) * f.measured)
                     else:  # landmark seen from a known pose
-                        solver.add_variable(k, solver.estimate_of(f.keys[0]).transform_from(f.measured))
+                        solver.add_variable(k, solver.estimate_pose2(f.keys[0]).transform_from(f.measured))
                 solver.add_factor(f)
             per_step.append(solver.update())
         solver.finish()
@@ -51,13 +52,13 @@ def main() -> None:
         print(f"{len(per_step)} steps: chi2 {solver.chi2():.3f}, normalized {solver.normalized_chi2():.4f}")
     else:
         result = isam.run(data)
+        assert result.solver is not None  # incremental runs keep their solver
         solver = result.solver
         per_step = result.per_step
         poses, lms = result.poses(), result.landmarks()
         s = result.stats
         print(f"{s['poses']} poses, {s['landmarks']} landmarks, {s['steps']} steps in {s['total_seconds']:.2f} s, "
               f"normalized chi2 {s['normalized_chi2']:.4f}, nnz(R) {s['nnz_r']}")
-    assert solver is not None
     last = max(k for k in solver.keys() if isam.key_char(k) == "x")
     print(f"marginal covariance of {isam.key_name(last)}:\n{np.array2string(solver.marginal_covariance(last), precision=5)}")
     landmark_keys = sorted(k for k in solver.keys() if isam.key_char(k) == "l")

@@ -36,7 +36,7 @@ def main() -> None:
     for i in range(1, len(truth)):
         z = truth[i - 1].between(truth[i]).retract(rng.normal(0.0, odo_sigmas))
         # initialize the new pose by composing the measurement onto the current estimate
-        guess = solver.estimate_of(isam.X(i - 1)) * z
+        guess = solver.estimate_pose2(isam.X(i - 1)) * z
         solver.add_variable(isam.X(i), guess)
         solver.add_factor(isam.BetweenFactorPose2(isam.X(i - 1), isam.X(i), z, odo_noise))
         if i >= 20:  # second lap: loop closure to the pose of the first lap
