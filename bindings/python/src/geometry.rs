@@ -131,6 +131,7 @@ impl Pose2 {
             inner: self.inner.between(&other.inner),
         }
     }
+    /// self^-1: the world frame seen from this pose.
     fn inverse(&self) -> Pose2 {
         Pose2 {
             inner: self.inner.inverse(),
@@ -384,16 +385,19 @@ impl Pose3 {
         let q = self.inner.rotation.quaternion();
         array1(py, vec![t.x, t.y, t.z, q[0], q[1], q[2], q[3]])
     }
+    /// self * other.
     fn compose(&self, other: &Pose3) -> Pose3 {
         Pose3 {
             inner: self.inner.compose(&other.inner),
         }
     }
+    /// self^-1 * other: other in the frame of self.
     fn between(&self, other: &Pose3) -> Pose3 {
         Pose3 {
             inner: self.inner.between(&other.inner),
         }
     }
+    /// self^-1: the world frame seen from this pose.
     fn inverse(&self) -> Pose3 {
         Pose3 {
             inner: self.inner.inverse(),
