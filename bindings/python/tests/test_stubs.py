@@ -100,5 +100,7 @@ def test_optimize_stub_defaults_are_the_rust_defaults():
 
 @pytest.mark.skipif(importlib.util.find_spec("mypy") is None, reason="mypy not installed")
 def test_mypy_stubtest():
-    r = subprocess.run([sys.executable, "-m", "mypy.stubtest", "isam", "--ignore-missing-stub"], capture_output=True, text=True)
+    # isam.gtsam imports only with gtsam installed: the whole package then, else the compiled module
+    module = "isam" if importlib.util.find_spec("gtsam") is not None else "isam._isam"
+    r = subprocess.run([sys.executable, "-m", "mypy.stubtest", module, "--ignore-missing-stub"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr

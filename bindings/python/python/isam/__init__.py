@@ -37,6 +37,10 @@ Conventions:
 
 from __future__ import annotations
 
+from typing import Any as _Any
+from typing import Mapping as _Mapping
+from typing import Sequence as _Sequence
+
 import numpy as _np
 import numpy.typing as _npt
 
@@ -88,6 +92,22 @@ from ._isam import (
 HAS_COVARIANCE: bool = hasattr(Isam, "marginal_covariance")
 
 
+def from_gtsam(graph: _Any, values: _Any) -> "tuple[list[Factor], dict[int, _Any]]":
+    """isam factors and initial values from a ``gtsam.NonlinearFactorGraph`` and ``gtsam.Values``
+    (needs the gtsam package; see :mod:`isam.gtsam`)."""
+    from . import gtsam as bridge
+
+    return bridge.from_gtsam(graph, values)
+
+
+def to_gtsam(factors: "_Sequence[Factor]", values: "_Mapping[int, _Any]") -> "tuple[_Any, _Any]":
+    """``(gtsam.NonlinearFactorGraph, gtsam.Values)`` from isam factors and an estimate (needs the
+    gtsam package; see :mod:`isam.gtsam`)."""
+    from . import gtsam as bridge
+
+    return bridge.to_gtsam(factors, values)
+
+
 def Point2(x: float, y: float) -> _npt.NDArray[_np.float64]:
     """A planar point as a numpy array of shape (2,)."""
     return _np.array([x, y], dtype=float)
@@ -133,6 +153,7 @@ __all__ = [
     "__version__",
     "conservative_landmark_covariance",
     "default_batch_params",
+    "from_gtsam",
     "key_char",
     "key_index",
     "key_name",
@@ -143,4 +164,5 @@ __all__ = [
     "registered_custom_factors",
     "run",
     "symbol",
+    "to_gtsam",
 ]
