@@ -65,13 +65,16 @@ def test_typing_check_runs() -> None:
 
 @pytest.mark.skipif(importlib.util.find_spec("mypy") is None, reason="mypy not installed (pip install './bindings/python[test]')")
 def test_mypy_strict(checked_files: list[str]) -> None:
-    # gtsam has no type information: the side-by-side scripts import it untyped
-    r = subprocess.run(
-        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", "--cache-dir", os.devnull, "--scripts-are-modules",
-         "--disable-error-code", "import-untyped", "--disable-error-code", "import-not-found", *checked_files],
-        capture_output=True, text=True, timeout=600,
-    )
-    assert r.returncode == 0, r.stdout + r.stderr
+    # gtsam has no type information: the side-by-side scripts import it untyped; they share names
+    # with examples/*.py, so they are checked in a second run
+    side = [f for f in checked_files if "gtsam_side_by_side" in f]
+    for group in ([f for f in checked_files if f not in side], side):
+        r = subprocess.run(
+            [sys.executable, "-m", "mypy", "--strict", "--no-incremental", "--cache-dir", os.devnull, "--scripts-are-modules",
+             "--disable-error-code", "import-untyped", "--disable-error-code", "import-not-found", *group],
+            capture_output=True, text=True, timeout=600,
+        )
+        assert r.returncode == 0, r.stdout + r.stderr
 
 
 @pytest.mark.skipif(importlib.util.find_spec("pyright") is None, reason="pyright not installed (pip install './bindings/python[test]')")
