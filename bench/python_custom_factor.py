@@ -3,7 +3,7 @@ factor (odometry and loop closures) as a Python CustomFactor, against the built-
 and, when `gtsam` is importable, in GTSAM (its CustomFactor against its BetweenFactorPose2).
 
 Both libraries get the same problem, read here from datasets/manhattanOlson3500.txt (no other input):
-a prior on pose 0 (sigma 1e-3... see PRIOR_SIGMA), each ODOMETRY/EDGE2 record as a between factor with
+a prior on pose 0 (sigma 0.01, PRIOR_SIGMA), each ODOMETRY/EDGE2 record as a between factor with
 the record's information matrix, replayed one step per new pose, the new pose initialized by
 composing the measurement onto the older pose's current estimate.
 
@@ -39,7 +39,7 @@ import isam
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 DATASET = os.path.join(ROOT, "datasets", "manhattanOlson3500.txt")
-PRIOR_SIGMA = 1e-3
+PRIOR_SIGMA = 0.01  # the iSAM text format's gauge prior (sqrt-information 100 I)
 
 # (i, j, measured (x, y, theta), upper-triangular square-root information S, Σ⁻¹ = SᵀS)
 Edge = Tuple[int, int, Tuple[float, float, float], npt.NDArray[np.float64]]
