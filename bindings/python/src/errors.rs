@@ -145,10 +145,10 @@ pub fn to_py(e: isam::Error) -> PyErr {
                 Class::File,
                 message,
                 &[
+                    // `.errno` only: with OSError's `filename` / `strerror` set, str() would be
+                    // OSError's "[Errno n] ...: 'path'" instead of the library's message
                     ("path", s(path.display().to_string())),
-                    ("filename", s(path.display().to_string())),
                     ("errno", source.raw_os_error().into_pyobject(py).expect("int").into_any()),
-                    ("strerror", s(source.to_string())),
                 ],
             ),
             isam::Error::InvalidInput(_) => new_err(Class::InvalidInput, message),

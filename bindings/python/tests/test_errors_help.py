@@ -13,6 +13,8 @@ import pytest
 import isam
 import isam._isam as ext
 
+MANHATTAN = str(__import__("pathlib").Path(__file__).resolve().parents[3] / "datasets" / "manhattanOlson3500.txt")
+
 
 def test_exception_classes_derive_from_builtins():
     pairs = {
@@ -39,6 +41,7 @@ def test_ported_except_clauses_catch_them(tmp_path):
     with pytest.raises(OSError) as info:
         isam.load(tmp_path / "missing.g2o")
     assert info.value.errno == 2 and info.value.path.endswith("missing.g2o")
+    assert "missing.g2o" in str(info.value) and "[Errno" not in str(info.value)
     with pytest.raises(ValueError):
         isam.loads("VERTEX_SE2 0 1 2\nEDGE_SE2 0 1 nonsense\n")
     with pytest.raises(ValueError):
@@ -78,7 +81,7 @@ def test_shape_errors_are_one_class():
         (lambda: isam.optimize([], {}, lambda_factor=float("nan")), "lambda_factor"),
         (lambda: isam.optimize([], {}, factorization="bogus"), "factorization"),
         (lambda: isam.optimize([], {}, method="bogus"), "method"),
-        (lambda: isam.run("datasets/manhattanOlson3500.txt", method="lm"), "method"),
+        (lambda: isam.run(MANHATTAN, method="lm"), "method"),
     ],
 )
 def test_parameter_errors_name_the_parameter(call, name):
