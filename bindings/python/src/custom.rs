@@ -280,12 +280,29 @@ impl f::Factor for PyFactor {
             Err(CallbackFailure::Invalid(m)) => Err(isam::Error::InvalidInput(format!("{}: {m}", self.describe()))),
             Err(CallbackFailure::Raised(which, err)) => {
                 let message = format!("{}: {which} raised {}", self.describe(), err.value(py).repr().map(|r| r.to_string()).unwrap_or_default());
-                let note = format!("raised in {} of {}", which, self.describe());
-                let _ = err.value(py).call_method1("add_note", (note,));
+                add_note(py, &err, format!("raised in {} of {}", which, self.describe()));
                 crate::errors::stash_callback_error(&message, err);
                 Err(isam::Error::InvalidInput(message))
             }
         })
+    }
+}
+
+/// Add `note` to the exception's `__notes__` (`BaseException.add_note` on Python >= 3.11; the
+/// attribute itself before, where tracebacks do not show it but it can be read).
+fn add_note(py: Python<'_>, err: &PyErr, note: String) {
+    let value = err.value(py);
+    if value.call_method1("add_note", (note.clone(),)).is_ok() {
+        return;
+    }
+    let notes = value.getattr("__notes__").ok().and_then(|n| n.cast_into::<PyList>().ok());
+    match notes {
+        Some(list) => {
+            let _ = list.append(note);
+        }
+        None => {
+            let _ = PyList::new(py, [note]).and_then(|l| value.setattr("__notes__", l));
+        }
     }
 }
 

@@ -105,7 +105,8 @@ thread_local! {
     static PENDING: RefCell<Option<(String, PyErr)>> = const { RefCell::new(None) };
 }
 
-/// Keep `err`, raised by a callback, until the Rust error `message` reaches [`to_py`].
+/// Keep `err` (raised by a callback, or a more precise error than the Rust one that will carry it
+/// out of the solver) until the Rust error whose message contains `message` reaches [`to_py`].
 pub fn stash_callback_error(message: &str, err: PyErr) {
     PENDING.with(|p| *p.borrow_mut() = Some((message.to_string(), err)));
 }

@@ -50,10 +50,12 @@ def checked_files(tmp_path_factory: pytest.TempPathFactory) -> list[str]:
     return files
 
 
-def test_readme_snippets_run(checked_files: list[str]) -> None:
+def test_readme_snippets_run(checked_files: list[str], tmp_path: "os.PathLike[str]") -> None:
+    # in a scratch directory (the snippets write plots) that sees the repository's datasets/
+    os.symlink(os.path.join(ROOT, "datasets"), os.path.join(tmp_path, "datasets"))
     for path in checked_files:
         if os.path.basename(path).startswith("readme_"):
-            r = subprocess.run([sys.executable, path], cwd=ROOT, capture_output=True, text=True, timeout=600,
+            r = subprocess.run([sys.executable, path], cwd=tmp_path, capture_output=True, text=True, timeout=600,
                                env={**os.environ, "MPLBACKEND": "Agg"})
             assert r.returncode == 0, path + "\n" + r.stdout + r.stderr
 
