@@ -236,6 +236,23 @@ pub fn key(obj: &Bound<'_, PyAny>) -> PyResult<isam::Key> {
     )))
 }
 
+/// A non-negative int below 2**64 (a size, an index, an id) named `what` in errors: a `TypeError`
+/// for a non-integer, an `InvalidInputError` (a `ValueError`) for a negative or too large one,
+/// instead of Python's `OverflowError`.
+pub fn count(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<u64> {
+    let int = if obj.is_instance_of::<pyo3::types::PyInt>() {
+        obj.clone()
+    } else if let Ok(i) = obj.call_method0("__index__") {
+        i // numpy integers
+    } else {
+        return Err(PyTypeError::new_err(format!(
+            "{what} must be an int, got {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+        )));
+    };
+    int.extract::<u64>().map_err(|_| invalid(format!("{what} must be an int in [0, 2**64), got {int}")))
+}
+
 /// Keys from any iterable of ints (a list, a tuple, a range, a numpy array...).
 pub fn keys(obj: &Bound<'_, PyAny>) -> PyResult<Vec<isam::Key>> {
     if obj.is_instance_of::<pyo3::types::PyString>() {

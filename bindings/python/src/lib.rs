@@ -33,20 +33,27 @@ mod stream;
 /// The key of pose `index` (`x<index>`), as an int.
 #[pyfunction]
 #[pyo3(name = "X")]
-fn key_x(index: u64) -> PyResult<u64> {
+fn key_x(index: &Bound<'_, PyAny>) -> PyResult<u64> {
     symbol("x", index)
 }
 
 /// The key of landmark `index` (`l<index>`), as an int.
 #[pyfunction]
 #[pyo3(name = "L")]
-fn key_l(index: u64) -> PyResult<u64> {
+fn key_l(index: &Bound<'_, PyAny>) -> PyResult<u64> {
     symbol("l", index)
 }
 
 /// The key of a character and an index (< 2**56), as GTSAM's `symbol('x', 3)`.
 #[pyfunction]
-fn symbol(character: &str, index: u64) -> PyResult<u64> {
+fn symbol(character: &str, index: &Bound<'_, PyAny>) -> PyResult<u64> {
+    let index = convert::count(index, "symbol index").map_err(|e| {
+        if e.is_instance_of::<pyo3::exceptions::PyValueError>(index.py()) {
+            errors::invalid(format!("symbol index must be an int in [0, 2**56), got {index}"))
+        } else {
+            e
+        }
+    })?;
     let b = character.as_bytes();
     if b.len() != 1 || !b[0].is_ascii_graphic() {
         return Err(errors::invalid(format!(
@@ -63,20 +70,20 @@ fn symbol(character: &str, index: u64) -> PyResult<u64> {
 
 /// A key's name: "x12", "l5".
 #[pyfunction]
-fn key_name(key: u64) -> String {
-    isam::Key(key).to_string()
+fn key_name(key: &Bound<'_, PyAny>) -> PyResult<String> {
+    Ok(convert::key(key)?.to_string())
 }
 
 /// A key's character ("x", "l", ...).
 #[pyfunction]
-fn key_char(key: u64) -> String {
-    (isam::Key(key).character() as char).to_string()
+fn key_char(key: &Bound<'_, PyAny>) -> PyResult<String> {
+    Ok((convert::key(key)?.character() as char).to_string())
 }
 
 /// A key's index.
 #[pyfunction]
-fn key_index(key: u64) -> u64 {
-    isam::Key(key).index()
+fn key_index(key: &Bound<'_, PyAny>) -> PyResult<u64> {
+    Ok(convert::key(key)?.index())
 }
 
 #[pymodule]

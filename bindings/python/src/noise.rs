@@ -4,6 +4,13 @@ use crate::convert::{from_dmatrix, matrix, vector};
 use crate::errors::IntoPyResult;
 use pyo3::prelude::*;
 
+/// A noise dimension from Python: `ValueError` (not `OverflowError`) when negative or huge (the
+/// library then refuses dimensions above its maximum).
+fn dimension(dim: &Bound<'_, PyAny>) -> PyResult<usize> {
+    let d = crate::convert::count(dim, "dim")?;
+    usize::try_from(d).map_err(|_| crate::errors::invalid(format!("dim {d} does not fit this platform's sizes")))
+}
+
 /// Gaussian noise, stored as the upper-triangular square-root information S (Σ⁻¹ = SᵀS); the
 /// whitened error of a factor is S e.
 #[pyclass(module = "isam._isam", frozen, from_py_object)]
@@ -56,14 +63,16 @@ impl Gaussian {
     }
     /// `dim` independent components with the same standard deviation.
     #[staticmethod]
-    fn isotropic(dim: usize, sigma: f64) -> PyResult<Self> {
+    fn isotropic(dim: &Bound<'_, PyAny>, sigma: f64) -> PyResult<Self> {
+        let dim = dimension(dim)?;
         Ok(Gaussian {
             inner: isam::noise::Gaussian::isotropic(dim, sigma).py()?,
         })
     }
     /// Unit noise (S = I) of dimension `dim`.
     #[staticmethod]
-    fn unit(dim: usize) -> PyResult<Self> {
+    fn unit(dim: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let dim = dimension(dim)?;
         Ok(Gaussian {
             inner: isam::noise::Gaussian::try_unit(dim).py()?,
         })

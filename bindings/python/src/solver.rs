@@ -250,8 +250,9 @@ impl Isam {
         Ok(ids)
     }
     /// Remove a factor by the id add_factor returned; takes effect by a batch step at the next update().
-    fn remove_factor(&self, factor_id: u64) -> PyResult<()> {
-        self.lock()?.remove_factor(isam::solver::FactorId(factor_id)).py()
+    fn remove_factor(&self, factor_id: &Bound<'_, PyAny>) -> PyResult<()> {
+        let id = crate::convert::count(factor_id, "factor_id")?;
+        self.lock()?.remove_factor(isam::solver::FactorId(id)).py()
     }
     /// Remove a variable and every factor on it; takes effect by a batch step at the next update().
     fn remove_variable(&self, key: &Bound<'_, PyAny>) -> PyResult<()> {

@@ -206,6 +206,27 @@ def test_no_binding_panics_on_hostile_inputs(tmp_path, monkeypatch):
     assert checked > 100
 
 
+def test_hostile_sizes_and_indices_are_value_errors():
+    for call in [
+        lambda: isam.X(-1),
+        lambda: isam.X(2**64),
+        lambda: isam.L(2**70),
+        lambda: isam.symbol("x", -5),
+        lambda: isam.Gaussian.unit(-1),
+        lambda: isam.Gaussian.unit(2**64),
+        lambda: isam.Gaussian.isotropic(2**63, 1.0),
+        lambda: isam.Gaussian.isotropic(-3, 1.0),
+        lambda: isam.key_name(-1),
+        lambda: isam.Isam().remove_factor(-1),
+    ]:
+        with pytest.raises(ValueError):
+            call()
+    assert isam.X(np.uint64(3)) == isam.X(3)
+    assert isam.Gaussian.unit(np.int32(2)).dim == 2
+    with pytest.raises(TypeError):
+        isam.Gaussian.unit(2.5)
+
+
 def test_specific_hostile_cases():
     for call in [
         lambda: isam.symbol("x", 2**56),

@@ -110,5 +110,5 @@ def test_points_and_keys():
         isam.symbol("xy", 1)
     with pytest.raises(isam.InvalidInputError):
         isam.symbol("x", 2**56)
-    with pytest.raises(OverflowError):
+    with pytest.raises(ValueError, match=r"\[0, 2\*\*56\)"):  # InvalidInputError, not OverflowError
         isam.X(-1)
