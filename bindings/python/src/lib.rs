@@ -7,6 +7,7 @@
 //! - [`geometry`] — `Pose2`, `Pose3` (points are numpy arrays)
 //! - [`noise`] — `Gaussian`
 //! - [`factors`] — `Factor` and its subclasses
+//! - [`custom`] — `CustomFactor` (factors written in Python) and its name registry
 //! - [`solver`] — `Isam`, `optimize`, `BatchResult`
 //! - [`dataset`] — `load`, `loads`, `Dataset`, `run`, `RunResult`
 
@@ -19,6 +20,7 @@ use pyo3::prelude::*;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 mod convert;
+mod custom;
 mod dataset;
 mod errors;
 mod factors;
@@ -31,20 +33,27 @@ mod stream;
 /// The key of pose `index` (`x<index>`), as an int.
 #[pyfunction]
 #[pyo3(name = "X")]
-fn key_x(index: u64) -> PyResult<u64> {
+fn key_x(index: &Bound<'_, PyAny>) -> PyResult<u64> {
     symbol("x", index)
 }
 
 /// The key of landmark `index` (`l<index>`), as an int.
 #[pyfunction]
 #[pyo3(name = "L")]
-fn key_l(index: u64) -> PyResult<u64> {
+fn key_l(index: &Bound<'_, PyAny>) -> PyResult<u64> {
     symbol("l", index)
 }
 
 /// The key of a character and an index (< 2**56), as GTSAM's `symbol('x', 3)`.
 #[pyfunction]
-fn symbol(character: &str, index: u64) -> PyResult<u64> {
+fn symbol(character: &str, index: &Bound<'_, PyAny>) -> PyResult<u64> {
+    let index = convert::count(index, "symbol index").map_err(|e| {
+        if e.is_instance_of::<pyo3::exceptions::PyValueError>(index.py()) {
+            errors::invalid(format!("symbol index must be an int in [0, 2**56), got {index}"))
+        } else {
+            e
+        }
+    })?;
     let b = character.as_bytes();
     if b.len() != 1 || !b[0].is_ascii_graphic() {
         return Err(errors::invalid(format!(
@@ -61,20 +70,20 @@ fn symbol(character: &str, index: u64) -> PyResult<u64> {
 
 /// A key's name: "x12", "l5".
 #[pyfunction]
-fn key_name(key: u64) -> String {
-    isam::Key(key).to_string()
+fn key_name(key: &Bound<'_, PyAny>) -> PyResult<String> {
+    Ok(convert::key(key)?.to_string())
 }
 
 /// A key's character ("x", "l", ...).
 #[pyfunction]
-fn key_char(key: u64) -> String {
-    (isam::Key(key).character() as char).to_string()
+fn key_char(key: &Bound<'_, PyAny>) -> PyResult<String> {
+    Ok((convert::key(key)?.character() as char).to_string())
 }
 
 /// A key's index.
 #[pyfunction]
-fn key_index(key: u64) -> u64 {
-    isam::Key(key).index()
+fn key_index(key: &Bound<'_, PyAny>) -> PyResult<u64> {
+    Ok(convert::key(key)?.index())
 }
 
 #[pymodule]
@@ -91,6 +100,10 @@ fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<factors::PosePoint3Factor>()?;
     m.add_class::<factors::RangeBearingFactor2>()?;
     m.add_class::<factors::BearingFactor2>()?;
+    m.add_class::<custom::CustomFactor>()?;
+    custom::register_kind()?;
+    m.add_function(wrap_pyfunction!(custom::register_custom_factor, m)?)?;
+    m.add_function(wrap_pyfunction!(custom::registered_custom_factors, m)?)?;
     m.add_class::<solver::Isam>()?;
     m.add_class::<solver::BatchResult>()?;
     m.add_class::<dataset::Dataset>()?;
