@@ -293,9 +293,11 @@ impl RunResult {
 /// = `BatchParams` fields, `method` "gn", "lm" or "dogleg"). `path` may be a loaded `Dataset`.
 /// `associate` ("nn", "ml", "ml-exact", "ml-full") ignores the file's landmark ids and associates
 /// online (incremental runs), with the chi-square `gate` and `covariance_scale` as in `isam run`.
+/// `method="dogleg"` without `batch` runs the incremental dog leg (RISE). `init` ("odometry",
+/// "file", "chordal", "incremental") chooses where a batch run starts, as `isam run --init`.
 /// Releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (path, batch = false, method = "gn", format = None, associate = None, gate = 0.99, covariance_scale = 1.0, **params))]
+#[pyo3(signature = (path, batch = false, method = "gn", format = None, associate = None, gate = 0.99, covariance_scale = 1.0, init = None, **params))]
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     py: Python<'_>,
@@ -306,6 +308,7 @@ pub fn run(
     associate: Option<&str>,
     gate: f64,
     covariance_scale: f64,
+    init: Option<&str>,
     params: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<RunResult> {
     let mut read_seconds = 0.0;
@@ -340,7 +343,8 @@ pub fn run(
         }
         kw.set_item("method", method)?;
         let p: BatchParams = from_kwargs(Some(&kw), "run")?;
-        let mut r = py.detach(|| isam::runner::run_batch(dataset, &p)).py()?;
+        let init: Option<isam::runner::Initialization> = init.map(|s| s.parse()).transpose().py()?;
+        let mut r = py.detach(|| isam::runner::run_batch_from(dataset, &p, init)).py()?;
         r.stats.read_seconds = read_seconds;
         Ok(RunResult {
             stats: r.stats,
@@ -352,14 +356,15 @@ pub fn run(
             associations: None,
         })
     } else {
-        let m: isam::Method = method.parse().py()?;
-        if m != isam::Method::GaussNewton {
-            return Err(crate::errors::to_py(isam::Error::InvalidParameter {
-                name: "method",
-                message: format!("'{method}' applies to batch runs only (batch=True); incremental runs use Gauss-Newton batch steps"),
-            }));
+        if init.is_some() {
+            return Err(crate::errors::invalid_parameter("init", "init= chooses where a batch run starts: it needs batch=True".to_string()));
         }
-        let p: IsamParams = from_kwargs(params, "run")?;
+        let kw = PyDict::new(py);
+        if let Some(p) = params {
+            kw.update(p.as_mapping())?;
+        }
+        kw.set_item("method", method)?;
+        let p: IsamParams = from_kwargs(Some(&kw), "run")?;
         let options = isam::runner::IncrementalOptions { associate, ..Default::default() };
         let mut r = py
             .detach(|| isam::runner::run_incremental_with(dataset, &p, options, |_, _| {}))

@@ -1,3 +1,4 @@
+import os
 import threading
 
 import numpy as np
@@ -25,7 +26,8 @@ def chain(solver: isam.Isam, n: int = 5, landmark: bool = True) -> None:
 def test_params_mirror_rust():
     d = isam.Isam.default_params()
     assert d == {"solve_every": 1, "reorder_every": 100, "final_batch": True, "keep_last_poses": 1,
-                 "full_back_substitution": False}
+                 "full_back_substitution": False, "method": "gn", "trust_region_initial": 1.0,
+                 "reject_worse_relinearizations": True}
     s = isam.Isam(reorder_every=3, final_batch=False)
     assert s.params == {**d, "reorder_every": 3, "final_batch": False}
     with pytest.raises(TypeError, match="'reorder_evry'"):
@@ -211,3 +213,23 @@ def test_pose3_incremental():
     s.update()
     assert s.poses().shape == (4, 7) and s.landmarks().shape == (1, 3)
     assert s.marginal_covariance(isam.X(3)).shape == (6, 6)
+
+
+def test_incremental_dog_leg_and_batch_initializations(datasets: "os.PathLike[str]") -> None:
+    """Issue 13 through Python's parameters: method='dogleg' incrementally, init= for batch runs."""
+    manhattan = os.path.join(datasets, "manhattanOlson3500.txt")
+    gn = isam.run(manhattan)
+    dogleg = isam.run(manhattan, method="dogleg")
+    assert dogleg.stats["incremental_method"] == "dogleg"
+    assert abs(dogleg.stats["normalized_chi2"] - gn.stats["normalized_chi2"]) < 1e-3
+    solver = isam.Isam(method="dogleg", trust_region_initial=0.5)
+    assert solver.params["method"] == "dogleg"
+    with pytest.raises(isam.InvalidParameterError, match="batch"):
+        isam.Isam(method="lm")
+    chordal = isam.run(manhattan, batch=True, method="lm", init="chordal")
+    assert chordal.stats["initialization"] == "chordal"
+    assert chordal.stats["stop_reason"] == "relative_decrease"
+    with pytest.raises(isam.InvalidParameterError, match="init"):
+        isam.run(manhattan, init="chordal")
+    with pytest.raises(isam.InvalidParameterError, match="unknown initialization"):
+        isam.run(manhattan, batch=True, init="magic")

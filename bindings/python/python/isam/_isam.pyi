@@ -262,6 +262,9 @@ class Isam:
         final_batch: bool = True,
         keep_last_poses: int = 1,
         full_back_substitution: bool = False,
+        method: str = "gn",
+        trust_region_initial: float = 1.0,
+        reject_worse_relinearizations: bool = True,
     ) -> "Isam": ...
     @staticmethod
     def default_params() -> dict[str, Any]: ...
@@ -351,7 +354,7 @@ def optimize(
     absolute_tolerance: float = 1e-12,
     step_tolerance: float = 1e-9,
     lambda_initial: float = 1e-5,
-    lambda_factor: float = 10.0,
+    lambda_factor: float = 2.0,
     lambda_max: float = 1e10,
     trust_region_initial: float = 1.0,
     keep_last_poses: int = 1,
@@ -420,6 +423,7 @@ def run(
     associate: Optional[str] = None,
     gate: float = 0.99,
     covariance_scale: float = 1.0,
+    init: Optional[str] = None,
     **params: Any,
 ) -> RunResult: ...
 
