@@ -640,7 +640,7 @@ pub fn default_batch_params<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyAny>>
 /// (`default_batch_params()`). Releases the GIL.
 #[pyfunction]
 #[pyo3(signature = (factors, initial, **params))]
-#[pyo3(text_signature = "(factors, initial, *, method='gn', max_iterations=100, relative_tolerance=1e-06, absolute_tolerance=1e-12, step_tolerance=1e-09, lambda_initial=1e-05, lambda_factor=10.0, lambda_max=10000000000.0, trust_region_initial=1.0, keep_last_poses=1, factorization='Cholesky')")]
+#[pyo3(text_signature = "(factors, initial, *, method='gn', max_iterations=100, relative_tolerance=1e-06, absolute_tolerance=1e-12, step_tolerance=1e-09, lambda_initial=1e-05, lambda_factor=2.0, lambda_max=10000000000.0, trust_region_initial=1.0, keep_last_poses=1, factorization='Cholesky')")]
 pub fn optimize(
     py: Python<'_>,
     factors: &Bound<'_, PyAny>,

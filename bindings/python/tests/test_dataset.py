@@ -15,6 +15,7 @@ STATS_KEYS = {
     "normalized_chi2", "initial_chi2", "nnz_r", "iterations", "converged", "total_seconds", "steps",
     "batch_steps", "givens_rotations", "partial_solves", "max_step_seconds", "read_seconds", "phase_seconds",
     "unknowns", "skipped_records", "repaired_records",
+    "incremental_method", "rejected_steps", "rejected_relinearizations", "ill_scaled_solves", "initialization_seconds",
 }
 
 

@@ -74,7 +74,8 @@ def test_update_stats_and_batch_step():
     s.add_variable(isam.X(0), isam.Pose2())
     s.add_factor(isam.PriorFactor(isam.X(0), isam.Pose2(), PRIOR))
     st = s.update()
-    expected = {"step", "batch", "solved", "solved_rows", "givens_rotations", "nnz_r", "new_variables", "new_factors",
+    expected = {"step", "batch", "solved", "solved_rows", "rejected_steps", "relinearization_rejected", "givens_rotations",
+                "nnz_r", "new_variables", "new_factors",
                 "seconds_linearize", "seconds_givens", "seconds_ordering", "seconds_factor", "seconds_solve", "seconds_total"}
     assert set(st) == expected
     assert st["step"] == 0 and st["new_variables"] == 1 and st["new_factors"] == 1 and not st["batch"]
