@@ -182,6 +182,11 @@ struct RunArgs {
     /// Incremental: batch step (relinearize, reorder, refactor) every N steps; 0 = never.
     #[arg(long, value_name = "N", help = format!("Incremental: batch step (relinearize, reorder, refactor) every N steps; 0 = never [default: {}]", IsamParams::default().reorder_every))]
     reorder_every: Option<usize>,
+    /// Incremental: also a batch step whenever the entries per column of R, nnz(R)/n, have grown by
+    /// this factor since the last one (fill-in); with --reorder-every 0, reordering only when it
+    /// pays.
+    #[arg(long, value_name = "FACTOR")]
+    reorder_fill: Option<f64>,
     /// Incremental: skip the final batch step.
     #[arg(long)]
     no_final_batch: bool,
@@ -343,8 +348,8 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         // the one parameter a resumed run may change: it affects speed, not the solution
         solver.set_full_back_substitution(true);
     }
-    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some()) {
-        return Err("--solve-every, --reorder-every, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
+    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some()) {
+        return Err("--solve-every, --reorder-every, --reorder-fill, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
     }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
@@ -395,6 +400,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             final_batch: !args.no_final_batch,
             full_back_substitution: args.full_back_substitution,
             method: args.method.unwrap_or(Method::GaussNewton),
+            reorder_fill_factor: args.reorder_fill.unwrap_or(0.0),
             ..IsamParams::default()
         };
         params.validate().map_err(|e| e.to_string())?;

@@ -177,3 +177,26 @@ fn incremental_levenberg_marquardt_is_refused_with_a_reason() {
     let e = Isam::new(IsamParams { method: Method::LevenbergMarquardt, ..IsamParams::default() }).unwrap_err();
     assert!(e.to_string().contains("dogleg") && e.to_string().contains("batch"), "{e}");
 }
+
+/// Reordering when it pays (issue 14): with the fixed interval off, a batch step whenever nnz(R)/n
+/// has grown by the factor since the last one. The estimate stays within 0.05 % of the fixed
+/// schedule's, and the fill never passes the factor at a step's start.
+#[test]
+fn reordering_when_the_fill_has_grown() {
+    let dataset = read(&support::datasets_dir().join("manhattanOlson3500.txt"));
+    let fixed = run_incremental(&dataset, &IsamParams::default(), |_, _| {}).unwrap();
+    let params = IsamParams { reorder_every: 0, reorder_fill_factor: 1.5, ..IsamParams::default() };
+    let adaptive = run_incremental(&dataset, &params, |_, _| {}).unwrap();
+    let batch_steps: Vec<usize> = adaptive.per_step.iter().enumerate().filter(|(_, s)| s.batch).map(|(i, _)| i).collect();
+    assert!(batch_steps.len() > 5, "the fill triggered batch steps: {batch_steps:?}");
+    assert!(batch_steps.iter().any(|i| i % 100 != 0), "off the fixed schedule: {batch_steps:?}");
+    // far fewer than one per step: the reference moves with each batch step
+    assert!(batch_steps.len() < 100, "{} batch steps", batch_steps.len());
+    let (a, b) = (adaptive.stats.chi2, fixed.stats.chi2);
+    assert!((a - b).abs() <= 5e-4 * b, "adaptive {a} vs fixed {b}");
+    // a zero factor is off; factors at or below 1 are refused
+    for bad in [1.0, 0.5, f64::NAN, -2.0] {
+        let e = Isam::new(IsamParams { reorder_fill_factor: bad, ..IsamParams::default() }).unwrap_err();
+        assert!(e.to_string().contains("reorder_fill_factor"), "{e}");
+    }
+}

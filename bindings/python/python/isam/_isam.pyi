@@ -265,6 +265,7 @@ class Isam:
         method: str = "gn",
         trust_region_initial: float = 1.0,
         reject_worse_relinearizations: bool = True,
+        reorder_fill_factor: float = 0.0,
     ) -> "Isam": ...
     @staticmethod
     def default_params() -> dict[str, Any]: ...

@@ -13,7 +13,8 @@
 //!    reports it), the least-squares values of the older variables are those of the previous solve,
 //!    and only the new variables' rows, the bottom of R, are back-substituted: R_SS δ_S = d_S
 //!    ([`IsamParams::full_back_substitution`] turns this off);
-//! 4. every `reorder_every` steps a batch step instead: x⁰ ← estimate, every factor relinearized, the
+//! 4. every `reorder_every` steps (and, with [`IsamParams::reorder_fill_factor`], whenever nnz(R)/n
+//!    has grown by that factor since the last one) a batch step instead: x⁰ ← estimate, every factor relinearized, the
 //!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).
 //!
 //! The estimate is materialized lazily from x⁰ and δ: [`Isam::estimate_of`] costs one retraction.
@@ -158,7 +159,8 @@ impl Isam {
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
         self.apply_removals()?;
         let batch = self.pending.needs_batch
-            || (self.params.reorder_every > 0 && self.counters.steps > 0 && self.counters.steps % self.params.reorder_every == 0);
+            || (self.params.reorder_every > 0 && self.counters.steps > 0 && self.counters.steps % self.params.reorder_every == 0)
+            || self.fill_has_grown();
         // 1. New variables at the end of the ordering, then relinearize, reorder, refactor; or
         // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution.
         if !(batch && self.batch_step_or_keep(&mut stats)?) {
@@ -169,6 +171,10 @@ impl Isam {
         }
         self.counters.givens_rotations += stats.givens_rotations;
         stats.nnz_r = self.linear.r.nnz();
+        if self.linear.fill_reference == 0.0 && self.linear.r.dim() > 0 {
+            // before the first batch step, the fill of the first step is the reference
+            self.linear.fill_reference = stats.nnz_r as f64 / self.linear.r.dim() as f64;
+        }
         self.counters.steps += 1;
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
@@ -305,6 +311,13 @@ impl Isam {
         Ok(None)
     }
 
+    /// Whether nnz(R)/n has grown by [`IsamParams::reorder_fill_factor`] since the last batch step.
+    fn fill_has_grown(&self) -> bool {
+        let factor = self.params.reorder_fill_factor;
+        let dim = self.linear.r.dim();
+        factor > 0.0 && self.linear.fill_reference > 0.0 && dim > 0 && self.linear.r.nnz() as f64 / dim as f64 > factor * self.linear.fill_reference
+    }
+
     /// The solve of a step (Gauss-Newton or dog leg, [`IsamParams::method`]), timed into `stats`.
     fn solve_timed(&mut self, stats: &mut UpdateStats) -> Result<()> {
         let ts = Instant::now();
@@ -384,6 +397,7 @@ impl Isam {
         self.pending.linearizations.clear();
         self.linear.ordering = ordering;
         self.linear.r = r;
+        self.linear.fill_reference = self.linear.r.nnz() as f64 / self.linear.r.dim().max(1) as f64;
         self.pending.needs_batch = false;
         self.counters.batch_steps += 1;
         self.linear.cost = None;

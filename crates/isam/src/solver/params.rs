@@ -190,6 +190,11 @@ pub struct IsamParams {
     /// relinearization, as iSAM 1.7 does.
     #[serde(default = "default_true")]
     pub reject_worse_relinearizations: bool,
+    /// Also take a batch step when the average number of entries per column of R, nnz(R)/n, has
+    /// grown by this factor since the last batch step (the fill-in of the Givens updates, paper
+    /// IV-A), whatever `reorder_every` says. 0 (the default) = off: the paper's fixed interval only.
+    #[serde(default)]
+    pub reorder_fill_factor: f64,
 }
 
 fn default_true() -> bool {
@@ -215,6 +220,7 @@ impl Default for IsamParams {
             method: default_method(),
             trust_region_initial: default_trust_region(),
             reject_worse_relinearizations: true,
+            reorder_fill_factor: 0.0,
         }
     }
 }
@@ -231,6 +237,13 @@ impl IsamParams {
                 message: "incremental solves take gn (Gauss-Newton) or dogleg (Powell's dog leg, RISE); lm is for batch solves".into(),
             });
         }
-        positive("trust_region_initial", self.trust_region_initial)
+        positive("trust_region_initial", self.trust_region_initial)?;
+        if !(self.reorder_fill_factor == 0.0 || self.reorder_fill_factor.is_finite() && self.reorder_fill_factor > 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "reorder_fill_factor",
+                message: format!("must be 0 (off) or a finite factor above 1, got {}", self.reorder_fill_factor),
+            });
+        }
+        Ok(())
     }
 }

@@ -138,6 +138,10 @@ pub(crate) struct LinearState {
     /// [`super::IsamParams::full_back_substitution`]). The next solve back-substitutes from here on;
     /// 0 forces a full solve (after a step that was not absorbed, a failed update, a removal).
     pub solved_positions: usize,
+    /// nnz(R)/n after the last batch step: the reference of [`super::IsamParams::reorder_fill_factor`]
+    /// (0 before the first batch step).
+    #[serde(default)]
+    pub fill_reference: f64,
     /// The dog leg's trust-region radius Δ (in the units of δ; see [`super::dogleg`]).
     #[serde(default = "initial_trust_radius")]
     pub trust_radius: f64,
@@ -164,6 +168,7 @@ impl LinearState {
             column_norms_squared: Vec::new(),
             solved: true,
             solved_positions: 0,
+            fill_reference: 0.0,
             trust_radius: initial_trust_radius(),
             cost: None,
             scratch: Vec::new(),
