@@ -165,7 +165,7 @@ impl Isam {
         // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution.
         if !(batch && self.batch_step_or_keep(&mut stats)?) {
             self.extend(&mut stats)?;
-            if stats.batch || (self.counters.steps + 1) % self.params.solve_every == 0 {
+            if stats.relinearization_rejected || (self.counters.steps + 1) % self.params.solve_every == 0 {
                 self.solve_timed(&mut stats)?;
             }
         }
@@ -350,6 +350,8 @@ impl Isam {
         if taken {
             self.pending.factors = self.problem.graph.num_factors();
         } else {
+            // (the step goes on as an incremental one, and its statistics say so)
+            stats.batch = false;
             stats.relinearization_rejected = true;
             self.counters.rejected_relinearizations += 1;
         }
