@@ -6,6 +6,7 @@ mod covariance;
 mod glyphs;
 mod plot;
 mod report;
+mod reproduce;
 mod simulate;
 mod stream;
 
@@ -48,6 +49,9 @@ enum Command {
     /// Online iSAM: records from standard input as they arrive, one JSON line per step on
     /// standard output (for a robot's front end).
     Stream(stream::StreamArgs),
+    /// Regenerate the paper's experiments (Figs. 4, 5, 8, 9, 12, the Section VI numbers, the speed
+    /// comparison) as PNG and SVG figures plus DIR/REPORT.md, our numbers next to the paper's.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 #[derive(Args, Debug)]
@@ -267,6 +271,7 @@ fn main() -> ExitCode {
         }),
         Command::Simulate(args) => simulate::run(args),
         Command::Stream(args) => stream::run(args),
+        Command::Reproduce(args) => reproduce::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

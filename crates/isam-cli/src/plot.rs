@@ -12,7 +12,7 @@ use std::path::Path;
 
 /// The labels' font: DejaVu Sans, bundled (see `fonts/DejaVuSans-LICENSE`), so that every
 /// character renders the same on every machine.
-static FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
+pub(crate) static FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 
 
 /// A picture format by the extension of `path`: `Some(true)` for SVG, `Some(false)` for PNG,
@@ -67,7 +67,7 @@ pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covaria
 }
 
 /// Register the bundled font as plotters' "sans-serif" (once).
-fn register_font() -> Result<(), String> {
+pub(crate) fn register_font() -> Result<(), String> {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
     if ok {
@@ -78,7 +78,7 @@ fn register_font() -> Result<(), String> {
 }
 
 /// A plotters error as the reason of a sentence.
-fn reason<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> String {
+pub(crate) fn reason<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> String {
     match e {
         DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(e)) => format!("drawing failed ({e})"),
         DrawingAreaErrorKind::BackendError(DrawingErrorKind::FontError(e)) => format!("the labels' font cannot be used ({e})"),
