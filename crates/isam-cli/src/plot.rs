@@ -37,6 +37,11 @@ pub fn check_extension(path: &Path) -> Result<(), String> {
 /// extension), rendered in memory and then written atomically (`isam::files::write_atomically`).
 /// An error is a sentence: "cannot write the plot PATH: reason".
 pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> Result<(), String> {
+    draw_titled(path, "map", values, steps, covariances)
+}
+
+/// [`draw`] with the map's title.
+pub fn draw_titled(path: &Path, title: &str, values: &Values, steps: Option<&[UpdateStats]>, covariances: &[(Key, DMatrix<f64>)]) -> Result<(), String> {
     let fail = |reason: String| format!("cannot write the plot {}: {reason}", path.display());
     let svg = is_svg(path).ok_or_else(|| fail("the file name must end in .png or .svg".into()))?;
     register_font().map_err(fail)?;
@@ -45,7 +50,7 @@ pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covaria
         let mut text = String::new();
         {
             let root = SVGBackend::with_string(&mut text, (width, height)).into_drawing_area();
-            draw_on(&root, values, steps, covariances).and_then(|()| root.present()).map_err(|e| fail(reason(e)))?;
+            draw_on(&root, title, values, steps, covariances).and_then(|()| root.present()).map_err(|e| fail(reason(e)))?;
         }
         text.into_bytes()
     } else {
@@ -53,7 +58,7 @@ pub fn draw(path: &Path, values: &Values, steps: Option<&[UpdateStats]>, covaria
         {
             let backend = crate::glyphs::Glyphs::new(BitMapBackend::with_buffer(&mut pixels, (width, height)), FONT).map_err(fail)?;
             let root = backend.into_drawing_area();
-            draw_on(&root, values, steps, covariances).and_then(|()| root.present()).map_err(|e| fail(reason(e)))?;
+            draw_on(&root, title, values, steps, covariances).and_then(|()| root.present()).map_err(|e| fail(reason(e)))?;
         }
         let mut png = Vec::new();
         image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut png), &pixels, width, height, image::ColorType::Rgb8)
@@ -100,6 +105,7 @@ pub fn equal_aspect(x: Range<f64>, y: Range<f64>, width: u32, height: u32) -> (R
 
 fn draw_on<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
+    title: &str,
     values: &Values,
     steps: Option<&[UpdateStats]>,
     covariances: &[(Key, DMatrix<f64>)],
@@ -141,16 +147,25 @@ fn draw_on<DB: DrawingBackend>(
     }
     // equal axis scales: a first build (which draws nothing) gives the plotting area's pixel size,
     // the ranges are widened to it, and the chart is built again with them
-    let map_area = map_area.titled("map", ("sans-serif", 24))?;
+    let map_area = map_area.titled(title, ("sans-serif", 24))?;
     let builder = || {
         let mut b = ChartBuilder::on(&map_area);
-        b.margin(10).x_label_area_size(30).y_label_area_size(50);
+        b.margin(10).x_label_area_size(50).y_label_area_size(70);
         b
     };
     let (pw, ph) = builder().build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
     let (xr, yr) = equal_aspect(x0..x1, y0..y1, pw, ph);
     let mut chart = builder().build_cartesian_2d(xr, yr)?;
-    chart.configure_mesh().disable_mesh().draw()?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .draw()?;
     chart
         .draw_series(LineSeries::new(poses.iter().map(|p| p.1), &BLUE))?
         .label(format!("trajectory ({} poses)", poses.len()))
@@ -179,7 +194,7 @@ fn draw_on<DB: DrawingBackend>(
             .label("3-sigma marginal covariance")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    chart.configure_series_labels().label_font(("sans-serif", 16)).background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
     if let (Some(area), Some(steps)) = (time_area, steps) {
         let tmax = steps.iter().map(|s| s.seconds_total).fold(1e-9, f64::max) * 1.1;
         let mut chart = ChartBuilder::on(&area)

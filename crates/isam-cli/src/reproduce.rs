@@ -107,12 +107,14 @@ struct Series {
     points: Vec<(f64, f64)>,
     /// Dots instead of a line.
     dots: bool,
+    /// Index into [`COLORS`].
+    color: usize,
 }
 
 /// What a figure shows.
 enum Figure {
     /// A chart of curves.
-    Lines { title: String, x_desc: String, y_desc: String, series: Vec<Series>, log_y: bool, y_from_zero: bool },
+    Lines { title: String, x_desc: String, y_desc: String, series: Vec<Series>, log_y: bool, y_from_zero: bool, legend_right: bool },
     /// Side-by-side block sparsity patterns: (title, number of block positions, occupied (row, col) blocks).
     Patterns(Vec<(String, usize, Vec<(usize, usize)>)>),
 }
@@ -205,7 +207,8 @@ fn incremental(dataset: &Dataset, what: &str, params: IsamParams, associate: Opt
 
 /// A simulated scenario as a dataset.
 fn simulated(scenario: Scenario, poses: usize) -> Result<Dataset, String> {
-    let params = SimulationParams { poses: Some(poses), ..SimulationParams::new(scenario) };
+    // no spurious measurements: Figs. 4 and 5 are about R's structure with known correspondences
+    let params = SimulationParams { poses: Some(poses), spurious: Some(0.0), ..SimulationParams::new(scenario) };
     let sim = simulate(&params).map_err(|e| e.to_string())?;
     io::read_str(&sim.text, &format!("simulated {scenario} ({poses} poses)"), None).map_err(|e| e.to_string())
 }
@@ -232,9 +235,10 @@ fn fig4(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
             title: format!("Fig. 4: Givens rotations per step, linear exploration ({} steps)", steps.len()),
             x_desc: "step".into(),
             y_desc: "Givens rotations per step".into(),
-            series: vec![Series { label: "rotations applied by the step's update".into(), points, dots: true }],
+            series: vec![Series { label: "rotations applied by the step's update".into(), points, dots: true, color: 0 }],
             log_y: false,
             y_from_zero: true,
+            legend_right: false,
         },
     )?;
     let tenth = (steps.len() / 10).max(1);
@@ -245,7 +249,7 @@ fn fig4(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
     let _ = writeln!(report, "## Fig. 4: Givens rotations per step (linear exploration)\n");
     let _ = writeln!(report, "![Fig. 4]({})  ([SVG]({}))\n", files[0], files[1]);
     let _ = writeln!(report, "| | paper | ours |\n|---|---|---|");
-    let _ = writeln!(report, "| steps | 10 000 (approximately, Fig. 4) | {} |", steps.len());
+    let _ = writeln!(report, "| steps | a simulated linear exploration | {} |", steps.len());
     let _ = writeln!(report, "| rotations per step | constant in the length | mean {first:.1} over the first tenth, {last:.1} over the last tenth, max {max} |\n");
     let _ = writeln!(
         report,
@@ -288,10 +292,12 @@ fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
             (format!("(c) R after block COLAMD: nnz {nnz1}"), n1, p1),
         ]),
     )?;
-    let curve = |run: &IncrementalRun, label: &str| Series {
+    // the paper's colours: incremental red, batch every step green, reordering every 100 blue
+    let curve = |run: &IncrementalRun, label: &str, color: usize| Series {
         label: format!("{label} (total {:.2} s)", run.stats.total_seconds),
         points: run.per_step.iter().take(d.steps().len()).map(|s| (s.step as f64, s.seconds_total.max(1e-6) * 1e3)).collect(),
         dots: false,
+        color,
     };
     let time_files = save(
         out,
@@ -303,12 +309,13 @@ fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
             x_desc: "step".into(),
             y_desc: "time per step (ms, log scale)".into(),
             series: vec![
-                curve(&incremental_run, "purely incremental"),
-                curve(&batch_run, "batch step every step"),
-                curve(&mixed_run, "incremental, reordering every 100 steps"),
+                curve(&incremental_run, "purely incremental", 1),
+                curve(&batch_run, "batch step every step", 2),
+                curve(&mixed_run, "incremental, reordering every 100 steps", 0),
             ],
             log_y: true,
             y_from_zero: false,
+            legend_right: false,
         },
     )?;
     let (ti, tb, tm) = (incremental_run.stats.total_seconds, batch_run.stats.total_seconds, mixed_run.stats.total_seconds);
@@ -316,7 +323,7 @@ fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
     let _ = writeln!(report, "![Fig. 5 (b, c)]({})  ([SVG]({}))\n", pattern_files[0], pattern_files[1]);
     let _ = writeln!(report, "![Fig. 5 (d)]({})  ([SVG]({}))\n", time_files[0], time_files[1]);
     let _ = writeln!(report, "| | paper | ours |\n|---|---|---|");
-    let _ = writeln!(report, "| poses | 2 traversals of the 8 | {} ({} landmarks) |", sizes.eight, d.num_landmarks());
+    let _ = writeln!(report, "| poses | 2 traversals of the 8 | {} poses, {} landmarks |", sizes.eight, d.num_landmarks());
     let _ = writeln!(report, "| nnz(R) without reordering | significant fill-in (Fig. 5b) | {nnz0} |");
     let _ = writeln!(report, "| nnz(R) after block COLAMD | completely sparse (Fig. 5c) | {nnz1} |");
     let _ = writeln!(report, "| total time: purely incremental | slowest (continuous red) | {ti:.2} s |");
@@ -359,6 +366,7 @@ fn unknowns_per_step(d: &Dataset) -> Vec<usize> {
 fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Dataset], report: &mut String) -> Result<(), String> {
     let mut series = Vec::new();
     let mut rows = String::new();
+    let (mut settled, mut growing) = (Vec::new(), Vec::new());
     for (name, d, run) in runs {
         let n = unknowns_per_step(d);
         let points: Vec<(f64, f64)> =
@@ -378,7 +386,13 @@ fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Datas
             "– (not in the paper)".into()
         };
         let _ = writeln!(rows, "| {name} | {paper} | {:.2} | {:.2} | {final_value:.2} |", at(0.5), at(0.75));
-        series.push(Series { label: name.clone(), points, dots: false });
+        if final_value <= 1.25 * at(0.5) {
+            settled.push(name.clone());
+        } else {
+            growing.push(format!("{name} ({:.1} at 50%, {final_value:.1} at the end)", at(0.5)));
+        }
+        let color = series.len();
+        series.push(Series { label: name.clone(), points, dots: false, color });
     }
     let files = save(
         out,
@@ -388,15 +402,16 @@ fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Datas
         &Figure::Lines {
             title: "Fig. 12: average entries per column of R over time".into(),
             x_desc: "step".into(),
-            y_desc: "nnz(R) / n (entries per column)".into(),
+            y_desc: "nnz(R) / n (entries per column, log scale)".into(),
             series,
-            log_y: false,
-            y_from_zero: true,
+            log_y: true,
+            y_from_zero: false,
+            legend_right: true,
         },
     )?;
     let _ = writeln!(report, "## Fig. 12: average entries per column of R\n");
     let _ = writeln!(report, "![Fig. 12]({})  ([SVG]({}))\n", files[0], files[1]);
-    let _ = writeln!(report, "Known correspondences, a full solve every step, a batch step (relinearize, block COLAMD) every 100 steps; n is the number of scalar unknowns so far.\n");
+    let _ = writeln!(report, "Known correspondences, a full solve every step, a batch step (relinearize, block COLAMD) every 100 steps; n is the number of scalar unknowns so far. The y axis is logarithmic (the paper's is linear) so that the 3D sphere datasets, with about ten times the entries, do not flatten the 2D curves.\n");
     let _ = writeln!(report, "| dataset | paper, final | ours at 50% | at 75% | final |\n|---|---|---|---|---|\n{rows}");
     let names: Vec<String> = given.iter().map(|d| d.name().to_ascii_lowercase()).collect();
     let missing: Vec<&str> = [("intel", "Intel"), ("killian", "Killian Court")]
@@ -409,7 +424,20 @@ fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Datas
     }
     let _ = writeln!(
         report,
-        "Matches the paper in shape: after the early steps the average settles to a low constant for every dataset instead of growing with n (compare the 75% and final columns); the values differ from the paper's where our datasets are not the paper's exact files (Victoria Park's landmarks and the bundled Manhattan are iSAM 1.7's versions) and where our ordering differs from theirs (block COLAMD on the variables, as theirs, but other tie-breaking).\n"
+        "{}\n",
+        if growing.is_empty() {
+            format!("Matches the paper: the average settles to a low constant for every dataset ({}) instead of growing with n.", settled.join(", "))
+        } else {
+            format!(
+                "Matches the paper's \"in most cases\": the average settles to a low constant for {} (Victoria Park {} and Manhattan {} against the paper's {} and {}), but still grows for {}: there the loop closures add entries to R faster than n grows.",
+                settled.join(", "),
+                runs.iter().find(|r| r.0.starts_with("victoria")).map_or("–".to_string(), |r| format!("{:.2}", r.2.stats.nnz_r as f64 / r.2.stats.unknowns.max(1) as f64)),
+                runs.iter().find(|r| r.0.starts_with("manhattan")).map_or("–".to_string(), |r| format!("{:.2}", r.2.stats.nnz_r as f64 / r.2.stats.unknowns.max(1) as f64)),
+                paper::VP_R.2,
+                paper::MH_R.2,
+                growing.join(", ")
+            )
+        }
     );
     Ok(())
 }
@@ -428,16 +456,16 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
     let (_, _, vp_known) = find("victoriaPark")?;
     let (mh_name, _, mh) = find("manhattan")?;
 
-    let map = |name: &str, values: &isam::Values| -> Result<[String; 2], String> {
+    let map = |name: &str, title: &str, values: &isam::Values| -> Result<[String; 2], String> {
         let png = format!("{name}.png");
         let svg = format!("{name}.svg");
-        crate::plot::draw(&out.join(&png), values, None, &[])?;
-        crate::plot::draw(&out.join(&svg), values, None, &[])?;
+        crate::plot::draw_titled(&out.join(&png), title, values, None, &[])?;
+        crate::plot::draw_titled(&out.join(&svg), title, values, None, &[])?;
         Ok([png, svg])
     };
     eprintln!("reproduce: Figs. 8 and 9, maps");
-    let f8 = map("fig8_victoria_park_unknown_correspondences", &vp_ml.solver.estimate())?;
-    let f9 = map("fig9_manhattan3500", &mh.solver.estimate())?;
+    let f8 = map("fig8_victoria_park_unknown_correspondences", "Fig. 8: Victoria Park, unknown correspondences (ml)", &vp_ml.solver.estimate())?;
+    let f9 = map("fig9_manhattan3500", "Fig. 9: Manhattan 3500, incremental estimate", &mh.solver.estimate())?;
     let vp_steps = vp.steps().len();
     let landmarks = vp_ml.stats.landmarks;
     let _ = writeln!(report, "## Fig. 8: Victoria Park, unknown correspondences\n");
@@ -454,7 +482,7 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
         if (landmarks as f64) < 1.5 * paper::VP_R.3 as f64 {
             "Matches the paper: the trajectory closes its loops and the map has about the paper's number of landmarks.".to_string()
         } else {
-            format!("Differs from the paper: the trajectory is consistent, but our association starts {landmarks} landmarks where the paper found {} (agreement with the file's ids {:.0}%): the bundled file's measurements are iSAM 1.7's, not the paper's tree detector output, and our gate keeps tentative landmarks a re-sighting cannot reach.", paper::VP_R.3, 100.0 * vp_ml.stats.association_agreement.unwrap_or(f64::NAN))
+            format!("Differs from the paper: the trajectory has Victoria Park's shape, but our association makes {landmarks} landmarks where the paper found {} (agreement of our decisions with the file's ids: {:.0}%); the bundled file's landmark measurements are not the paper's own tree detections (its ids give {} landmarks), and we did not isolate the cause further here.", paper::VP_R.3, 100.0 * vp_ml.stats.association_agreement.unwrap_or(f64::NAN), vp_known.stats.landmarks)
         }
     );
     let _ = writeln!(report, "## Fig. 9: Manhattan 3500\n");
@@ -534,7 +562,7 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
         report,
         "{}\n",
         if (relin - conv).abs() < 1e-3 && inc >= relin - 1e-6 {
-            format!("Matches the paper: one extra relinearization brings Manhattan's normalized chi2 from {inc:.4} to {relin:.4}, the value at convergence ({conv:.4}; paper: 1.0406, 1.0375, 1.0375); our incremental value is already closer to the optimum than the paper's, and our R has a few percent more entries ({} against {}) from a different ordering.", mh_nnz, paper::MH_R.0)
+            format!("Matches the paper: one extra relinearization brings Manhattan's normalized chi2 from {inc:.4} to {relin:.4}, the value at convergence ({conv:.4}; paper: 1.0406, 1.0375, 1.0375); our incremental value is already closer to the optimum than the paper's, and our R has {:.0}% more entries ({} against {}; another COLAMD implementation and tie-breaking).", 100.0 * (mh_nnz as f64 / paper::MH_R.0 as f64 - 1.0), mh_nnz, paper::MH_R.0)
         } else {
             format!("Differs from the paper: incremental {inc:.4}, after one relinearization {relin:.4}, converged {conv:.4} (paper: 1.0406, 1.0375, 1.0375).")
         }
@@ -561,6 +589,7 @@ fn speed(report: &mut String) {
     let _ = writeln!(report, "From `bench/results.md` as of this build ({}; `bench/compare.sh`), median seconds of whole-dataset runs:\n", date.trim_start_matches("- date: "));
     let _ = writeln!(report, "| dataset | mode | ours s | iSAM 1.7 s | 1.7/ours | GTSAM s | GTSAM/ours |\n|---|---|---|---|---|---|---|");
     let mut in_table = false;
+    let (mut r17, mut rg): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     for line in BENCH_RESULTS.lines() {
         if line.starts_with("## ") {
             in_table = line.contains("Ours vs iSAM 1.7");
@@ -572,6 +601,10 @@ fn speed(report: &mut String) {
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
         if cells.len() > 7 {
             let _ = writeln!(report, "| {} |", cells[1..8].join(" | "));
+            if cells[2] == "incremental" {
+                r17.extend(cells[5].parse::<f64>().ok());
+                rg.extend(cells[7].parse::<f64>().ok());
+            }
         }
     }
     let _ = writeln!(report, "\niSAM 1.7's incremental times as constants (Release build on this kind of machine, medians of 3; `bench/compare.sh --isam17 BIN` runs a binary side by side):\n");
@@ -589,7 +622,15 @@ fn speed(report: &mut String) {
             "GTSAM is not installed here (`python3 -c \"import gtsam\"` fails): no per-step comparison against GTSAM ISAM2 was drawn; the GTSAM columns above are from the run recorded in `bench/results.md`."
         }
     );
-    let _ = writeln!(report, "Matches the paper's claim of real-time incremental smoothing and goes beyond it: ours is 3.5-8x faster than iSAM 1.7 on every bundled dataset and 17-19x faster than GTSAM ISAM2 where it ran.\n");
+    let range = |v: &[f64]| format!("{:.1}-{:.1}x", v.iter().copied().fold(f64::MAX, f64::min), v.iter().copied().fold(0.0, f64::max));
+    if !r17.is_empty() {
+        let _ = writeln!(
+            report,
+            "The paper has no such comparison (iSAM 1.7 and GTSAM came later); in the recorded runs our default incremental mode is {} faster than iSAM 1.7{}.\n",
+            range(&r17),
+            if rg.is_empty() { String::new() } else { format!(" and {} faster than GTSAM ISAM2 on the datasets it ran", range(&rg)) }
+        );
+    }
 }
 
 /// Write `figure` as `DIR/NAME.png` and `DIR/NAME.svg`; the two file names.
@@ -619,12 +660,12 @@ fn save(out: &Path, name: &str, width: u32, height: u32, figure: &Figure) -> Res
 
 /// Draw the series of a chart (any coordinate kind).
 macro_rules! draw_series {
-    ($chart:expr, $series:expr) => {{
-        for (i, s) in $series.iter().enumerate() {
-            let color = COLORS[i % COLORS.len()];
+    ($chart:expr, $series:expr, $right:expr) => {{
+        for s in $series.iter() {
+            let color = COLORS[s.color % COLORS.len()];
             if s.dots {
                 $chart
-                    .draw_series(s.points.iter().map(|&p| Circle::new(p, 2, color.filled())))?
+                    .draw_series(s.points.iter().map(|&p| Circle::new(p, if s.points.len() > 3000 { 1 } else { 2 }, color.filled())))?
                     .label(s.label.clone())
                     .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
             } else {
@@ -634,14 +675,14 @@ macro_rules! draw_series {
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
             }
         }
-        $chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).label_font(("sans-serif", 18)).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+        $chart.configure_series_labels().position(if *$right { SeriesLabelPosition::UpperRight } else { SeriesLabelPosition::UpperLeft }).label_font(("sans-serif", 18)).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
     }};
 }
 
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     match figure {
-        Figure::Lines { title, x_desc, y_desc, series, log_y, y_from_zero } => {
+        Figure::Lines { title, x_desc, y_desc, series, log_y, y_from_zero, legend_right } => {
             let all = series.iter().flat_map(|s| s.points.iter());
             let (mut x1, mut y0, mut y1) = (1.0f64, f64::MAX, f64::MIN);
             for &(x, y) in all {
@@ -664,9 +705,10 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
                     .y_desc(y_desc.as_str())
                     .label_style(("sans-serif", 16))
                     .axis_desc_style(("sans-serif", 18))
+                    .x_label_formatter(&|v| format!("{v:.0}"))
                     .y_label_formatter(&|v| format!("{v}"))
                     .draw()?;
-                draw_series!(chart, series);
+                draw_series!(chart, series, legend_right);
             } else {
                 let lo = if *y_from_zero { 0.0 } else { y0 };
                 let mut chart = builder.build_cartesian_2d(0.0..x1, lo..(y1 * 1.25).max(lo + 1.0))?;
@@ -676,8 +718,10 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
                     .y_desc(y_desc.as_str())
                     .label_style(("sans-serif", 16))
                     .axis_desc_style(("sans-serif", 18))
+                    .x_label_formatter(&|v| format!("{v:.0}"))
+                    .y_label_formatter(&|v| if v.abs() >= 10.0 || *v == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") })
                     .draw()?;
-                draw_series!(chart, series);
+                draw_series!(chart, series, legend_right);
             }
         }
         Figure::Patterns(panels) => {
@@ -703,10 +747,22 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
                     .y_desc("block row")
                     .label_style(("sans-serif", 15))
                     .axis_desc_style(("sans-serif", 17))
+                    .x_label_formatter(&|v| format!("{v:.0}"))
+                    .y_label_formatter(&|v| format!("{v:.0}"))
                     .draw()?;
-                chart.draw_series(occupied.iter().map(|&(r, c)| {
-                    let (x, y) = (c as f64 * cell, r as f64 * cell);
-                    Rectangle::new([(x, y), (x + cell, y + cell)], BLACK.filled())
+                // one rectangle per run of occupied cells in a row (keeps the SVG small)
+                let mut cells: Vec<(usize, usize)> = occupied.into_iter().collect();
+                cells.sort_unstable();
+                let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+                for (r, c) in cells {
+                    match runs.last_mut() {
+                        Some(last) if last.0 == r && last.2 == c => last.2 = c + 1,
+                        _ => runs.push((r, c, c + 1)),
+                    }
+                }
+                chart.draw_series(runs.iter().map(|&(r, c0, c1)| {
+                    let (x0, x1, y) = (c0 as f64 * cell, c1 as f64 * cell, r as f64 * cell);
+                    Rectangle::new([(x0, y), (x1, y + cell)], BLACK.filled())
                 }))?;
             }
         }
