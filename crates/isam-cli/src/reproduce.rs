@@ -7,6 +7,8 @@
 //! - Fig. 5: the 8-loop traversed twice (Section IV-A): R's block pattern without reordering and
 //!   after block COLAMD, and the time per step (log scale) for purely incremental updates, a batch
 //!   step every step, and reordering every 100 steps.
+//! - Table I (Section V-E): data association (NN, ML conservative, ML exact, ML full) on the
+//!   simulated 500-pose loop, timed and scored against the truth (`--quick`: without ML full).
 //! - Figs. 8 and 9: final maps of Victoria Park with unknown correspondences (maximum likelihood
 //!   association on conservative covariances, eq. 18) and of Manhattan 3500.
 //! - Fig. 12: average entries per column of R, nnz(R)/n, over time for every bundled dataset and
@@ -76,6 +78,9 @@ mod paper {
     pub const MH_TIME: (f64, f64, f64) = (140.9, 0.040, 0.048);
     /// Manhattan 3500: nnz(R), side length, entries per column.
     pub const MH_R: (usize, usize, f64) = (187_423, 10_500, 17.8);
+    /// Table I: mode, overall (s), mean per step (ms), max per step (ms).
+    pub const TABLE1: [(&str, f64, f64, f64); 4] =
+        [("nn", 2.03, 4.1, 81.0), ("ml", 2.80, 5.6, 95.0), ("ml-exact", 27.5, 55.0, 304.0), ("ml-full", 429.0, 858.0, 3300.0)];
     /// Entries per column of the final R of Intel and Killian Court (Figs. 10, 11).
     pub const INTEL_PER_COLUMN: f64 = 33.1;
     /// See [`INTEL_PER_COLUMN`].
@@ -161,6 +166,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), String> {
 
     fig4(out, &sizes, &mut report)?;
     fig5(out, &sizes, &mut report)?;
+    table1(args.quick || args.tiny, &mut report)?;
 
     // known-correspondence runs of every dataset (Fig. 12, Section VI)
     let mut runs: Vec<(String, &Dataset, IncrementalRun)> = Vec::new();
@@ -338,6 +344,82 @@ fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
             (true, true, true) => "Matches the paper: without reordering R fills in after the loop closures, block COLAMD makes it sparse again, and incremental updates with reordering every 100 steps are the fastest, purely incremental updates the slowest.".to_string(),
             (true, true, false) => format!("Partly matches: R fills in without reordering and reordering every 100 steps is fastest, as in the paper, but here purely incremental updates ({ti:.2} s) beat a batch step every step ({tb:.2} s): our batch steps cost more relative to our Givens updates than the paper's did, and this 8-loop is small."),
             _ => format!("Differs from the paper: fill-in ratio {:.1}, fastest strategy {} (see the table).", nnz0 as f64 / nnz1.max(1) as f64, if tm <= ti.min(tb) { "reordering every 100" } else if ti <= tb { "purely incremental" } else { "batch every step" }),
+        }
+    );
+    Ok(())
+}
+
+/// Table I: association modes on the simulated 500-pose loop (3% spurious), without ML full in quick mode.
+fn table1(quick: bool, report: &mut String) -> Result<(), String> {
+    use isam::association::Mode;
+    let params = SimulationParams { seed: 1, ..SimulationParams::new(Scenario::Loop) };
+    let sim = simulate(&params).map_err(|e| e.to_string())?;
+    let mut rows = Vec::new();
+    for mode in Mode::ALL {
+        if quick && mode == Mode::MaximumLikelihoodFull {
+            continue;
+        }
+        let b = bar(&format!("Table I: simulated loop, association {}", mode.name()), params.num_poses());
+        let row = isam::runner::association_row(&sim, mode, |_, _| b.inc(1)).map_err(|e| e.to_string());
+        b.finish_and_clear();
+        rows.push(row?);
+    }
+    let _ = writeln!(report, "## Table I: data association on the simulated loop
+");
+    let _ = writeln!(
+        report,
+        "{} poses, {} landmarks, {:.0}% spurious measurements (seed 1); times include updating R, solving for all variables and the association, every step. Paper times first, ours after the slash.{}\n",
+        params.num_poses(),
+        params.num_landmarks(),
+        100.0 * params.spurious_fraction(),
+        if quick { " `--quick` leaves out ML full (the full inverse of the information matrix; about 2 minutes alone): run without `--quick` for that row." } else { "" }
+    );
+    let _ = writeln!(report, "| mode | overall s | avg/step ms | max/step ms | correct | wrong | missed | spurious rejected of all | landmarks (true) |\n|---|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        let p = paper::TABLE1.iter().find(|p| p.0 == r.mode.name()).copied().unwrap_or(("", f64::NAN, f64::NAN, f64::NAN));
+        let a = &r.accuracy;
+        let _ = writeln!(
+            report,
+            "| {} | {} / {:.2} | {} / {:.2} | {} / {:.1} | {} | {} | {} | {} of {} | {} ({}) |",
+            r.mode.name(),
+            p.1,
+            r.total_seconds,
+            p.2,
+            1e3 * r.mean_step_seconds,
+            p.3,
+            1e3 * r.max_step_seconds,
+            a.correct,
+            a.wrong,
+            a.missed,
+            a.spurious_rejected,
+            a.spurious_rejected + a.spurious_accepted,
+            a.landmarks_created,
+            a.true_landmarks
+        );
+    }
+    let t = |name: &str| rows.iter().find(|r| r.mode.name() == name).map(|r| r.total_seconds);
+    let (nn, ml, exact, full) = (t("nn"), t("ml"), t("ml-exact"), t("ml-full"));
+    let ordered = match (nn, ml, exact) {
+        (Some(nn), Some(ml), Some(exact)) => ml < 3.0 * nn && exact > 2.0 * ml && full.is_none_or(|f| f > 2.0 * exact),
+        _ => false,
+    };
+    let wrong = |name: &str| rows.iter().find(|r| r.mode.name() == name).map_or("–".to_string(), |r| r.accuracy.wrong.to_string());
+    let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map_or("–".to_string(), |(a, b)| format!("{:.1}x", a / b));
+    let _ = writeln!(
+        report,
+        "\n{}\n",
+        if ordered {
+            format!(
+                "Matches the paper's ranking NN < ML conservative < ML exact{}, with other ratios: ML costs {} NN's time (paper 1.4x), ML exact {} ML's (paper 9.8x){}. The paper gives no accuracy figures; here NN makes {} wrong associations and ML {}.",
+                if full.is_some() { " < ML full" } else { "" },
+                ratio(ml, nn),
+                ratio(exact, ml),
+                if full.is_some() { format!(", ML full {} ML exact's (paper 15.6x)", ratio(full, exact)) } else { String::new() },
+                wrong("nn"),
+                wrong("ml")
+            )
+        } else {
+            format!("Differs from the paper's ranking of the times: ML/NN {}, ML exact/ML {}, ML full/ML exact {} (paper 1.4x, 9.8x, 15.6x).", ratio(ml, nn), ratio(exact, ml), ratio(full, exact))
         }
     );
     Ok(())

@@ -1,14 +1,12 @@
 //! Paper Table I on the simulated loop (paper V-E): execution time of NN, ML conservative, ML exact
 //! and ML full data association, with the association accuracy against the simulator's truth.
 //! The times include updating the factorization, solving for all variables and the association,
-//! for every step.
+//! for every step ([`isam::runner::association_row`]).
 //!
 //!     cargo run --release -p isam --example table1 [-- --seed S] [--skip-full]
-use isam::association::{accuracy, AssociationParams, Mode};
-use isam::runner::{run_incremental_with, IncrementalOptions};
-use isam::simulation::{simulate, Scenario, SimulationParams, Source};
-use isam::{IsamParams, Key};
-use std::collections::HashMap;
+use isam::association::Mode;
+use isam::runner::association_row;
+use isam::simulation::{simulate, Scenario, SimulationParams};
 
 fn main() -> isam::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -17,13 +15,6 @@ fn main() -> isam::Result<()> {
     let mut params = SimulationParams::new(Scenario::Loop);
     params.seed = seed;
     let sim = simulate(&params)?;
-    let dataset = isam::io::read_str(&sim.text, "loop.txt", None)?;
-    let truth: HashMap<usize, Option<Key>> = sim
-        .truth
-        .measurements
-        .iter()
-        .map(|m| (m.line, match m.source { Source::Landmark(j) => Some(Key::landmark(j)), Source::Spurious => None }))
-        .collect();
     println!("{} (seed {seed})\n", sim.description);
     println!("| mode | overall s | avg/step ms | max/step ms | correct | wrong | missed | spurious rejected | spurious accepted | landmarks (true) | normalized chi2 |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
@@ -31,19 +22,14 @@ fn main() -> isam::Result<()> {
         if skip_full && mode == Mode::MaximumLikelihoodFull {
             continue;
         }
-        let options = IncrementalOptions { associate: Some(AssociationParams { mode, ..Default::default() }), ..Default::default() };
-        let run = run_incremental_with(&dataset, &IsamParams::default(), options, |_, _| {})?;
-        let association = run.association.as_ref().expect("associated");
-        let pairs: Vec<(Option<Key>, Option<Key>)> = association.measurements().into_iter().map(|(line, _, ours)| (truth[&line], ours)).collect();
-        let a = accuracy(&pairs);
-        let steps = &run.per_step;
-        let max = steps.iter().map(|s| s.seconds_total).fold(0.0, f64::max);
+        let row = association_row(&sim, mode, |_, _| {})?;
+        let a = row.accuracy;
         println!(
             "| {} | {:.2} | {:.2} | {:.1} | {} | {} | {} | {} | {} | {} ({}) | {:.4} |",
             mode.name(),
-            run.stats.total_seconds,
-            1e3 * run.stats.total_seconds / steps.len() as f64,
-            1e3 * max,
+            row.total_seconds,
+            1e3 * row.mean_step_seconds,
+            1e3 * row.max_step_seconds,
             a.correct,
             a.wrong,
             a.missed,
@@ -51,7 +37,7 @@ fn main() -> isam::Result<()> {
             a.spurious_accepted,
             a.landmarks_created,
             a.true_landmarks,
-            run.stats.normalized_chi2
+            row.normalized_chi2
         );
     }
     Ok(())

@@ -7,9 +7,11 @@
 
 use crate::error::{Error, Result};
 use crate::io::Dataset;
+mod association_table;
 mod online;
 mod stream;
 
+pub use association_table::{association_row, AssociationRow};
 pub use online::{OnlineRun, StepOutcome};
 pub use stream::{RecordStream, StepReport, StreamEnd};
 
