@@ -49,8 +49,8 @@ enum Command {
     /// Online iSAM: records from standard input as they arrive, one JSON line per step on
     /// standard output (for a robot's front end).
     Stream(stream::StreamArgs),
-    /// Regenerate the paper's experiments (Figs. 4, 5, 8, 9, 12, the Section VI numbers, the speed
-    /// comparison) as PNG and SVG figures plus DIR/REPORT.md, our numbers next to the paper's.
+    /// Regenerate the paper's experiments (Figs. 4, 5, 7, 8, 9, 12, Table I, the Section VI numbers,
+    /// the speed comparison) as PNG and SVG figures plus DIR/REPORT.md, our numbers next to the paper's.
     Reproduce(reproduce::ReproduceArgs),
 }
 

@@ -9,6 +9,9 @@
 //!   step every step, and reordering every 100 steps.
 //! - Table I (Section V-E): data association (NN, ML conservative, ML exact, ML full) on the
 //!   simulated 500-pose loop, timed and scored against the truth (`--quick`: without ML full).
+//! - Fig. 7 (Section V-C, V-D): landmark covariances projected into the current robot frame on a
+//!   short simulated run: conservative (eq. 18, from the first sighting), exact (eqs. 20-23) and by
+//!   full inversion of the information matrix.
 //! - Figs. 8 and 9: final maps of Victoria Park with unknown correspondences (maximum likelihood
 //!   association on conservative covariances, eq. 18) and of Manhattan 3500.
 //! - Fig. 12: average entries per column of R, nnz(R)/n, over time for every bundled dataset and
@@ -120,6 +123,10 @@ struct Series {
 enum Figure {
     /// A chart of curves.
     Lines { title: String, x_desc: String, y_desc: String, series: Vec<Series>, log_y: bool, y_from_zero: bool, legend_right: bool },
+    /// Fig. 7: landmarks and the trajectory in the robot frame, with sets of ellipses (label,
+    /// colour index, closed curves).
+    /// Colour index and line width per set.
+    Ellipses { title: String, trajectory: Vec<(f64, f64)>, landmarks: Vec<(f64, f64)>, sets: Vec<(String, usize, u32, Vec<Vec<(f64, f64)>>)> },
     /// Side-by-side block sparsity patterns: (title, number of block positions, occupied (row, col) blocks).
     Patterns(Vec<(String, usize, Vec<(usize, usize)>)>),
 }
@@ -167,6 +174,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), String> {
     fig4(out, &sizes, &mut report)?;
     fig5(out, &sizes, &mut report)?;
     table1(args.quick || args.tiny, &mut report)?;
+    fig7(out, &mut report)?;
 
     // known-correspondence runs of every dataset (Fig. 12, Section VI)
     let mut runs: Vec<(String, &Dataset, IncrementalRun)> = Vec::new();
@@ -423,6 +431,163 @@ fn table1(quick: bool, report: &mut String) -> Result<(), String> {
         }
     );
     Ok(())
+}
+
+/// The 3-sigma ellipse of a 2 x 2 covariance about `center`.
+fn ellipse(center: (f64, f64), cov: &nalgebra::Matrix2<f64>) -> Option<Vec<(f64, f64)>> {
+    let eig = nalgebra::SymmetricEigen::new(*cov);
+    if eig.eigenvalues.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return None;
+    }
+    let axes = eig.eigenvectors * nalgebra::Matrix2::from_diagonal(&eig.eigenvalues.map(|v| 3.0 * v.sqrt()));
+    Some(
+        (0..=64)
+            .map(|i| {
+                let t = i as f64 / 64.0 * std::f64::consts::TAU;
+                let d = axes * nalgebra::Vector2::new(t.cos(), t.sin());
+                (center.0 + d.x, center.1 + d.y)
+            })
+            .collect(),
+    )
+}
+
+/// Fig. 7: landmark covariances in the current robot frame, a short simulated exploration run.
+fn fig7(out: &Path, report: &mut String) -> Result<(), String> {
+    use isam::covariance::{conservative_landmark_covariance, dense_covariance, Covariances};
+    use nalgebra::{DMatrix, Matrix2};
+    let poses = 40;
+    let params = SimulationParams { poses: Some(poses), spurious: Some(0.0), seed: 3, ..SimulationParams::new(Scenario::Exploration) };
+    let sim = simulate(&params).map_err(|e| e.to_string())?;
+    let d = io::read_str(&sim.text, "simulated exploration (40 poses)", None).map_err(|e| e.to_string())?;
+    let solver = isam::Isam::new(params_fig7()).map_err(|e| e.to_string())?;
+    let mut online = isam::runner::OnlineRun::new(solver, None, None).map_err(|e| e.to_string())?;
+    let mut seen = HashSet::new();
+    let mut conservative: Vec<(isam::Key, DMatrix<f64>)> = Vec::new();
+    let b = bar("Fig. 7: short simulated run with conservative landmark covariances at first sighting", d.steps().len());
+    for range in d.steps() {
+        online.step(&d.entries[range.clone()], &d.vertices, &d.path).map_err(|e| e.to_string())?;
+        b.inc(1);
+        let solver = online.solver();
+        let mut column = None;
+        for e in &d.entries[range] {
+            let keys = e.keys();
+            let (Some(&pose), Some(&landmark)) = (keys.iter().find(|k| k.is_pose()), keys.iter().find(|k| k.is_landmark())) else { continue };
+            if !seen.insert(landmark) {
+                continue;
+            }
+            // eq. 18 at the first sighting, from the newest pose's marginal (eq. 17)
+            if column.is_none() {
+                column = Some(Covariances::last_pose_column(solver).map_err(|e| e.to_string())?);
+            }
+            let (last, col) = column.as_ref().ok_or("no pose column")?;
+            if *last != pose {
+                continue;
+            }
+            let sxx = col.marginal(solver.sqrt_information());
+            let value = solver.estimate_of(pose).map_err(|e| e.to_string())?;
+            conservative.push((landmark, conservative_landmark_covariance(&sxx, &value, e.factor.as_ref()).map_err(|e| e.to_string())?));
+        }
+    }
+    b.finish_and_clear();
+    let solver = online.solver();
+    let r = solver.sqrt_information();
+    let mut exact = Covariances::of(solver).map_err(|e| e.to_string())?;
+    let (x, col) = Covariances::last_pose_column(solver).map_err(|e| e.to_string())?;
+    let sxx = col.marginal(r);
+    let dense = dense_covariance(r).map_err(|e| e.to_string())?;
+    let pose = solver.estimate_of(x).map_err(|e| e.to_string())?;
+    let p = pose.as_pose2().ok_or("Fig. 7 needs a 2D pose")?;
+    let (rot, t) = (p.rotation.matrix(), nalgebra::Vector2::new(pose.coordinates()[0], pose.coordinates()[1]));
+    let to_robot = |w: nalgebra::Vector2<f64>| rot.transpose() * (w - t);
+    let block = |m: &DMatrix<f64>, r0: usize, c0: usize, rows: usize, cols: usize| m.view((r0, c0), (rows, cols)).into_owned();
+    let px = exact.position(x).map_err(|e| e.to_string())?;
+    let ox = r.scalar_offset(px);
+    let sxx_full = block(&dense, ox, ox, 3, 3);
+    let values = solver.estimate();
+    let (mut sets_c, mut sets_e, mut sets_f) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut landmarks, mut area_ratio, mut inside) = (Vec::new(), Vec::new(), 0usize);
+    let mut max_full_diff = 0.0f64;
+    // projected covariance of h = Rᵀ(l − t): J_x = [−I | (h_y, −h_x)], J_l = Rᵀ
+    let project = |h: nalgebra::Vector2<f64>, sxx: &DMatrix<f64>, sll: &DMatrix<f64>, slx: &DMatrix<f64>| -> Matrix2<f64> {
+        let jx = DMatrix::from_row_slice(2, 3, &[-1.0, 0.0, h.y, 0.0, -1.0, -h.x]);
+        let jl = DMatrix::from_row_slice(2, 2, rot.transpose().as_slice()).transpose();
+        let m = &jx * sxx * jx.transpose() + &jl * sll * jl.transpose() + &jl * slx * jx.transpose() + (&jl * slx * jx.transpose()).transpose();
+        Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)])
+    };
+    for (l, sll_c) in &conservative {
+        let Some(v) = values.get(*l) else { continue };
+        let c = v.coordinates();
+        let h = to_robot(nalgebra::Vector2::new(c[0], c[1]));
+        let sll = exact.marginal(*l).map_err(|e| e.to_string())?;
+        let slx = exact.column_block(&col, *l).map_err(|e| e.to_string())?;
+        let pl = exact.position(*l).map_err(|e| e.to_string())?;
+        let ol = r.scalar_offset(pl);
+        let (sll_f, slx_f) = (block(&dense, ol, ol, 2, 2), block(&dense, ol, ox, 2, 3));
+        let (pc, pe, pf) = (project(h, &sxx, sll_c, &slx), project(h, &sxx, &sll, &slx), project(h, &sxx_full, &sll_f, &slx_f));
+        max_full_diff = max_full_diff.max((pe - pf).abs().max() / pf.abs().max().max(1e-300));
+        area_ratio.push((pc.determinant() / pe.determinant()).sqrt());
+        if (pc - pe).symmetric_eigen().eigenvalues.iter().all(|v| *v >= -1e-12) {
+            inside += 1;
+        }
+        landmarks.push((h.x, h.y));
+        sets_c.extend(ellipse((h.x, h.y), &pc));
+        sets_e.extend(ellipse((h.x, h.y), &pe));
+        sets_f.extend(ellipse((h.x, h.y), &pf));
+    }
+    let mut trajectory = Vec::new();
+    for i in 0..poses as u64 {
+        if let Some(v) = values.get(isam::Key::pose(i)) {
+            let c = v.coordinates();
+            let h = to_robot(nalgebra::Vector2::new(c[0], c[1]));
+            trajectory.push((h.x, h.y));
+        }
+    }
+    let files = save(
+        out,
+        "fig7_covariances",
+        1100,
+        650,
+        &Figure::Ellipses {
+            title: format!("Fig. 7: landmark covariances in the robot frame (3-sigma, after {poses} poses)"),
+            trajectory,
+            landmarks: landmarks.clone(),
+            sets: vec![
+                ("conservative (eq. 18)".into(), 2, 2, sets_c),
+                ("exact, our algorithm (eqs. 20-23)".into(), 0, 4, sets_e),
+                ("full inversion (thin, on top)".into(), 4, 1, sets_f),
+            ],
+        },
+    )?;
+    area_ratio.sort_by(f64::total_cmp);
+    let median = area_ratio.get(area_ratio.len() / 2).copied().unwrap_or(f64::NAN);
+    let _ = writeln!(report, "## Fig. 7: conservative and exact landmark covariances
+");
+    let _ = writeln!(report, "![Fig. 7]({})  ([SVG]({}))
+", files[0], files[1]);
+    let _ = writeln!(
+        report,
+        "{poses} poses of the simulated exploration path (1 m apart), {} landmarks, known correspondences; the covariance of each landmark relative to the current pose (J Σ Jᵀ with the pose's marginal and its cross covariance), the landmark block conservative (eq. 18 at its first sighting), exact (our recursion) or from the dense inverse of RᵀR.\n",
+        landmarks.len()
+    );
+    let _ = writeln!(report, "| | paper | ours |\n|---|---|---|");
+    let _ = writeln!(report, "| conservative contains exact | yes (larger ellipses) | {inside} of {} landmarks |", landmarks.len());
+    let _ = writeln!(report, "| conservative / exact ellipse area, median | larger | {median:.2} |");
+    let _ = writeln!(report, "| exact vs full inversion | identical (mostly hidden) | largest relative difference {max_full_diff:.1e} |\n");
+    let _ = writeln!(
+        report,
+        "{}\n",
+        if inside == landmarks.len() && max_full_diff < 1e-6 {
+            "Matches the paper: every conservative ellipse contains the exact one, and the exact ellipses coincide with the full-inverse ones (the thin orange line on the blue); on this short run without loop closures the conservative ellipses are only moderately larger than the exact ones (median area ratio in the table)."
+        } else {
+            "Differs from the paper: see the table (not every conservative ellipse contains the exact one, or exact and full inversion disagree)."
+        }
+    );
+    Ok(())
+}
+
+/// Fig. 7's solver: a solve every step, no reordering in 40 steps, no final batch step.
+fn params_fig7() -> IsamParams {
+    params(1, 100)
 }
 
 /// The scalar dimension of every dataset step's new variables, cumulated: n after each step.
@@ -805,6 +970,56 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
                     .draw()?;
                 draw_series!(chart, series, legend_right);
             }
+        }
+        Figure::Ellipses { title, trajectory, landmarks, sets } => {
+            let area = root.titled(title, ("sans-serif", 24))?;
+            let (mut x0, mut x1, mut y0, mut y1) = (-1.0f64, 1.0f64, -1.0f64, 1.0f64);
+            for &(x, y) in trajectory.iter().chain(landmarks.iter()).chain(sets.iter().flat_map(|s| s.3.iter().flatten())) {
+                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+            }
+            let builder = || {
+                let mut b = ChartBuilder::on(&area);
+                b.margin(15).x_label_area_size(50).y_label_area_size(70);
+                b
+            };
+            let (pw, ph) = builder().build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
+            let (xr, yr) = crate::plot::equal_aspect(x0..x1, y0..y1, pw, ph);
+            let mut chart = builder().build_cartesian_2d(xr, yr)?;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("forward, robot frame (m)")
+                .y_desc("left, robot frame (m)")
+                .label_style(("sans-serif", 16))
+                .axis_desc_style(("sans-serif", 18))
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| format!("{v:.0}"))
+                .draw()?;
+            let red = COLORS[1];
+            chart
+                .draw_series(LineSeries::new(trajectory.iter().copied(), red.stroke_width(2)))?
+                .label("trajectory")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], red.stroke_width(3)));
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(-0.6, -0.35), (0.6, 0.35)], red.stroke_width(2))))?
+                .label("robot (current pose)")
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], red.stroke_width(2)));
+            let green = COLORS[2];
+            chart
+                .draw_series(landmarks.iter().map(|&p| Cross::new(p, 3, green.stroke_width(1))))?
+                .label("landmarks")
+                .legend(move |(x, y)| Cross::new((x + 10, y), 4, green.stroke_width(2)));
+            for (label, color, width, curves) in sets {
+                let (color, width) = (COLORS[*color % COLORS.len()], *width);
+                for c in curves {
+                    chart.draw_series(std::iter::once(PathElement::new(c.clone(), color.stroke_width(width))))?;
+                }
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                    .label(label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(width.max(2))));
+            }
+            chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).label_font(("sans-serif", 17)).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
         }
         Figure::Patterns(panels) => {
             let areas = root.split_evenly((1, panels.len().max(1)));

@@ -1,4 +1,4 @@
-//! `isam reproduce --quick` writes REPORT.md naming every item it builds (Figs. 4, 5, 8, 9, 12, the
+//! `isam reproduce --quick` writes REPORT.md naming every item it builds (Figs. 4, 5, 7, 8, 9, 12, Table I, the
 //! Section VI numbers, the speed comparison), every figure the report links exists (PNG and SVG),
 //! and an unreadable `--dataset` is refused with its name.
 
@@ -25,6 +25,10 @@ fn quick_run_reports_every_item_and_its_figures_exist() {
     for item in [
         "## Fig. 4:",
         "## Fig. 5:",
+        "## Table I:",
+        "| ml-exact |",
+        "`--quick` leaves out ML full",
+        "## Fig. 7:",
         "## Fig. 8:",
         "## Fig. 9:",
         "## Fig. 12:",
@@ -40,9 +44,9 @@ fn quick_run_reports_every_item_and_its_figures_exist() {
     }
     // one verdict per figure section
     let verdicts = report.lines().filter(|l| l.starts_with("Matches") || l.starts_with("Differs") || l.starts_with("Partly")).count();
-    assert!(verdicts >= 7, "{verdicts} verdict sentences:\n{report}");
+    assert!(verdicts >= 9, "{verdicts} verdict sentences:\n{report}");
     let targets = links(&report);
-    assert!(targets.iter().filter(|t| t.ends_with(".png")).count() >= 6, "{targets:?}");
+    assert!(targets.iter().filter(|t| t.ends_with(".png")).count() >= 7, "{targets:?}");
     for target in &targets {
         let path = out.join(target);
         assert!(path.is_file(), "the report links {target}, which does not exist");
