@@ -673,10 +673,10 @@ fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Datas
         report,
         "{}\n",
         if growing.is_empty() {
-            format!("Matches the paper: the average settles to a low constant for every dataset ({}) instead of growing with n.", settled.join(", "))
+            format!("Matches the paper: the average stops growing with n for every dataset ({}).", settled.join(", "))
         } else {
             format!(
-                "Matches the paper's \"in most cases\": the average settles to a low constant for {} (Victoria Park {} and Manhattan {} against the paper's {} and {}), but still grows for {}: there the loop closures add entries to R faster than n grows.",
+                "Matches the paper's \"in most cases\": the average stops growing with n for {} (Victoria Park {} and Manhattan {} against the paper's {} and {}), but still grows for {}: there the loop closures add entries to R faster than n grows.",
                 settled.join(", "),
                 runs.iter().find(|r| r.0.starts_with("victoria")).map_or("–".to_string(), |r| format!("{:.2}", r.2.stats.nnz_r as f64 / r.2.stats.unknowns.max(1) as f64)),
                 runs.iter().find(|r| r.0.starts_with("manhattan")).map_or("–".to_string(), |r| format!("{:.2}", r.2.stats.nnz_r as f64 / r.2.stats.unknowns.max(1) as f64)),
@@ -729,7 +729,7 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
         if (landmarks as f64) < 1.5 * paper::VP_R.3 as f64 {
             "Matches the paper: the trajectory closes its loops and the map has about the paper's number of landmarks.".to_string()
         } else {
-            format!("Differs from the paper: the trajectory has Victoria Park's shape, but our association makes {landmarks} landmarks where the paper found {} (agreement of our decisions with the file's ids: {:.0}%); the bundled file's landmark measurements are not the paper's own tree detections (its ids give {} landmarks), and we did not isolate the cause further here.", paper::VP_R.3, 100.0 * vp_ml.stats.association_agreement.unwrap_or(f64::NAN), vp_known.stats.landmarks)
+            format!("Differs from the paper: the trajectory has Victoria Park's shape, but our association makes {landmarks} landmarks where the paper found {} (agreement of our decisions with the file's ids: {:.0}%); the bundled file holds the paper's 3640 tree measurements (extracted by Ranganathan and Kaess; its ids give {} landmarks), so the difference lies in our association (its gates and its rules for starting landmarks), not in the data; we did not isolate it further here.", paper::VP_R.3, 100.0 * vp_ml.stats.association_agreement.unwrap_or(f64::NAN), vp_known.stats.landmarks)
         }
     );
     let _ = writeln!(report, "## Fig. 9: Manhattan 3500\n");
