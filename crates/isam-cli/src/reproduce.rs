@@ -43,9 +43,6 @@ pub struct ReproduceArgs {
     /// Smaller simulations (Fig. 4: 2000 steps, Fig. 5: a 400-pose 8-loop): under 2 minutes.
     #[arg(long)]
     quick: bool,
-    /// Even smaller simulations, for the test suite.
-    #[arg(long, hide = true)]
-    tiny: bool,
     /// A further dataset for Fig. 12 and the Section VI table (e.g. Intel or Killian Court); repeatable.
     #[arg(long, value_name = "FILE")]
     dataset: Vec<PathBuf>,
@@ -133,9 +130,7 @@ enum Figure {
 
 /// `isam reproduce`.
 pub fn run(args: ReproduceArgs) -> Result<(), String> {
-    let sizes = if args.tiny {
-        Sizes { exploration: 400, eight: 200, label: "tiny (test) sizes" }
-    } else if args.quick {
+    let sizes = if args.quick {
         Sizes { exploration: 2000, eight: 400, label: "--quick sizes" }
     } else {
         Sizes { exploration: 10_000, eight: 800, label: "full sizes" }
@@ -156,9 +151,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), String> {
         bundled.push(d);
     }
     let mut report = String::new();
-    let command = if args.tiny {
-        "isam reproduce --tiny"
-    } else if args.quick {
+    let command = if args.quick {
         "isam reproduce --quick"
     } else {
         "isam reproduce"
@@ -173,7 +166,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), String> {
 
     fig4(out, &sizes, &mut report)?;
     fig5(out, &sizes, &mut report)?;
-    table1(args.quick || args.tiny, &mut report)?;
+    table1(args.quick, &mut report)?;
     fig7(out, &mut report)?;
 
     // known-correspondence runs of every dataset (Fig. 12, Section VI)
