@@ -120,13 +120,17 @@ struct Series {
 enum Figure {
     /// A chart of curves.
     Lines { title: String, x_desc: String, y_desc: String, series: Vec<Series>, log_y: bool, y_from_zero: bool, legend_right: bool },
-    /// Fig. 7: landmarks and the trajectory in the robot frame, with sets of ellipses (label,
-    /// colour index, closed curves).
-    /// Colour index and line width per set.
-    Ellipses { title: String, trajectory: Vec<(f64, f64)>, landmarks: Vec<(f64, f64)>, sets: Vec<(String, usize, u32, Vec<Vec<(f64, f64)>>)> },
-    /// Side-by-side block sparsity patterns: (title, number of block positions, occupied (row, col) blocks).
-    Patterns(Vec<(String, usize, Vec<(usize, usize)>)>),
+    /// Fig. 7: landmarks and the trajectory in the robot frame, with sets of ellipses.
+    Ellipses { title: String, trajectory: Vec<(f64, f64)>, landmarks: Vec<(f64, f64)>, sets: Vec<EllipseSet> },
+    /// Side-by-side block sparsity patterns.
+    Patterns(Vec<Pattern>),
 }
+
+/// A set of ellipses: label, colour index, line width, closed curves.
+type EllipseSet = (String, usize, u32, Vec<Vec<(f64, f64)>>);
+
+/// A block sparsity pattern: title, number of block positions, occupied (row, col) blocks.
+type Pattern = (String, usize, Vec<(usize, usize)>);
 
 /// `isam reproduce`.
 pub fn run(args: ReproduceArgs) -> Result<(), String> {
