@@ -748,12 +748,12 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
     let _ = writeln!(report, "| known correspondences, solve every 10 steps | {} s | {:.2} s |", paper::VP_KNOWN.1, vp_known10.stats.total_seconds);
     let _ = writeln!(report, "| last 100 steps, unknown correspondences | {} s/step | {:.4} s/step |", paper::VP_LAST100.0, last_mean(&vp_ml.per_step, vp_steps, 100));
     let _ = writeln!(report, "| last 100 steps, known correspondences | {} s/step | {:.4} s/step |", paper::VP_LAST100.1, last_mean(&vp_known.per_step, vp_steps, 100));
-    let _ = writeln!(report, "| nnz(R), known correspondences | {} for {} variables | {} for {} |", paper::VP_R.0, paper::VP_R.1, vp_known.stats.nnz_r, vp_known.stats.unknowns);
+    let _ = writeln!(report, "| nnz(R) | {} for {} variables (6969 poses, its 140 associated landmarks) | {} for {} (known correspondences: the file's {} landmarks) |", paper::VP_R.0, paper::VP_R.1, vp_known.stats.nnz_r, vp_known.stats.unknowns, vp_known.stats.landmarks);
     let _ = writeln!(report, "| entries per column | {} | {:.2} |\n", paper::VP_R.2, vp_known.stats.nnz_r as f64 / vp_known.stats.unknowns.max(1) as f64);
     let ordered = vp_ml.stats.total_seconds > vp_known.stats.total_seconds && vp_ml.stats.total_seconds > vp_ml10.stats.total_seconds && vp_known.stats.total_seconds > vp_known10.stats.total_seconds;
     let _ = writeln!(
         report,
-        "{} Ours is about {:.0} times faster than the paper's 2008 OCaml on a 2 GHz Pentium M, far faster than the 26 min real time.\n",
+        "{} Our times are about {:.0} times below the paper's (its OCaml on a 2 GHz Pentium M, 2008; other hardware), and far below the 26 min real time.\n",
         if ordered {
             "Matches the paper's order: unknown correspondences cost more than known ones, and solving every 10 steps saves time in both cases."
         } else {
@@ -806,7 +806,7 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
         report,
         "{}\n",
         if (relin - conv).abs() < 1e-3 && inc >= relin - 1e-6 {
-            format!("Matches the paper: one extra relinearization brings Manhattan's normalized chi2 from {inc:.4} to {relin:.4}, the value at convergence ({conv:.4}; paper: 1.0406, 1.0375, 1.0375); our incremental value is already closer to the optimum than the paper's, and our R has {:.0}% more entries ({} against {}; another COLAMD implementation and tie-breaking).", 100.0 * (mh_nnz as f64 / paper::MH_R.0 as f64 - 1.0), mh_nnz, paper::MH_R.0)
+            format!("Matches the paper: one extra relinearization brings Manhattan's normalized chi2 from {inc:.4} to {relin:.4}, the value at convergence ({conv:.4}; paper: 1.0406, 1.0375, 1.0375); our incremental value is already closer to the optimum than the paper's, and our R has {:.0}% more entries ({} against {}; our block ordering is not the paper's COLAMD code).", 100.0 * (mh_nnz as f64 / paper::MH_R.0 as f64 - 1.0), mh_nnz, paper::MH_R.0)
         } else {
             format!("Differs from the paper: incremental {inc:.4}, after one relinearization {relin:.4}, converged {conv:.4} (paper: 1.0406, 1.0375, 1.0375).")
         }
