@@ -131,6 +131,22 @@ def run_anchor(script, args, reps):
     return out
 
 
+def run_isam17(binary, path, reps):
+    """REPS runs of an iSAM 1.7 binary in its default mode (full solution every step, batch step
+    every 100, final batch step); median of its "Accumulated computation time" (file reading
+    excluded, as our total_seconds), or None if it fails."""
+    times = []
+    for r in range(reps):
+        p = subprocess.run([binary, path], capture_output=True, text=True)
+        m = re.search(r'Accumulated computation time: ([0-9.eE+-]+)s', p.stdout)
+        if p.returncode != 0 or not m:
+            log('  iSAM 1.7 failed on %s (exit %d)' % (os.path.basename(path), p.returncode))
+            return None
+        times.append(float(m.group(1)))
+        log('  iSAM 1.7 %s rep %d: %.3f s' % (os.path.basename(path), r + 1, times[-1]))
+    return statistics.median(times)
+
+
 def fmt(v, spec='%.3f'):
     if v is None:
         return '–'
@@ -157,6 +173,9 @@ def main():
     ap.add_argument('--gtsam-reps', type=int, default=0, help='default: --reps')
     ap.add_argument('--datasets', default=','.join(d for d, _ in DATASETS))
     ap.add_argument('--out', default=os.path.join(ROOT, 'bench', 'results.md'))
+    ap.add_argument('--isam17', metavar='BIN',
+                    help='an iSAM 1.7 binary (e.g. built by build-isam17.sh): run it side by side for the incremental '
+                         'rows instead of quoting the constants')
     args = ap.parse_args()
     reps = 1 if args.quick else args.reps
     gtsam_reps = args.gtsam_reps or reps
@@ -205,8 +224,9 @@ def main():
             res = run_anchor('g2o_bench.py', [path, '--algo', method], gtsam_reps)
             if res:
                 anchors.append((name, 'g2o batch ' + method.upper(), 'batch ' + method, res, bat))
-        rows.append((name, 'incremental', inc, ISAM17_INCREMENTAL.get(name), g_inc, g_nl))
-        rows.append((name, 'incremental, full back-substitution', full, ISAM17_INCREMENTAL.get(name), None, None))
+        isam17 = run_isam17(args.isam17, path, reps) if args.isam17 else ISAM17_INCREMENTAL.get(name)
+        rows.append((name, 'incremental', inc, isam17, g_inc, g_nl))
+        rows.append((name, 'incremental, full back-substitution', full, isam17, None, None))
         rows.append((name, 'batch ' + method, bat, ISAM17_BATCH.get((name, method)), g_bat, None))
     load_after = uptime()
 
@@ -251,8 +271,12 @@ def main():
         'a first landmark sighting: the older variables\' least-squares values cannot move); "full back-substitution" '
         'is `--full-back-substitution`, all of R every step as iSAM 1.7 does (same solution up to rounding); peak RSS = max "Maximum resident set size" of '
         '`/usr/bin/time -v` over the runs (whole process).' % reps,
-        'iSAM 1.7 figures are CONSTANTS measured earlier on this kind of machine (Release build, medians of 3; '
-        '/work/shared/anchors/README.md), not run by this script; GTSAM (and g2o) run in this script, %s.'
+        ('iSAM 1.7 incremental figures were run in this script (`--isam17 %s`, median of %d, its "Accumulated '
+         'computation time"); its batch figures are CONSTANTS measured earlier on this kind of machine. ' % (args.isam17, reps)
+         if args.isam17 else
+         'iSAM 1.7 figures are CONSTANTS measured earlier on this kind of machine (Release build, medians of 3), '
+         'not run by this script (`--isam17 BIN` runs a binary side by side). ') +
+        'GTSAM (and g2o) run in this script, %s.'
         % ('%d fresh process(es) each, median of solve_s' % gtsam_reps if use_gtsam else 'skipped in this run'),
         '¹ GTSAM ISAM2 (default ISAM2Params, calculateEstimate every step) for incremental rows, GTSAM batch with '
         'the same method (default params) for batch rows; "–" = not run on this dataset.',
