@@ -12,11 +12,11 @@ For each dataset:
 Reported next to ours:
 
   * iSAM 1.7 (Kaess's C++): CONSTANTS measured earlier on this kind of machine
-    (/work/shared/anchors/README.md), not run here;
+    (the anchor kit's README), not run here unless `--isam17 BIN` is given;
   * GTSAM 4.3 (ISAM2, NonlinearISAM, batch GN/LM) run by this script through
-    /work/shared/anchors/gtsam_bench.py in fresh processes, REPS times each, median of its solve_s
+    bench/anchors/gtsam_bench.py in fresh processes, REPS times each, median of its solve_s
     (graph construction per step included, parsing excluded);
-  * optionally g2o (g2opy, batch) through /work/shared/anchors/g2o_bench.py (2D datasets).
+  * optionally g2o (g2opy, batch) through bench/anchors/g2o_bench.py (2D datasets).
 
 The table goes to stdout and to bench/results.md (overwritten) with the date, `uname -a`, nproc and
 the load average before and after (the machine may be shared: read ratios, not absolute times).
@@ -40,7 +40,7 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-ANCHORS = os.environ.get('ISAM_ANCHORS', '/work/shared/anchors')
+ANCHORS = os.environ.get('ISAM_ANCHORS', os.path.join(ROOT, 'bench', 'anchors'))
 GTSAM_PY = os.environ.get('GTSAM_PYTHON', '/work/venv-gtsam/bin/python')
 ISAM_BIN = os.path.join(ROOT, 'target', 'release', 'isam')
 
