@@ -167,7 +167,7 @@ fn draw_on<DB: DrawingBackend>(
         .y_label_formatter(&|v| format!("{v:.0}"))
         .draw()?;
     chart
-        .draw_series(LineSeries::new(poses.iter().map(|p| p.1), &BLUE))?
+        .draw_series(LineSeries::new(poses.iter().map(|p| p.1), BLUE.stroke_width(2)))?
         .label(format!("trajectory ({} poses)", poses.len()))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     if !landmarks.is_empty() {

@@ -1,238 +1,20 @@
-//! `isam reproduce`: regenerate the experiments of the iSAM paper (Kaess, Ranganathan, Dellaert,
-//! T-RO 2008) as PNG and SVG figures plus `REPORT.md`, our number next to the paper's.
-//!
-//! Items built (paper figure or section, and what is run):
-//! - Fig. 4: Givens rotations per step of the simulated linear exploration task (no reordering,
-//!   Section III-A): constant in the length of the trajectory.
-//! - Fig. 5: the 8-loop traversed twice (Section IV-A): R's block pattern without reordering and
-//!   after block COLAMD, and the time per step (log scale) for purely incremental updates, a batch
-//!   step every step, and reordering every 100 steps.
-//! - Table I (Section V-E): data association (NN, ML conservative, ML exact, ML full) on the
-//!   simulated 500-pose loop, timed and scored against the truth (`--quick`: without ML full).
-//! - Fig. 7 (Section V-C, V-D): landmark covariances projected into the current robot frame on a
-//!   short simulated run: conservative (eq. 18, from the first sighting), exact (eqs. 20-23) and by
-//!   full inversion of the information matrix.
-//! - Figs. 8 and 9: final maps of Victoria Park with unknown correspondences (maximum likelihood
-//!   association on conservative covariances, eq. 18) and of Manhattan 3500.
-//! - Fig. 12: average entries per column of R, nnz(R)/n, over time for every bundled dataset and
-//!   every `--dataset` (Section VI-C).
-//! - Section VI numbers: times, normalized chi2 (incremental, after one extra relinearization, at
-//!   convergence), nnz(R), entries per column.
-//! - Our speed against other implementations: `bench/results.md`'s latest table (embedded at
-//!   build time) with iSAM 1.7's constants; GTSAM only when `import gtsam` works.
-//!
-//! `--quick` runs smaller simulations (the datasets stay whole: they take seconds).
+//! The experiments of `isam reproduce`, one function per paper item: each runs its problem,
+//! draws its figure ([`super::draw`]) and writes its section of the report, our numbers next to the
+//! paper's ([`super::paper`]).
 
-use clap::Args;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use isam::io::{self, Dataset};
-use isam::runner::{run_batch_from, run_incremental_with, IncrementalOptions, IncrementalRun, Initialization};
+use isam::runner::{run_batch_from, IncrementalRun, Initialization};
 use isam::simulation::{simulate, Scenario, SimulationParams};
 use isam::solver::UpdateStats;
 use isam::{BatchParams, IsamParams};
-use plotters::coord::Shift;
-use plotters::prelude::*;
 use std::collections::HashSet;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-/// Arguments of `isam reproduce`.
-#[derive(Args, Debug)]
-pub struct ReproduceArgs {
-    /// Smaller simulations (Fig. 4: 2000 steps, Fig. 5: a 400-pose 8-loop): under 2 minutes.
-    #[arg(long)]
-    quick: bool,
-    /// A further dataset for Fig. 12 and the Section VI table (e.g. Intel or Killian Court); repeatable.
-    #[arg(long, value_name = "FILE")]
-    dataset: Vec<PathBuf>,
-    /// The output directory (created if missing): REPORT.md and the figures.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-}
-
-/// The sizes of one run.
-struct Sizes {
-    exploration: usize,
-    eight: usize,
-    label: &'static str,
-}
-
-/// The bundled datasets of `datasets/` (inside the repository, found from the crate's directory at
-/// build time).
-const BUNDLED: [&str; 5] = ["victoriaPark.txt", "manhattanOlson3500.txt", "cityTrees10000.txt", "sphere2500.txt", "sphere400.txt"];
-
-/// The paper's figures (Section VI and the captions of Figs. 8-12).
-mod paper {
-    /// Victoria Park, unknown correspondences, solving every step / every 10 steps (s).
-    pub const VP_UNKNOWN: (f64, f64) = (464.0, 270.0);
-    /// Victoria Park, known correspondences, solving every step / every 10 steps (s).
-    pub const VP_KNOWN: (f64, f64) = (351.0, 159.0);
-    /// Victoria Park, mean time per step over the last 100 steps, unknown / known (s).
-    pub const VP_LAST100: (f64, f64) = (0.120, 0.095);
-    /// Victoria Park: nnz(R), variables, entries per column, distinct landmarks.
-    pub const VP_R: (usize, usize, f64, usize) = (207_422, 21_187, 9.79, 140);
-    /// Manhattan 3500: normalized chi2 incrementally, after one relinearization, at convergence.
-    pub const MH_CHI2: (f64, f64, f64) = (1.0406, 1.0375, 1.0375);
-    /// Manhattan 3500: total time (s), mean per step (s), last 100 steps (s).
-    pub const MH_TIME: (f64, f64, f64) = (140.9, 0.040, 0.048);
-    /// Manhattan 3500: nnz(R), side length, entries per column.
-    pub const MH_R: (usize, usize, f64) = (187_423, 10_500, 17.8);
-    /// Table I: mode, overall (s), mean per step (ms), max per step (ms).
-    pub const TABLE1: [(&str, f64, f64, f64); 4] =
-        [("nn", 2.03, 4.1, 81.0), ("ml", 2.80, 5.6, 95.0), ("ml-exact", 27.5, 55.0, 304.0), ("ml-full", 429.0, 858.0, 3300.0)];
-    /// Entries per column of the final R of Intel and Killian Court (Figs. 10, 11).
-    pub const INTEL_PER_COLUMN: f64 = 33.1;
-    /// See [`INTEL_PER_COLUMN`].
-    pub const KILLIAN_PER_COLUMN: f64 = 9.0;
-}
-
-/// iSAM 1.7's incremental times (s) on this kind of machine: Release build, medians of 3, from the
-/// project's anchors as recorded in `bench/results.md` (2026-12-13) and `bench/README.md`. Constants,
-/// not measured by this command.
-const ISAM17_INCREMENTAL: [(&str, f64); 5] =
-    [("manhattanOlson3500", 2.22), ("victoriaPark", 5.99), ("cityTrees10000", 12.40), ("sphere400", 0.31), ("sphere2500", 19.84)];
-
-/// `bench/results.md` as of this build.
-static BENCH_RESULTS: &str = include_str!("../../../bench/results.md");
-
-const COLORS: [RGBColor; 7] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(23, 190, 207),
-    RGBColor(0, 0, 0),
-];
-
-/// One curve of a line chart.
-struct Series {
-    label: String,
-    points: Vec<(f64, f64)>,
-    /// Dots instead of a line.
-    dots: bool,
-    /// Index into [`COLORS`].
-    color: usize,
-}
-
-/// What a figure shows.
-enum Figure {
-    /// A chart of curves.
-    Lines { title: String, x_desc: String, y_desc: String, series: Vec<Series>, log_y: bool, y_from_zero: bool, legend_right: bool },
-    /// Fig. 7: landmarks and the trajectory in the robot frame, with sets of ellipses.
-    Ellipses { title: String, trajectory: Vec<(f64, f64)>, landmarks: Vec<(f64, f64)>, sets: Vec<EllipseSet> },
-    /// Side-by-side block sparsity patterns.
-    Patterns(Vec<Pattern>),
-}
-
-/// A set of ellipses: label, colour index, line width, closed curves.
-type EllipseSet = (String, usize, u32, Vec<Vec<(f64, f64)>>);
-
-/// A block sparsity pattern: title, number of block positions, occupied (row, col) blocks.
-type Pattern = (String, usize, Vec<(usize, usize)>);
-
-/// `isam reproduce`.
-pub fn run(args: ReproduceArgs) -> Result<(), String> {
-    let sizes = if args.quick {
-        Sizes { exploration: 2000, eight: 400, label: "--quick sizes" }
-    } else {
-        Sizes { exploration: 10_000, eight: 800, label: "full sizes" }
-    };
-    let start = Instant::now();
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create the output directory {}: {e}", args.out.display()))?;
-    // the datasets first: a bad --dataset is refused before any long phase
-    let mut given = Vec::new();
-    for path in &args.dataset {
-        let d = io::read(path, None).map_err(|e| format!("cannot read --dataset {}: {e}", path.display()))?;
-        given.push(d);
-    }
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
-    let mut bundled = Vec::new();
-    for name in BUNDLED {
-        let path = dir.join(name);
-        let d = io::read(&path, None).map_err(|e| format!("cannot read the bundled dataset {}: {e}", path.display()))?;
-        bundled.push(d);
-    }
-    let mut report = String::new();
-    let command = if args.quick {
-        "isam reproduce --quick"
-    } else {
-        "isam reproduce"
-    };
-    let _ = writeln!(report, "# Reproducing the iSAM paper (Kaess, Ranganathan, Dellaert, T-RO 2008)\n");
-    let _ = writeln!(
-        report,
-        "Generated by `{command} --out DIR` ({}). Paper timings are from a 2 GHz Pentium M laptop running the authors' OCaml implementation; ours from a release build on this machine (2 cores, shared), so times are compared by their shape and order of magnitude, not their value.\n",
-        sizes.label
-    );
-    let out = &args.out;
-
-    fig4(out, &sizes, &mut report)?;
-    fig5(out, &sizes, &mut report)?;
-    table1(args.quick, &mut report)?;
-    fig7(out, &mut report)?;
-
-    // known-correspondence runs of every dataset (Fig. 12, Section VI)
-    let mut runs: Vec<(String, &Dataset, IncrementalRun)> = Vec::new();
-    for d in bundled.iter().chain(given.iter()) {
-        let run = incremental(d, "known correspondences, solve every step", params(1, 100), None)?;
-        runs.push((d.name(), d, run));
-    }
-    fig12(out, &runs, &given, &mut report)?;
-    maps_and_section6(out, &bundled, &mut runs, &mut report)?;
-    speed(&mut report);
-
-    let _ = writeln!(report, "\nTotal time of this run: {:.1} s.", start.elapsed().as_secs_f64());
-    let path = out.join("REPORT.md");
-    isam::files::write_atomically(&path, report.as_bytes()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    eprintln!("reproduce: wrote {} ({:.1} s)", path.display(), start.elapsed().as_secs_f64());
-    Ok(())
-}
-
-/// Incremental parameters: solve every `solve_every` steps, batch step every `reorder_every`, no
-/// final batch step (the paper's incremental runs end with the incremental estimate).
-fn params(solve_every: usize, reorder_every: usize) -> IsamParams {
-    IsamParams { solve_every, reorder_every, final_batch: false, ..IsamParams::default() }
-}
-
-/// A progress bar on stderr for a phase of `total` steps, after a line naming it.
-fn bar(phase: &str, total: usize) -> ProgressBar {
-    eprintln!("reproduce: {phase}");
-    let bar = ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr_with_hz(10));
-    bar.set_style(
-        ProgressStyle::with_template("  {bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar
-}
-
-/// An incremental run of `dataset` with progress.
-fn incremental(dataset: &Dataset, what: &str, params: IsamParams, associate: Option<isam::association::AssociationParams>) -> Result<IncrementalRun, String> {
-    let total = dataset.steps().len();
-    let b = bar(&format!("{}: {what}", dataset.name()), total);
-    let options = IncrementalOptions { associate, ..IncrementalOptions::default() };
-    let run = run_incremental_with(dataset, &params, options, |_, _| b.inc(1)).map_err(|e| format!("{}: {e}", dataset.path.display()));
-    b.finish_and_clear();
-    run
-}
-
-/// A simulated scenario as a dataset.
-fn simulated(scenario: Scenario, poses: usize) -> Result<Dataset, String> {
-    // no spurious measurements: Figs. 4 and 5 are about R's structure with known correspondences
-    let params = SimulationParams { poses: Some(poses), spurious: Some(0.0), ..SimulationParams::new(scenario) };
-    let sim = simulate(&params).map_err(|e| e.to_string())?;
-    io::read_str(&sim.text, &format!("simulated {scenario} ({poses} poses)"), None).map_err(|e| e.to_string())
-}
-
-/// Mean of the per-step totals of the last `k` dataset steps (the final batch step excluded).
-fn last_mean(steps: &[UpdateStats], dataset_steps: usize, k: usize) -> f64 {
-    let s = &steps[..dataset_steps.min(steps.len())];
-    let tail = &s[s.len().saturating_sub(k)..];
-    tail.iter().map(|s| s.seconds_total).sum::<f64>() / tail.len().max(1) as f64
-}
+use std::path::Path;
+use super::draw::*;
+use super::*;
 
 /// Fig. 4: Givens rotations per step, exploration task, no reordering.
-fn fig4(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
+pub(super) fn fig4(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
     let d = simulated(Scenario::Exploration, sizes.exploration)?;
     let run = incremental(&d, "Fig. 4, no reordering", params(1, 0), None)?;
     let steps: Vec<&UpdateStats> = run.per_step.iter().filter(|s| !s.batch).collect();
@@ -275,14 +57,14 @@ fn fig4(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
 }
 
 /// The occupied block positions of R.
-fn pattern(run: &IncrementalRun) -> (usize, Vec<(usize, usize)>) {
+pub(super) fn pattern(run: &IncrementalRun) -> (usize, Vec<(usize, usize)>) {
     let r = run.solver.sqrt_information();
     let n = r.blocks().map(|b| b.col_position() + 1).max().unwrap_or(0);
     (n, r.blocks().map(|b| (b.row_position(), b.col_position())).collect())
 }
 
 /// Fig. 5: the 8-loop traversed twice.
-fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
+pub(super) fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
     let d = simulated(Scenario::Eight, sizes.eight)?;
     let incremental_run = incremental(&d, "Fig. 5, purely incremental", params(1, 0), None)?;
     let batch_run = incremental(&d, "Fig. 5, batch step every step", params(1, 1), None)?;
@@ -355,7 +137,7 @@ fn fig5(out: &Path, sizes: &Sizes, report: &mut String) -> Result<(), String> {
 }
 
 /// Table I: association modes on the simulated 500-pose loop (3% spurious), without ML full in quick mode.
-fn table1(quick: bool, report: &mut String) -> Result<(), String> {
+pub(super) fn table1(quick: bool, report: &mut String) -> Result<(), String> {
     use isam::association::Mode;
     let params = SimulationParams { seed: 1, ..SimulationParams::new(Scenario::Loop) };
     let sim = simulate(&params).map_err(|e| e.to_string())?;
@@ -430,26 +212,8 @@ fn table1(quick: bool, report: &mut String) -> Result<(), String> {
     Ok(())
 }
 
-/// The 3-sigma ellipse of a 2 x 2 covariance about `center`.
-fn ellipse(center: (f64, f64), cov: &nalgebra::Matrix2<f64>) -> Option<Vec<(f64, f64)>> {
-    let eig = nalgebra::SymmetricEigen::new(*cov);
-    if eig.eigenvalues.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-        return None;
-    }
-    let axes = eig.eigenvectors * nalgebra::Matrix2::from_diagonal(&eig.eigenvalues.map(|v| 3.0 * v.sqrt()));
-    Some(
-        (0..=64)
-            .map(|i| {
-                let t = i as f64 / 64.0 * std::f64::consts::TAU;
-                let d = axes * nalgebra::Vector2::new(t.cos(), t.sin());
-                (center.0 + d.x, center.1 + d.y)
-            })
-            .collect(),
-    )
-}
-
 /// Fig. 7: landmark covariances in the current robot frame, a short simulated exploration run.
-fn fig7(out: &Path, report: &mut String) -> Result<(), String> {
+pub(super) fn fig7(out: &Path, report: &mut String) -> Result<(), String> {
     use isam::covariance::{conservative_landmark_covariance, dense_covariance, Covariances};
     use nalgebra::{DMatrix, Matrix2};
     let poses = 40;
@@ -583,12 +347,12 @@ fn fig7(out: &Path, report: &mut String) -> Result<(), String> {
 }
 
 /// Fig. 7's solver: a solve every step, no reordering in 40 steps, no final batch step.
-fn params_fig7() -> IsamParams {
+pub(super) fn params_fig7() -> IsamParams {
     params(1, 100)
 }
 
 /// The scalar dimension of every dataset step's new variables, cumulated: n after each step.
-fn unknowns_per_step(d: &Dataset) -> Vec<usize> {
+pub(super) fn unknowns_per_step(d: &Dataset) -> Vec<usize> {
     let mut seen = HashSet::new();
     let mut n = 0usize;
     d.steps()
@@ -607,7 +371,7 @@ fn unknowns_per_step(d: &Dataset) -> Vec<usize> {
 }
 
 /// Fig. 12: nnz(R)/n over time.
-fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Dataset], report: &mut String) -> Result<(), String> {
+pub(super) fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Dataset], report: &mut String) -> Result<(), String> {
     let mut series = Vec::new();
     let mut rows = String::new();
     let (mut settled, mut growing) = (Vec::new(), Vec::new());
@@ -687,7 +451,7 @@ fn fig12(out: &Path, runs: &[(String, &Dataset, IncrementalRun)], given: &[Datas
 }
 
 /// Figs. 8, 9 and the Section VI numbers.
-fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Dataset, IncrementalRun)], report: &mut String) -> Result<(), String> {
+pub(super) fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Dataset, IncrementalRun)], report: &mut String) -> Result<(), String> {
     let find = |prefix: &str| runs.iter().find(|(n, _, _)| n.starts_with(prefix)).ok_or_else(|| format!("the bundled {prefix} run is missing"));
     let vp = &bundled[0];
     let ml = isam::association::AssociationParams {
@@ -815,7 +579,7 @@ fn maps_and_section6(out: &Path, bundled: &[Dataset], runs: &mut [(String, &Data
 }
 
 /// Normalized chi2 after one extra batch step, and after batch Gauss-Newton from the incremental estimate.
-fn pose_graph_chi2(d: &Dataset, run: &mut IncrementalRun) -> Result<(f64, f64), String> {
+pub(super) fn pose_graph_chi2(d: &Dataset, run: &mut IncrementalRun) -> Result<(f64, f64), String> {
     let s = &run.stats;
     let scale = s.normalized_chi2 / s.chi2;
     let solver = &mut run.solver;
@@ -827,7 +591,7 @@ fn pose_graph_chi2(d: &Dataset, run: &mut IncrementalRun) -> Result<(f64, f64), 
 }
 
 /// The speed comparison: bench/results.md's latest table, iSAM 1.7's constants, GTSAM if installed.
-fn speed(report: &mut String) {
+pub(super) fn speed(report: &mut String) {
     let _ = writeln!(report, "## Speed against other implementations\n");
     let date = BENCH_RESULTS.lines().find(|l| l.starts_with("- date:")).unwrap_or("- date: unknown");
     let _ = writeln!(report, "From `bench/results.md` as of this build ({}; `bench/compare.sh`), median seconds of whole-dataset runs:\n", date.trim_start_matches("- date: "));
@@ -877,189 +641,3 @@ fn speed(report: &mut String) {
     }
 }
 
-/// Write `figure` as `DIR/NAME.png` and `DIR/NAME.svg`; the two file names.
-fn save(out: &Path, name: &str, width: u32, height: u32, figure: &Figure) -> Result<[String; 2], String> {
-    let png = format!("{name}.png");
-    let svg = format!("{name}.svg");
-    let fail = |file: &str, reason: String| format!("cannot write the figure {}: {reason}", out.join(file).display());
-    crate::plot::register_font().map_err(|e| fail(&png, e))?;
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, (width, height)).into_drawing_area();
-        draw(&root, figure).and_then(|()| root.present()).map_err(|e| fail(&svg, crate::plot::reason(e)))?;
-    }
-    let mut pixels = vec![0u8; width as usize * height as usize * 3];
-    {
-        let backend = crate::glyphs::Glyphs::new(BitMapBackend::with_buffer(&mut pixels, (width, height)), crate::plot::FONT).map_err(|e| fail(&png, e))?;
-        let root = backend.into_drawing_area();
-        draw(&root, figure).and_then(|()| root.present()).map_err(|e| fail(&png, crate::plot::reason(e)))?;
-    }
-    let mut bytes = Vec::new();
-    image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut bytes), &pixels, width, height, image::ColorType::Rgb8)
-        .map_err(|e| fail(&png, format!("the PNG encoding failed ({e})")))?;
-    isam::files::write_atomically(&out.join(&png), &bytes).map_err(|e| fail(&png, e.to_string()))?;
-    isam::files::write_atomically(&out.join(&svg), text.as_bytes()).map_err(|e| fail(&svg, e.to_string()))?;
-    Ok([png, svg])
-}
-
-/// Draw the series of a chart (any coordinate kind).
-macro_rules! draw_series {
-    ($chart:expr, $series:expr, $right:expr) => {{
-        for s in $series.iter() {
-            let color = COLORS[s.color % COLORS.len()];
-            if s.dots {
-                $chart
-                    .draw_series(s.points.iter().map(|&p| Circle::new(p, if s.points.len() > 3000 { 1 } else { 2 }, color.filled())))?
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
-            } else {
-                $chart
-                    .draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))?
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
-            }
-        }
-        $chart.configure_series_labels().position(if *$right { SeriesLabelPosition::UpperRight } else { SeriesLabelPosition::UpperLeft }).label_font(("sans-serif", 18)).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
-    }};
-}
-
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    root.fill(&WHITE)?;
-    match figure {
-        Figure::Lines { title, x_desc, y_desc, series, log_y, y_from_zero, legend_right } => {
-            let all = series.iter().flat_map(|s| s.points.iter());
-            let (mut x1, mut y0, mut y1) = (1.0f64, f64::MAX, f64::MIN);
-            for &(x, y) in all {
-                x1 = x1.max(x);
-                if y.is_finite() && (!log_y || y > 0.0) {
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-            }
-            if y0 > y1 {
-                (y0, y1) = (1.0, 10.0);
-            }
-            let mut builder = ChartBuilder::on(root);
-            builder.caption(title, ("sans-serif", 24)).margin(15).x_label_area_size(50).y_label_area_size(80);
-            if *log_y {
-                let mut chart = builder.build_cartesian_2d(0.0..x1, (y0 / 1.5..y1 * 3.0).log_scale())?;
-                chart
-                    .configure_mesh()
-                    .x_desc(x_desc.as_str())
-                    .y_desc(y_desc.as_str())
-                    .label_style(("sans-serif", 16))
-                    .axis_desc_style(("sans-serif", 18))
-                    .x_label_formatter(&|v| format!("{v:.0}"))
-                    .y_label_formatter(&|v| format!("{v}"))
-                    .draw()?;
-                draw_series!(chart, series, legend_right);
-            } else {
-                let lo = if *y_from_zero { 0.0 } else { y0 };
-                let mut chart = builder.build_cartesian_2d(0.0..x1, lo..(y1 * 1.25).max(lo + 1.0))?;
-                chart
-                    .configure_mesh()
-                    .x_desc(x_desc.as_str())
-                    .y_desc(y_desc.as_str())
-                    .label_style(("sans-serif", 16))
-                    .axis_desc_style(("sans-serif", 18))
-                    .x_label_formatter(&|v| format!("{v:.0}"))
-                    .y_label_formatter(&|v| if v.abs() >= 10.0 || *v == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") })
-                    .draw()?;
-                draw_series!(chart, series, legend_right);
-            }
-        }
-        Figure::Ellipses { title, trajectory, landmarks, sets } => {
-            let area = root.titled(title, ("sans-serif", 24))?;
-            let (mut x0, mut x1, mut y0, mut y1) = (-1.0f64, 1.0f64, -1.0f64, 1.0f64);
-            for &(x, y) in trajectory.iter().chain(landmarks.iter()).chain(sets.iter().flat_map(|s| s.3.iter().flatten())) {
-                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-            }
-            let builder = || {
-                let mut b = ChartBuilder::on(&area);
-                b.margin(15).x_label_area_size(50).y_label_area_size(70);
-                b
-            };
-            let (pw, ph) = builder().build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
-            let (xr, yr) = crate::plot::equal_aspect(x0..x1, y0..y1, pw, ph);
-            let mut chart = builder().build_cartesian_2d(xr, yr)?;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("forward, robot frame (m)")
-                .y_desc("left, robot frame (m)")
-                .label_style(("sans-serif", 16))
-                .axis_desc_style(("sans-serif", 18))
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_label_formatter(&|v| format!("{v:.0}"))
-                .draw()?;
-            let red = COLORS[1];
-            chart
-                .draw_series(LineSeries::new(trajectory.iter().copied(), red.stroke_width(2)))?
-                .label("trajectory")
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], red.stroke_width(3)));
-            chart
-                .draw_series(std::iter::once(Rectangle::new([(-0.6, -0.35), (0.6, 0.35)], red.stroke_width(2))))?
-                .label("robot (current pose)")
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], red.stroke_width(2)));
-            let green = COLORS[2];
-            chart
-                .draw_series(landmarks.iter().map(|&p| Cross::new(p, 3, green.stroke_width(1))))?
-                .label("landmarks")
-                .legend(move |(x, y)| Cross::new((x + 10, y), 4, green.stroke_width(2)));
-            for (label, color, width, curves) in sets {
-                let (color, width) = (COLORS[*color % COLORS.len()], *width);
-                for c in curves {
-                    chart.draw_series(std::iter::once(PathElement::new(c.clone(), color.stroke_width(width))))?;
-                }
-                chart
-                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
-                    .label(label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(width.max(2))));
-            }
-            chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).label_font(("sans-serif", 17)).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
-        }
-        Figure::Patterns(panels) => {
-            let areas = root.split_evenly((1, panels.len().max(1)));
-            for (area, (title, n, blocks)) in areas.iter().zip(panels) {
-                let n = (*n).max(1);
-                let grid = n.min(350);
-                let cell = n as f64 / grid as f64;
-                let mut occupied: HashSet<(usize, usize)> = HashSet::new();
-                for &(r, c) in blocks {
-                    occupied.insert((r * grid / n, c * grid / n));
-                }
-                let mut chart = ChartBuilder::on(area)
-                    .caption(title, ("sans-serif", 22))
-                    .margin(15)
-                    .x_label_area_size(45)
-                    .y_label_area_size(65)
-                    .build_cartesian_2d(0.0..n as f64, n as f64..0.0)?;
-                chart
-                    .configure_mesh()
-                    .disable_mesh()
-                    .x_desc("block column (variable position)")
-                    .y_desc("block row")
-                    .label_style(("sans-serif", 15))
-                    .axis_desc_style(("sans-serif", 17))
-                    .x_label_formatter(&|v| format!("{v:.0}"))
-                    .y_label_formatter(&|v| format!("{v:.0}"))
-                    .draw()?;
-                // one rectangle per run of occupied cells in a row (keeps the SVG small)
-                let mut cells: Vec<(usize, usize)> = occupied.into_iter().collect();
-                cells.sort_unstable();
-                let mut runs: Vec<(usize, usize, usize)> = Vec::new();
-                for (r, c) in cells {
-                    match runs.last_mut() {
-                        Some(last) if last.0 == r && last.2 == c => last.2 = c + 1,
-                        _ => runs.push((r, c, c + 1)),
-                    }
-                }
-                chart.draw_series(runs.iter().map(|&(r, c0, c1)| {
-                    let (x0, x1, y) = (c0 as f64 * cell, c1 as f64 * cell, r as f64 * cell);
-                    Rectangle::new([(x0, y), (x1, y + cell)], BLACK.filled())
-                }))?;
-            }
-        }
-    }
-    Ok(())
-}
