@@ -24,10 +24,13 @@ impl SqrtInformation {
     /// If `v` or `y` does not have length n.
     pub fn multiply(&self, v: &[f64], y: &mut [f64]) {
         assert!(v.len() == self.dim() && y.len() == self.dim(), "R v needs vectors of R's dimension");
+        // the back-substitution's kernels for the common rows, this loop for the others
+        let mut done = vec![false; self.len()];
+        self.multiply_indexed(v, y, &mut done);
         let mut buffer = Vec::new();
         for (k, row) in self.rows().iter().enumerate() {
             let d = row.dim();
-            if d == 0 {
+            if d == 0 || done[k] {
                 continue;
             }
             let w = row.values.len() / d;
@@ -127,6 +130,11 @@ mod tests {
             let (mut y, mut yt) = (vec![0.0; n], vec![0.0; n]);
             r.multiply(&v, &mut y);
             r.multiply_transpose(&v, &mut yt);
+            // the fast path (the back-substitution's kernels, rows of dimension 2 and 3 here) is
+            // the one compared for most rows
+            let mut done = vec![false; r.len()];
+            r.multiply_indexed(&v, &mut vec![0.0; n], &mut done);
+            assert!(done.iter().filter(|&&d| d).count() >= 2, "seed {seed}: {done:?}");
             let vv = nalgebra::DVector::from_vec(v.clone());
             let (want, want_t) = (&dense * &vv, dense.transpose() * &vv);
             for i in 0..n {

@@ -29,6 +29,10 @@ impl ThetaView {
     fn new(theta: &mut [f64]) -> ThetaView {
         ThetaView { ptr: theta.as_mut_ptr(), len: theta.len() }
     }
+    /// A view that is only read through (the products with R).
+    fn reading(v: &[f64]) -> ThetaView {
+        ThetaView { ptr: v.as_ptr() as *mut f64, len: v.len() }
+    }
     #[inline(always)]
     unsafe fn get(&self, i: usize) -> f64 {
         // Checked in release too: R's rows are public data, a malformed one must not read out of bounds.
@@ -132,6 +136,65 @@ impl SqrtInformation {
         Ok(())
     }
 
+
+    /// y = R v with the back-substitution's kernels: per block row, the diagonal block's upper
+    /// triangle, then the blocks to the right through R's θ index (the common dimensions 2, 3 and
+    /// 6 in one pass over the row). Rows without a current index, or of other dimensions, return
+    /// `false` in `done` and are left to the caller.
+    pub(super) fn multiply_indexed(&self, v: &[f64], y: &mut [f64], done: &mut [bool]) {
+        assert!(v.len() == self.dim() && y.len() == self.dim() && done.len() == self.len());
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::has_avx2_fma() {
+            // SAFETY: the CPU has AVX2 and FMA; the lengths are checked above.
+            unsafe { self.multiply_indexed_avx2(v, y, done) };
+            return;
+        }
+        // SAFETY: the lengths are checked above.
+        unsafe { self.multiply_indexed_generic(v, y, done) }
+    }
+
+    /// [`SqrtInformation::multiply_indexed`] compiled for AVX2 + FMA.
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::multiply_indexed_generic`], and the CPU must have AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn multiply_indexed_avx2(&self, v: &[f64], y: &mut [f64], done: &mut [bool]) {
+        self.multiply_indexed_generic(v, y, done)
+    }
+
+    /// # Safety
+    /// `v` and `y` have R's dimension and `done` one entry per block row (the θ index is checked
+    /// against R's dimension when it is built).
+    #[inline(always)]
+    unsafe fn multiply_indexed_generic(&self, v: &[f64], y: &mut [f64], done: &mut [bool]) {
+        let view = ThetaView::reading(v);
+        let mut off = [0.0f64; 8];
+        for k in 0..self.len() {
+            let row = self.row(k);
+            let d = row.dim();
+            let w = if d == 0 { 0 } else { row.values.len() / d };
+            match (d, self.theta_index(k)) {
+                (2, Some(index)) => indexed_dot::<2>(&row.values, w, d, index, view, &mut off),
+                (3, Some(index)) => indexed_dot::<3>(&row.values, w, d, index, view, &mut off),
+                (6, Some(index)) => indexed_dot::<6>(&row.values, w, d, index, view, &mut off),
+                _ => {
+                    done[k] = false;
+                    continue;
+                }
+            }
+            let base = self.scalar_offset(k);
+            for i in 0..d {
+                let r = &row.values[i * w..i * w + d];
+                let mut acc = off[i];
+                for c in i..d {
+                    acc += r[c] * v[base + c];
+                }
+                y[base + i] = acc;
+            }
+            done[k] = true;
+        }
+    }
 
     /// Solve block row `k` of Rθ = d given θ of every block to its right.
     ///
