@@ -3,11 +3,22 @@
 //! Each iteration linearizes every factor at the current values into A, b (paper eqs. 24-31), orders
 //! the variables by block COLAMD (once per call: the pattern does not change), factors AᵀA = RᵀR with
 //! Rᵀd = Aᵀb ([`crate::sparse::cholesky`]) and solves Rδ = d (eq. 9). Gauss-Newton takes δ;
-//! Levenberg-Marquardt damps AᵀA + λ·diag(AᵀA) (λ by Nielsen's rule); Powell's dog leg blends δ with the steepest-descent
-//! (Cauchy) step α·g, g = Aᵀb, α = |g|²/|Ag|², inside a trust region.
+//! Levenberg-Marquardt damps AᵀA + λ·diag(AᵀA) (λ by Nielsen's rule); Powell's dog leg blends δ
+//! with the steepest-descent (Cauchy) step α·g, g = Aᵀb, α = |g|²/|Ag|², inside a trust region.
+//! Each stops by a [`StopReason`]: a small decrease is convergence only for an undamped step whose
+//! model also predicted little.
 
 use super::params::{BatchParams, Factorization, Method};
 use super::stats::{BatchStats, StopReason};
+use super::determined::structurally_determined;
+use super::system::{placed_positions, FactorGraph};
+use crate::error::{Error, Result};
+use crate::factors::Linearization;
+use crate::ordering::{colamd, Ordering};
+use crate::sparse::cholesky::{Damping, PlacedRows, Symbolic};
+use crate::sparse::SqrtInformation;
+use crate::values::{Values, Variable};
+use std::time::Instant;
 
 /// Levenberg-Marquardt steps with λ at most this are Gauss-Newton steps for the convergence tests
 /// (AᵀA + λ·diag(AᵀA) differs from AᵀA by at most 0.1 % on its diagonal).
@@ -18,15 +29,6 @@ const PREDICTED_FACTOR: f64 = 10.0;
 /// Levenberg-Marquardt damps with λ·clamp((AᵀA)_ii, these bounds).
 const LM_MIN_DIAGONAL: f64 = 1e-6;
 const LM_MAX_DIAGONAL: f64 = 1e32;
-use super::determined::structurally_determined;
-use super::system::{placed_positions, FactorGraph};
-use crate::error::{Error, Result};
-use crate::factors::Linearization;
-use crate::ordering::{colamd, Ordering};
-use crate::sparse::cholesky::{Damping, PlacedRows, Symbolic};
-use crate::sparse::SqrtInformation;
-use crate::values::{Values, Variable};
-use std::time::Instant;
 
 /// The outcome of a batch optimization.
 #[derive(Debug, Clone)]
