@@ -166,8 +166,24 @@ fn draw_on<DB: DrawingBackend>(
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0}"))
         .draw()?;
+    // Consecutive poses closer than two pixels are merged: the bitmap backend draws nothing for a
+    // segment shorter than a pixel, and a dense trajectory (Victoria Park) would come out dotted.
+    let mut last: Option<(i32, i32)> = None;
+    let mut thinned: Vec<(f64, f64)> = Vec::with_capacity(poses.len());
+    for &(_, point) in &poses {
+        let at = chart.backend_coord(&point);
+        if last.map_or(true, |l: (i32, i32)| (l.0 - at.0).abs().max((l.1 - at.1).abs()) >= 2) {
+            thinned.push(point);
+            last = Some(at);
+        }
+    }
+    if let (Some(&(_, end)), Some(&kept)) = (poses.last(), thinned.last()) {
+        if kept != end {
+            thinned.push(end);
+        }
+    }
     chart
-        .draw_series(LineSeries::new(poses.iter().map(|p| p.1), BLUE.stroke_width(2)))?
+        .draw_series(LineSeries::new(thinned, &BLUE))?
         .label(format!("trajectory ({} poses)", poses.len()))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
     if !landmarks.is_empty() {
