@@ -336,12 +336,13 @@ pub fn run(
     if batch && associate.is_some() {
         return Err(crate::errors::invalid("associate= needs an incremental run (batch=False)"));
     }
+    // the keyword arguments with `method`, for either parameter struct
+    let kw = PyDict::new(py);
+    if let Some(p) = params {
+        kw.update(p.as_mapping())?;
+    }
+    kw.set_item("method", method)?;
     if batch {
-        let kw = PyDict::new(py);
-        if let Some(p) = params {
-            kw.update(p.as_mapping())?;
-        }
-        kw.set_item("method", method)?;
         let p: BatchParams = from_kwargs(Some(&kw), "run")?;
         let init: Option<isam::runner::Initialization> = init.map(|s| s.parse()).transpose().py()?;
         let mut r = py.detach(|| isam::runner::run_batch_from(dataset, &p, init)).py()?;
@@ -359,11 +360,6 @@ pub fn run(
         if init.is_some() {
             return Err(crate::errors::invalid_parameter("init", "init= chooses where a batch run starts: it needs batch=True".to_string()));
         }
-        let kw = PyDict::new(py);
-        if let Some(p) = params {
-            kw.update(p.as_mapping())?;
-        }
-        kw.set_item("method", method)?;
         let p: IsamParams = from_kwargs(Some(&kw), "run")?;
         let options = isam::runner::IncrementalOptions { associate, ..Default::default() };
         let mut r = py

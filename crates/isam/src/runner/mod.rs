@@ -355,20 +355,17 @@ impl std::str::FromStr for Initialization {
     }
 }
 
-/// The initial values of a batch solve of `dataset` (its graph built from `fallback`, the values
-/// of [`Dataset::initial_values`]).
-fn initial_values(dataset: &Dataset, init: Option<Initialization>) -> Result<Values> {
-    let fallback = dataset.initial_values()?;
+/// The values a batch solve of `dataset` starts from before any solve: dead reckoning for
+/// [`Initialization::Odometry`], else those of [`Dataset::initial_values`] (the file's vertices, or
+/// dead reckoning); the chordal and incremental starts are computed from them and the graph.
+fn base_values(dataset: &Dataset, init: Option<Initialization>) -> Result<Values> {
     match init {
-        None => Ok(fallback),
         Some(Initialization::Odometry) => dataset.dead_reckoning(),
         Some(Initialization::File) if dataset.vertices.is_empty() => Err(Error::InvalidParameter {
             name: "init",
             message: format!("{} has no vertex records to start from: use odometry, chordal or incremental", dataset.path.display()),
         }),
-        Some(Initialization::File) => Ok(fallback),
-        Some(Initialization::Chordal) => crate::initialization::chordal(&build_graph(dataset, &fallback)?, &fallback),
-        Some(Initialization::Incremental) => Ok(run_incremental(dataset, &IsamParams::default(), |_, _| {})?.solver.estimate()),
+        _ => dataset.initial_values(),
     }
 }
 
@@ -383,9 +380,17 @@ pub fn run_batch(dataset: &Dataset, params: &BatchParams) -> Result<BatchRun> {
 pub fn run_batch_from(dataset: &Dataset, params: &BatchParams, init: Option<Initialization>) -> Result<BatchRun> {
     params.validate()?;
     let start = Instant::now();
-    let initial = initial_values(dataset, init)?;
-    let initialization_seconds = start.elapsed().as_secs_f64();
-    let graph = build_graph(dataset, &initial)?;
+    let base = base_values(dataset, init)?;
+    let mut initialization_seconds = start.elapsed().as_secs_f64();
+    // the graph needs the variables' kinds only: built once, from whichever start
+    let graph = build_graph(dataset, &base)?;
+    let t = Instant::now();
+    let initial = match init {
+        Some(Initialization::Chordal) => crate::initialization::chordal(&graph, &base)?,
+        Some(Initialization::Incremental) => run_incremental(dataset, &IsamParams::default(), |_, _| {})?.solver.estimate(),
+        _ => base,
+    };
+    initialization_seconds += t.elapsed().as_secs_f64();
     let result = optimize(&graph, &initial, params)?;
     let mut stats = base_stats(dataset, &graph);
     stats.mode = Mode::Batch;

@@ -80,7 +80,7 @@ impl Isam {
     /// The cost F (Σ ρ(‖S e‖) over all factors) at x⁰ ⊕ `delta`, into `values` (reused).
     fn cost_at(&self, delta: &[f64], values: &mut Vec<crate::values::Variable>) -> Result<f64> {
         retract_all(&self.linear.ordering, &self.linear.r, &self.problem.linpoint, delta, values);
-        self.cost_of(values)
+        self.problem.graph.robust_cost(values)
     }
 
     /// F at x⁰ ⊕ `delta` (the current δ_c): the cached cost of the last dog-leg solve plus the
@@ -109,6 +109,8 @@ impl Isam {
         let mut outcome = DoglegOutcome { accepted: true, rejected: 0 };
         let current = &self.linear.delta;
         let h_gn: Vec<f64> = gauss_newton.iter().zip(current).map(|(a, b)| a - b).collect();
+        // (δ_gn is not needed past h_gn: its buffer goes back to the solver's spare one)
+        self.linear.scratch = gauss_newton;
         let gn_norm = dot(&h_gn, &h_gn).sqrt();
         if gn_norm == 0.0 {
             return Ok(outcome);

@@ -290,11 +290,11 @@ impl Isam {
             if self.params.method == Method::DogLeg {
                 // A trust-region step may stop short of the model's minimum: relinearize and step
                 // again while the cost still falls (at most FINAL_DOGLEG_STEPS steps in all).
-                let mut cost = self.cost_of(&self.estimate_vec()?)?;
+                let mut cost = self.current_cost()?;
                 for _ in 1..FINAL_DOGLEG_STEPS {
                     let more = self.batch_step()?;
                     stats.include_batch(&more);
-                    let new = self.cost_of(&self.estimate_vec()?)?;
+                    let new = self.current_cost()?;
                     let done = !(cost - new > FINAL_DOGLEG_TOLERANCE * cost);
                     cost = new;
                     if done {
@@ -309,6 +309,15 @@ impl Isam {
             self.solve_timed(&mut stats)?;
         }
         Ok(None)
+    }
+
+    /// The cost F at the current estimate: the dog leg's cache when it covers every factor (it is
+    /// the cost of the same values), else evaluated.
+    fn current_cost(&self) -> Result<f64> {
+        match self.linear.cost {
+            Some((counted, cost)) if counted == self.problem.graph.num_factors() => Ok(cost),
+            _ => self.problem.graph.robust_cost(&self.estimate_vec()?),
+        }
     }
 
     /// Whether nnz(R)/n has grown by [`IsamParams::reorder_fill_factor`] since the last batch step.
@@ -381,10 +390,10 @@ impl Isam {
         let dogleg = self.params.method == Method::DogLeg;
         if !dogleg && !self.pending.needs_batch && self.params.reject_worse_relinearizations {
             // Gauss-Newton from the relinearized point must not end above where it starts.
-            let before = self.cost_of(&estimate)?;
+            let before = self.problem.graph.robust_cost(&estimate)?;
             let mut after = Vec::new();
             retract_all(&ordering, &r, &estimate, &delta, &mut after);
-            let after = self.cost_of(&after).unwrap_or(f64::INFINITY);
+            let after = self.problem.graph.robust_cost(&after).unwrap_or(f64::INFINITY);
             if !(after <= before) {
                 return Ok(false);
             }
@@ -420,19 +429,6 @@ impl Isam {
         stats.solved = true;
         self.check_estimate_finite()?;
         Ok(true)
-    }
-
-    /// The cost F = Σ ρ(‖S e‖) of all factors (chi2 without robust kernels) at `values`.
-    pub(super) fn cost_of(&self, values: &[Variable]) -> Result<f64> {
-        let graph = &self.problem.graph;
-        let mut total = 0.0;
-        let mut vars = Vec::new();
-        for f in 0..graph.num_factors() {
-            vars.clear();
-            vars.extend(graph.factor_variables(f).iter().map(|&v| &values[v]));
-            total += crate::factors::robust_chi2(graph.factor(f), &vars)?;
-        }
-        Ok(total)
     }
 
     /// Back-substitution of the rows not solved yet (all of them, or only the new variables' rows,
@@ -647,13 +643,7 @@ impl Isam {
     /// The robust cost Σ ρ(||S e||) of all factors at the current estimate (equal to [`Isam::chi2`]
     /// when no factor has a robust kernel, see [`crate::factors::Robust`]).
     pub fn robust_chi2(&self) -> Result<f64> {
-        let x = self.estimate_vec()?;
-        let mut total = 0.0;
-        for f in 0..self.problem.graph.num_factors() {
-            let vars: Vec<&Variable> = self.problem.graph.factor_variables(f).iter().map(|&v| &x[v]).collect();
-            total += crate::factors::robust_chi2(self.problem.graph.factor(f), &vars)?;
-        }
-        Ok(total)
+        self.problem.graph.robust_cost(&self.estimate_vec()?)
     }
 
     /// The factor graph (variables and factors).

@@ -111,6 +111,18 @@ impl FactorGraph {
         }
         Ok(total)
     }
+    /// The robust cost Σ ρ(||S e||) over all factors at `values` (equal to [`FactorGraph::chi2`] when
+    /// no factor has a robust kernel): what the dog leg and the relinearization guard compare.
+    pub fn robust_cost(&self, values: &[Variable]) -> Result<f64> {
+        let mut total = 0.0;
+        let mut vars = Vec::new();
+        for f in 0..self.factors.len() {
+            vars.clear();
+            vars.extend(self.factor_variables[f].iter().map(|&v| &values[v]));
+            total += crate::factors::robust_chi2(self.factors[f].as_ref(), &vars)?;
+        }
+        Ok(total)
+    }
     /// Values indexed by variable, from a [`Values`] map; an error names a missing or mistyped key.
     pub fn values_from(&self, values: &Values) -> Result<Vec<Variable>> {
         self.keys
