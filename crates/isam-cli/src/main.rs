@@ -191,6 +191,12 @@ struct RunArgs {
     /// pays.
     #[arg(long, value_name = "FACTOR")]
     reorder_fill: Option<f64>,
+    /// Incremental: the changed-only back-substitution passes a variable's change on to the rows
+    /// that depend on it only when it exceeds T (metres, radians). 0 (the default) is exact: the
+    /// same solution as a full back-substitution. T > 0 is approximate between batch steps
+    /// (iSAM2's "wildfire"); the final batch step solves fully.
+    #[arg(long, value_name = "T")]
+    propagation_threshold: Option<f64>,
     /// Incremental: skip the final batch step.
     #[arg(long)]
     no_final_batch: bool,
@@ -353,8 +359,8 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         // the one parameter a resumed run may change: it affects speed, not the solution
         solver.set_full_back_substitution(true);
     }
-    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some()) {
-        return Err("--solve-every, --reorder-every, --reorder-fill, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
+    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some() || args.propagation_threshold.is_some()) {
+        return Err("--solve-every, --reorder-every, --reorder-fill, --propagation-threshold, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
     }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
@@ -406,6 +412,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             full_back_substitution: args.full_back_substitution,
             method: args.method.unwrap_or(Method::GaussNewton),
             reorder_fill_factor: args.reorder_fill.unwrap_or(0.0),
+            propagation_threshold: args.propagation_threshold.unwrap_or(0.0),
             ..IsamParams::default()
         };
         params.validate().map_err(|e| e.to_string())?;

@@ -46,13 +46,14 @@ fn compare(name: &str, lines: usize, tolerance: f64, min_partial: usize) {
         let n = shortcut.sqrt_information().len();
         assert_eq!(b.solved_rows, full.sqrt_information().len(), "{name} step {i}: the full solve skipped rows");
         // (nothing is solved before the first step)
-        if a.batch || rows != dims || before.is_empty() {
-            assert_eq!(a.solved_rows, n, "{name} step {i}: {rows} new rows for {dims} new unknowns, but only {} of {n} rows solved", a.solved_rows);
-            if !a.batch && !before.is_empty() {
-                full_steps += 1;
-                if moved(&before, &shortcut.estimate()) > 1e-6 {
-                    moving_full_steps += 1;
-                }
+        if a.batch || before.is_empty() {
+            assert_eq!(a.solved_rows, n, "{name} step {i}: a batch or first step solved only {} of {n} rows", a.solved_rows);
+        } else if rows != dims {
+            // the rows whose inputs changed (tests/solver_changed_rows.rs): at least the new ones
+            assert!(a.solved_rows <= n && a.solved_rows >= n - before.len(), "{name} step {i}: {} of {n} rows solved", a.solved_rows);
+            full_steps += 1;
+            if moved(&before, &shortcut.estimate()) > 1e-6 {
+                moving_full_steps += 1;
             }
         } else {
             assert_eq!(a.solved_rows, n - before.len(), "{name} step {i}: not only the new variables' rows solved");
@@ -64,7 +65,8 @@ fn compare(name: &str, lines: usize, tolerance: f64, min_partial: usize) {
         assert!(d <= tolerance, "{name} step {i}: estimates differ by {d:e}");
     }
     assert!(partial_steps >= min_partial, "{name}: only {partial_steps} steps took the shortcut");
-    assert_eq!(shortcut.partial_solves(), partial_steps, "{name}: the solver's count");
+    // (the count includes the changed-only solves that skipped rows)
+    assert!(shortcut.partial_solves() >= partial_steps, "{name}: the solver's count");
     assert_eq!(full.partial_solves(), 0, "{name}: the full solver's count");
     assert!(moving_full_steps * 2 > full_steps, "{name}: older variables moved on only {moving_full_steps} of {full_steps} non-absorbing steps");
     shortcut.finish().unwrap();
@@ -115,7 +117,9 @@ fn shortcut_accumulates_over_unsolved_steps() {
                 assert!(a.solved_rows < n, "step {i}");
                 partial += 1;
             } else {
-                assert_eq!(a.solved_rows, n, "step {i}");
+                // the changed rows only (tests/solver_changed_rows.rs), which after a solve-free
+                // stretch are nearly all
+                assert!(a.solved_rows <= n, "step {i}");
                 full_solves += 1;
             }
             since_solve_absorbed = true;

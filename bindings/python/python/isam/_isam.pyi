@@ -266,6 +266,7 @@ class Isam:
         trust_region_initial: float = 1.0,
         reject_worse_relinearizations: bool = True,
         reorder_fill_factor: float = 0.0,
+        propagation_threshold: float = 0.0,
     ) -> "Isam": ...
     @staticmethod
     def default_params() -> dict[str, Any]: ...

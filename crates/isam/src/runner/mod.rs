@@ -127,6 +127,10 @@ pub struct RunStats {
     /// whole life, like `givens_rotations` (a resumed run counts the steps before the checkpoint).
     #[serde(default)]
     pub partial_solves: usize,
+    /// Incremental: block rows of R back-substituted over the run, batch steps included (a full
+    /// back-substitution every step would solve every row of R at every step).
+    #[serde(default)]
+    pub solved_rows: usize,
     /// Incremental: how each solve moved the estimate, "gn" (Gauss-Newton) or "dogleg" (RISE).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub incremental_method: Option<Method>,
@@ -557,6 +561,7 @@ pub fn run_incremental_with(
     stats.rejected_steps = counters.rejected_steps;
     stats.rejected_relinearizations = counters.rejected_relinearizations;
     stats.ill_scaled_solves = counters.ill_scaled_solves;
+    stats.solved_rows = counters.solved_rows;
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
     let association = association_run.map(|association_run| {

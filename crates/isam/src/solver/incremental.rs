@@ -146,7 +146,7 @@ impl Isam {
     pub fn update(&mut self) -> Result<UpdateStats> {
         self.update_inner().map_err(|e| {
             // whatever part of the step was applied, the next solve starts from scratch
-            self.linear.solved_positions = 0;
+            self.linear.forget_partial_solution();
             self.explain_under_constrained(e)
         })
     }
@@ -195,7 +195,7 @@ impl Isam {
         stats.new_variables = self.problem.graph.num_variables() - self.pending.variables;
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
         self.extend(&mut stats).map_err(|e| {
-            self.linear.solved_positions = 0;
+            self.linear.forget_partial_solution();
             self.explain_under_constrained(e)
         })?;
         self.counters.givens_rotations += stats.givens_rotations;
@@ -230,6 +230,9 @@ impl Isam {
             };
             add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
             stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
+            for &k in self.linear.workspace.touched() {
+                self.linear.changes.touch(k);
+            }
             stats.seconds_givens += tg.elapsed().as_secs_f64();
             self.linear.solved = false;
             self.pending.factors = f + 1;
@@ -249,7 +252,7 @@ impl Isam {
     pub fn batch_step(&mut self) -> Result<UpdateStats> {
         self.batch_step_outer().map_err(|e| {
             // variables it pushed into R are not counted by any step: the next solve is full
-            self.linear.solved_positions = 0;
+            self.linear.forget_partial_solution();
             self.explain_under_constrained(e)
         })
     }
@@ -280,6 +283,7 @@ impl Isam {
         }
         self.linear.delta.resize(self.linear.r.dim(), 0.0);
         self.linear.column_norms_squared.resize(self.linear.r.dim(), 0.0);
+        self.linear.changes.extend(self.linear.r.len(), &self.linear.delta);
         self.pending.variables = n_vars;
     }
 
@@ -337,12 +341,13 @@ impl Isam {
                 stats.rejected_steps += outcome.rejected;
                 self.counters.rejected_steps += outcome.rejected;
                 self.linear.solved = true;
-                self.linear.solved_positions = 0; // δ is the dog leg's, not R⁻¹d
+                self.linear.forget_partial_solution(); // δ is the dog leg's, not R⁻¹d
                 self.check_estimate_finite()?;
                 self.linear.r.len()
             }
             _ => self.solve_now()?,
         };
+        self.counters.solved_rows += stats.solved_rows;
         stats.solved = true;
         stats.seconds_solve += ts.elapsed().as_secs_f64();
         Ok(())
@@ -419,32 +424,77 @@ impl Isam {
             let outcome = self.dogleg_solve(delta)?;
             stats.rejected_steps += outcome.rejected;
             self.counters.rejected_steps += outcome.rejected;
-            self.linear.solved_positions = 0;
+            self.linear.forget_partial_solution();
         } else {
             self.linear.delta = delta;
             self.linear.solved_positions = self.linear.r.len();
+            self.linear.changes.settle(self.linear.r.len(), &self.linear.delta);
         }
         self.linear.solved = true;
         stats.solved_rows = self.linear.r.len();
+        self.counters.solved_rows += stats.solved_rows;
         stats.solved = true;
         self.check_estimate_finite()?;
         Ok(true)
     }
 
-    /// Back-substitution of the rows not solved yet (all of them, or only the new variables' rows,
-    /// see `solved_positions`); returns the number of block rows solved.
+    /// Back-substitution of the rows not solved yet; returns the number of block rows solved:
+    /// - every row with [`IsamParams::full_back_substitution`];
+    /// - only the new variables' rows when the steps since the last solve were absorbed by them
+    ///   (see `solved_positions`);
+    /// - else the rows whose inputs changed ([`IsamParams::propagation_threshold`]).
     fn solve_now(&mut self) -> Result<usize> {
-        let first = if self.params.full_back_substitution { 0 } else { self.linear.solved_positions.min(self.linear.r.len()) };
-        if first == 0 {
+        let len = self.linear.r.len();
+        let first = self.linear.solved_positions.min(len);
+        let solved = if self.params.full_back_substitution {
             self.solve_all()?;
-        } else {
+            self.linear.changes.settle(len, &self.linear.delta);
+            len
+        } else if first > 0 {
             self.solve_suffix(first)?;
-        }
-        self.linear.solved_positions = self.linear.r.len();
-        if first > 0 {
+            self.linear.changes.settle_suffix(self.linear.r.scalar_offset(first), &self.linear.delta);
+            len - first
+        } else {
+            self.solve_changed()?
+        };
+        self.linear.solved_positions = len;
+        if solved < len {
             self.counters.partial_solves += 1;
         }
-        Ok(self.linear.r.len() - first)
+        Ok(solved)
+    }
+
+    /// Back-substitution of the rows whose inputs changed, in place; a failure restores δ and
+    /// leaves the next solve a full one. Returns the number of block rows solved.
+    fn solve_changed(&mut self) -> Result<usize> {
+        self.linear.scratch.clear();
+        self.linear.scratch.extend_from_slice(&self.linear.delta);
+        let threshold = self.params.propagation_threshold;
+        let solved = {
+            let LinearState { r, delta, changes, column_norms_squared, .. } = &mut self.linear;
+            r.back_substitute_changed(delta, changes, threshold, Some((column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE)))
+        };
+        let solved = match solved {
+            Err(_) if self.small_pivots_are_determined()? => {
+                let LinearState { r, delta, changes, scratch, .. } = &mut self.linear;
+                delta.copy_from_slice(scratch);
+                r.back_substitute_changed(delta, changes, threshold, None)
+            }
+            other => other,
+        };
+        let (finite, largest) = finite_and_largest(&self.linear.delta);
+        match solved {
+            Ok(rows) if finite => {
+                self.linear.solved = true;
+                self.check_estimate_finite_with(largest)?;
+                Ok(rows)
+            }
+            _ => {
+                std::mem::swap(&mut self.linear.delta, &mut self.linear.scratch);
+                self.linear.forget_partial_solution();
+                self.solve_failed().map(|_| 0)
+            }
+        }
     }
 
     /// Back-substitution of the rows at positions `first..` in place, the others' δ kept; a failure

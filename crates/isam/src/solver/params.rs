@@ -169,8 +169,9 @@ pub struct IsamParams {
     /// solve added exactly as many rows as its new variables' dimensions (odometry to a new pose,
     /// the first sighting of a landmark), the new variables absorb those rows exactly and the
     /// least-squares values of the older variables cannot have changed, so only the new variables'
-    /// rows (the bottom of R) are back-substituted, and only their pivots are checked. When both
-    /// succeed the solution is the same up to rounding; this flag gives iSAM 1.7's full
+    /// rows (the bottom of R) are back-substituted, and only their pivots are checked. Other
+    /// solves recompute only the rows whose inputs changed (see `propagation_threshold`). When
+    /// both succeed the solution is the same up to rounding; this flag gives iSAM 1.7's full
     /// back-substitution, for comparison.
     #[serde(default)]
     pub full_back_substitution: bool,
@@ -195,6 +196,15 @@ pub struct IsamParams {
     /// IV-A), whatever `reorder_every` says. 0 (the default) = off: the paper's fixed interval only.
     #[serde(default)]
     pub reorder_fill_factor: f64,
+    /// The changed-only back-substitution's threshold τ (metres and radians, the units of δ). A
+    /// solve recomputes a variable's δ only if a Givens update touched its row of R or a variable
+    /// of its row's pattern moved; with τ = 0 (the default) "moved" means changed at all, and the
+    /// solution equals a full back-substitution exactly. With τ > 0 a variable moves only when
+    /// its δ differs by more than τ from what its dependants last saw, so the estimate between
+    /// batch steps is approximate, each input of a row within τ of current (iSAM2's "wildfire";
+    /// paper VIII). Batch steps solve fully either way.
+    #[serde(default)]
+    pub propagation_threshold: f64,
 }
 
 fn default_true() -> bool {
@@ -221,6 +231,7 @@ impl Default for IsamParams {
             trust_region_initial: default_trust_region(),
             reject_worse_relinearizations: true,
             reorder_fill_factor: 0.0,
+            propagation_threshold: 0.0,
         }
     }
 }
@@ -238,6 +249,12 @@ impl IsamParams {
             });
         }
         positive("trust_region_initial", self.trust_region_initial)?;
+        if !(self.propagation_threshold.is_finite() && self.propagation_threshold >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "propagation_threshold",
+                message: format!("must be a finite value of at least 0 (0 = exact), got {}", self.propagation_threshold),
+            });
+        }
         if !(self.reorder_fill_factor == 0.0 || self.reorder_fill_factor.is_finite() && self.reorder_fill_factor > 1.0) {
             return Err(Error::InvalidParameter {
                 name: "reorder_fill_factor",

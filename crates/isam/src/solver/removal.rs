@@ -117,7 +117,7 @@ impl Isam {
         self.pending.variables = self.problem.graph.num_variables();
         self.pending.factors = 0;
         self.linear.solved = false;
-        self.linear.solved_positions = 0;
+        self.linear.forget_partial_solution();
         self.pending.needs_batch = true;
         Ok(true)
     }

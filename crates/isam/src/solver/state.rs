@@ -18,7 +18,7 @@ use crate::key::Key;
 use crate::ordering::Ordering;
 use crate::registry::{self, SavedFactor, SavedVariable};
 use crate::sparse::givens::Workspace;
-use crate::sparse::SqrtInformation;
+use crate::sparse::{ChangeTracking, SqrtInformation};
 use crate::values::Variable;
 
 /// The nonlinear problem: variables and factors, and the linearization point x⁰ of R and d.
@@ -150,6 +150,11 @@ pub(crate) struct LinearState {
     /// run sums the same numbers as one that never stopped.
     #[serde(default)]
     pub cost: Option<(usize, f64)>,
+    /// The block rows changed since the last solve and the values their dependants last saw: the
+    /// state of the changed-only back-substitution ([`super::IsamParams::propagation_threshold`]).
+    /// Saved, so that a resumed run solves the same rows as one that never stopped.
+    #[serde(default)]
+    pub changes: ChangeTracking,
     /// Spare solution buffer (no allocation per solve).
     #[serde(skip)]
     pub scratch: Vec<f64>,
@@ -171,6 +176,7 @@ impl LinearState {
             fill_reference: 0.0,
             trust_radius: initial_trust_radius(),
             cost: None,
+            changes: ChangeTracking::new(),
             scratch: Vec::new(),
             workspace: Workspace::default(),
         }
@@ -208,7 +214,20 @@ impl LinearState {
         if self.solved_positions > self.r.len() {
             return Err(bad(format!("{} solved positions, but R has {} block rows", self.solved_positions, self.r.len())));
         }
+        if !self.changes.fits(self.r.len(), self.r.dim()) {
+            // (a checkpoint without it, or a damaged one: the next solve recomputes every row)
+            self.changes = ChangeTracking::new();
+            self.changes.extend(self.r.len(), &self.delta);
+        }
         Ok(self)
+    }
+
+    /// What the last solve left is no longer known to hold (a failed step, a removal, a step that
+    /// is not δ = R⁻¹d): the next solve back-substitutes every row.
+    pub fn forget_partial_solution(&mut self) {
+        self.solved_positions = 0;
+        self.changes.settle(self.r.len(), &self.delta);
+        self.changes.touch_all();
     }
 }
 
@@ -278,4 +297,8 @@ pub struct Counters {
     /// determine by structure, and went on ([`super::determined`]).
     #[serde(default)]
     pub ill_scaled_solves: usize,
+    /// Block rows of R back-substituted, by incremental solves and batch steps (a full solve
+    /// counts every row; see [`super::IsamParams::propagation_threshold`]).
+    #[serde(default)]
+    pub solved_rows: usize,
 }

@@ -68,6 +68,16 @@ pub struct Workspace {
     relayout: Vec<f64>,
     /// The copy plan of the current re-layout ([`spans`]).
     spans: Vec<(usize, usize, usize)>,
+    /// The block rows of R the last update changed (rotated into), in the order met.
+    touched: Vec<usize>,
+}
+
+impl Workspace {
+    /// The block rows of R (positions) that the last [`SqrtInformation::add_linearized_rows`]
+    /// changed: the rows whose θ a changed-only back-substitution must recompute.
+    pub(crate) fn touched(&self) -> &[usize] {
+        &self.touched
+    }
 }
 
 /// Merge two ascending block patterns with their scalar offsets into `cols`/`offsets`.
@@ -156,6 +166,7 @@ impl SqrtInformation {
     #[inline(always)]
     pub(super) fn add_rows_generic(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
         let r = new.rows;
+        ws.touched.clear();
         if r == 0 {
             return 0;
         }
@@ -193,6 +204,7 @@ impl SqrtInformation {
         let mut rotations = 0;
         while !ws.pending_cols.is_empty() {
             let k_pos = ws.pending_cols[0];
+            ws.touched.push(k_pos);
             let mut grown = 0;
             let row = &mut self.rows_mut()[k_pos];
             let dk = row.dim();

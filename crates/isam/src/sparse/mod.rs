@@ -15,6 +15,7 @@
 //! - `cholesky`: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A), the default.
 //! - `qr`: batch factorization by Givens QR of A into an empty R (selectable, slower).
 //! - `solve`: back-substitution Rθ = d.
+//! - `changed`: back-substitution of the rows whose inputs changed since the last solve.
 //! - `reconstruct`: dense R, RᵀR and Rᵀd, the test oracle, and R from dense matrices.
 //! - `simd`: the kernels above compiled for AVX2 + FMA as well, chosen at run time.
 //!
@@ -34,6 +35,7 @@
 //! [`SqrtInformation::add_linearized_rows`] (with its reusable, opaque [`Workspace`]). Each is a thin
 //! wrapper that checks the input and calls the kernel the solver uses.
 
+pub(crate) mod changed;
 pub(crate) mod cholesky;
 pub(crate) mod givens;
 mod product;
@@ -42,6 +44,7 @@ mod reconstruct;
 mod simd;
 pub(crate) mod solve;
 
+pub(crate) use changed::ChangeTracking;
 pub use givens::Workspace;
 pub use solve::SingularPivot;
 

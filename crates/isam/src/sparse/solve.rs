@@ -20,13 +20,13 @@ pub struct SingularPivot {
 /// A raw view of θ for the back-substitution kernels (reads through R's θ index, writes of the
 /// row being solved).
 #[derive(Clone, Copy)]
-struct ThetaView {
+pub(super) struct ThetaView {
     ptr: *mut f64,
     len: usize,
 }
 
 impl ThetaView {
-    fn new(theta: &mut [f64]) -> ThetaView {
+    pub(super) fn new(theta: &mut [f64]) -> ThetaView {
         ThetaView { ptr: theta.as_mut_ptr(), len: theta.len() }
     }
     /// A view that is only read through (the products with R).
@@ -34,7 +34,7 @@ impl ThetaView {
         ThetaView { ptr: v.as_ptr() as *mut f64, len: v.len() }
     }
     #[inline(always)]
-    unsafe fn get(&self, i: usize) -> f64 {
+    pub(super) unsafe fn get(&self, i: usize) -> f64 {
         // Checked in release too: R's rows are public data, a malformed one must not read out of bounds.
         assert!(i < self.len, "θ index {i} out of bounds ({})", self.len);
         *self.ptr.add(i)
@@ -201,7 +201,7 @@ impl SqrtInformation {
     /// # Safety
     /// θ of the blocks in row `k`'s pattern must be final.
     #[inline(always)]
-    unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    pub(super) unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let row = self.row(k);
         let d = row.dim();
         // the width from the panel's length: `row.width()` would read `offsets`, one more
