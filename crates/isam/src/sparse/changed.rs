@@ -147,11 +147,21 @@ impl SqrtInformation {
         let mut solved = 0;
         for k in (0..self.len()).rev() {
             // the parent in the elimination tree: the first block right of the diagonal
-            if let Some(&parent) = self.row(k).cols.get(1) {
+            if let Some(parent) = self.parent(k) {
                 tracking.ancestor_moved[k] = tracking.ancestor_moved[parent] || tracking.moved[self.scalar_offset(parent)];
             }
             if !tracking.touched[k] && !(tracking.ancestor_moved[k] && self.pattern_moved(k, &tracking.moved)) {
                 continue;
+            }
+            // Ask for the next row while this one is solved if it will likely be solved too:
+            // touched, or its parent is this row or has moved or has a moved ancestor.
+            if k > 0 {
+                let next = k - 1;
+                let likely = tracking.touched[next]
+                    || self.parent(next).is_some_and(|p| p == k || tracking.ancestor_moved[p] || tracking.moved[self.scalar_offset(p)]);
+                if likely {
+                    self.prefetch_row(next);
+                }
             }
             self.solve_row(k, view, &mut gathered, scale)?;
             solved += 1;

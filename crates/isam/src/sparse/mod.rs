@@ -133,6 +133,14 @@ fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u3
     }
 }
 
+/// The parent of a root of the elimination tree in [`SqrtInformation`]'s parent array.
+const NO_PARENT: u32 = u32::MAX;
+
+/// A row's parent in the elimination tree: its first block right of the diagonal.
+fn parent_of(row: &BlockRow) -> u32 {
+    row.cols.get(1).map_or(NO_PARENT, |&p| p as u32)
+}
+
 /// Cache lines prefetched per scalar row by [`SqrtInformation::prefetch_row`].
 const PREFETCH_LINES: usize = 2;
 
@@ -149,6 +157,11 @@ pub struct SqrtInformation {
     /// changes; empty (and then unused) after deserialization until [`SqrtInformation::from_rows`].
     #[serde(skip)]
     theta_index: Vec<Vec<u32>>,
+    /// Derived from `rows`, kept with `theta_index`: per block row, its parent in the elimination
+    /// tree (the first block right of its diagonal), [`NO_PARENT`] for a root. One contiguous array,
+    /// so that walking the tree does not touch the rows' own allocations.
+    #[serde(skip)]
+    parents: Vec<u32>,
     /// Derived from `rows`: the sum of their [`BlockRow::nnz`], kept current by every change of a
     /// pattern (so that the per-step statistics do not cost O(n)); `None` after deserialization.
     #[serde(skip)]
@@ -165,7 +178,7 @@ impl PartialEq for SqrtInformation {
 impl SqrtInformation {
     /// An empty factor.
     pub(crate) fn new() -> SqrtInformation {
-        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), nnz: Some(0) }
+        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), parents: Vec::new(), nnz: Some(0) }
     }
     /// Empty rows for variables of the given dimensions, in position order.
     pub(crate) fn with_dims(dims: &[usize]) -> SqrtInformation {
@@ -199,8 +212,9 @@ impl SqrtInformation {
             scalar_offsets.push(last + row.dim());
         }
         let nnz = rows.iter().map(|r| r.nnz()).sum();
-        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), nnz: Some(nnz) };
+        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), parents: Vec::new(), nnz: Some(nnz) };
         r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
+        r.parents = r.rows.iter().map(parent_of).collect();
         r
     }
     /// The block rows, giving up R (the inverse of [`SqrtInformation::from_rows`]).
@@ -218,6 +232,7 @@ impl SqrtInformation {
         self.scalar_offsets.push(last + dim);
         if self.theta_index.len() + 1 == self.rows.len() {
             self.theta_index.push(Vec::new());
+            self.parents.push(NO_PARENT);
         }
         position
     }
@@ -233,7 +248,16 @@ impl SqrtInformation {
     pub(crate) fn refresh_theta_index(&mut self, k: usize) {
         if self.theta_index.len() == self.rows.len() {
             fill_theta_index(&self.rows[k], &self.scalar_offsets, &mut self.theta_index[k]);
+            self.parents[k] = parent_of(&self.rows[k]);
         }
+    }
+
+    /// The parent of row `k` in the elimination tree (the first block right of its diagonal), if
+    /// it has one.
+    #[inline]
+    pub(crate) fn parent(&self, k: usize) -> Option<usize> {
+        let parent = if self.parents.len() == self.rows.len() { self.parents[k] } else { parent_of(&self.rows[k]) };
+        (parent != NO_PARENT).then_some(parent as usize)
     }
 
     /// The θ index of row `k`, when it is current.
