@@ -197,19 +197,7 @@ pub(super) fn numeric_generic(
                 let db = dims[pb];
                 let Some(bi) = row.find(pb) else { continue };
                 let off = row.offsets[bi];
-                for r in 0..m {
-                    let jb_r = &jb[r * db..(r + 1) * db];
-                    for i in 0..da {
-                        let x = ja[r * da + i];
-                        if x == 0.0 {
-                            continue;
-                        }
-                        let target = &mut row.values[i * w + off..i * w + off + db];
-                        for (t, y) in target.iter_mut().zip(jb_r) {
-                            *t += x * y;
-                        }
-                    }
-                }
+                scatter_product(&mut row.values, w, off, ja, da, jb, db, m);
             }
             for i in 0..da {
                 let mut acc = 0.0;
@@ -323,6 +311,55 @@ pub(super) fn numeric_generic(
         r.add_residual((b_squared - d_squared).max(0.0));
     }
     Ok(r)
+}
+
+/// H_AB += J_Aᵀ J_B into a row-major panel of width `w` at column `off`: `ja` is m x da, `jb`
+/// m x db, both row-major. The common block sizes accumulate the da x db block in registers and
+/// add it once; the others go scalar row by scalar row.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn scatter_product(values: &mut [f64], w: usize, off: usize, ja: &[f64], da: usize, jb: &[f64], db: usize, m: usize) {
+    #[inline(always)]
+    fn fixed<const DA: usize, const DB: usize>(values: &mut [f64], w: usize, off: usize, ja: &[f64], jb: &[f64], m: usize) {
+        let (ja, jb) = (&ja[..m * DA], &jb[..m * DB]);
+        let mut acc = [[0.0f64; DB]; DA];
+        for r in 0..m {
+            let a: &[f64; DA] = ja[r * DA..(r + 1) * DA].try_into().unwrap();
+            let b: &[f64; DB] = jb[r * DB..(r + 1) * DB].try_into().unwrap();
+            for i in 0..DA {
+                for j in 0..DB {
+                    acc[i][j] += a[i] * b[j];
+                }
+            }
+        }
+        for (i, acc_i) in acc.iter().enumerate() {
+            let target = &mut values[i * w + off..i * w + off + DB];
+            for (t, x) in target.iter_mut().zip(acc_i) {
+                *t += x;
+            }
+        }
+    }
+    match (da, db) {
+        (3, 3) => fixed::<3, 3>(values, w, off, ja, jb, m),
+        (3, 2) => fixed::<3, 2>(values, w, off, ja, jb, m),
+        (2, 3) => fixed::<2, 3>(values, w, off, ja, jb, m),
+        (2, 2) => fixed::<2, 2>(values, w, off, ja, jb, m),
+        (6, 6) => fixed::<6, 6>(values, w, off, ja, jb, m),
+        (6, 3) => fixed::<6, 3>(values, w, off, ja, jb, m),
+        (3, 6) => fixed::<3, 6>(values, w, off, ja, jb, m),
+        _ => {
+            for r in 0..m {
+                let jb_r = &jb[r * db..(r + 1) * db];
+                for i in 0..da {
+                    let x = ja[r * da + i];
+                    let target = &mut values[i * w + off..i * w + off + db];
+                    for (t, y) in target.iter_mut().zip(jb_r) {
+                        *t += x * y;
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// dst -= Σ_r panel(r, column) · panel(r, s0..s1) over the `d` scalar rows of a row-major panel of
