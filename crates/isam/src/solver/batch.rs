@@ -77,6 +77,21 @@ pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<L
     Ok(out)
 }
 
+/// chi2 at `x` and, when it comes with them, the linearizations there: without robust kernels
+/// the whitened rhs of each factor is −S e, so Σ ||b_f||² is chi2 (eq. 3) and one evaluation of
+/// the errors serves both. With a robust kernel (the rhs is reweighted) or a linearization that
+/// fails (non-finite), chi2 is evaluated on its own and the linearizations are `None`.
+fn chi2_and_linearization(graph: &FactorGraph, x: &[Variable]) -> Result<(f64, Option<Vec<Linearization>>)> {
+    let robust = (0..graph.num_factors()).any(|f| graph.factor(f).robust_kernel().is_some());
+    if !robust {
+        if let Ok(lins) = linearize_all(graph, x) {
+            let chi2 = lins.iter().map(|l| l.rhs.iter().map(|v| v * v).sum::<f64>()).sum();
+            return Ok((chi2, Some(lins)));
+        }
+    }
+    Ok((graph.chi2(x)?, None))
+}
+
 /// The linearized system as the factorizations take it.
 fn placed_rows<'a>(positions: &'a [Vec<usize>], lins: &'a [Linearization]) -> Vec<PlacedRows<'a>> {
     positions.iter().zip(lins).map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect()
@@ -256,9 +271,13 @@ pub(crate) fn optimize_indexed(
     let ordering = order(graph, last)?;
     let positions = placed_positions(graph, &ordering.position);
     let symbolic = Symbolic::new(&graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
-    let mut chi2 = check_chi2(graph.chi2(&x)?, "at the initial values")?;
+    let (initial, lins) = chi2_and_linearization(graph, &x)?;
+    let mut chi2 = check_chi2(initial, "at the initial values")?;
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
-    let mut lins = linearize_all(graph, &x)?;
+    let mut lins = match lins {
+        Some(lins) => lins,
+        None => linearize_all(graph, &x)?,
+    };
     let mut r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
     // x ⊕ δ of each step, swapped with x when accepted
     let mut candidate: Vec<Variable> = Vec::new();
@@ -288,7 +307,8 @@ pub(crate) fn optimize_indexed(
                 let predicted: f64 = r.rhs().iter().map(|v| v * v).sum();
                 retract_all(&ordering, &r, &x, &delta, &mut candidate);
                 std::mem::swap(&mut x, &mut candidate);
-                let new = check_chi2(graph.chi2(&x)?, "after a Gauss-Newton step")?;
+                let (new, next) = chi2_and_linearization(graph, &x)?;
+                let new = check_chi2(new, "after a Gauss-Newton step")?;
                 stats.iterations += 1;
                 stats.chi2_history.push(new);
                 let done = converged_by(chi2, new, max_abs(&delta), true, predicted);
@@ -297,7 +317,10 @@ pub(crate) fn optimize_indexed(
                     stats.stop_reason = reason;
                     break;
                 }
-                lins = linearize_all(graph, &x)?;
+                lins = match next {
+                    Some(lins) => lins,
+                    None => linearize_all(graph, &x)?,
+                };
                 r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
             }
         }

@@ -105,8 +105,10 @@ impl FactorGraph {
     /// chi2 = Σ ||S e||² over all factors at `values`.
     pub fn chi2(&self, values: &[Variable]) -> Result<f64> {
         let mut total = 0.0;
+        let mut vars = Vec::new();
         for f in 0..self.factors.len() {
-            let vars: Vec<&Variable> = self.factor_variables[f].iter().map(|&v| &values[v]).collect();
+            vars.clear();
+            vars.extend(self.factor_variables[f].iter().map(|&v| &values[v]));
             total += chi2(self.factors[f].as_ref(), &vars)?;
         }
         Ok(total)
