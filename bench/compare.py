@@ -64,7 +64,22 @@ ISAM17_BATCH = {('manhattanOlson3500', 'gn'): 0.11, ('manhattanOlson3500', 'lm')
 # victoriaPark is left out by default: its landmark factors are Python CustomFactors in gtsam_bench.py,
 # and one ISAM2 run took more than 3 minutes on the shared 2-core machine.
 DEFAULT_GTSAM = 'manhattanOlson3500,sphere400'
-TWO_D = {'manhattanOlson3500', 'victoriaPark', 'cityTrees10000'}
+TWO_D = {'manhattanOlson3500', 'victoriaPark', 'cityTrees10000', 'manhattan10000'}
+THREE_D = {'sphere400', 'sphere2500'}
+
+# The simulated problem of issue 14: a 10 000-pose Manhattan world, written by our simulator into a
+# temporary directory (seeded: the same file every time).
+SIMULATED = ('manhattan10000', 'gn', ['simulate', 'manhattan', '--poses', '10000', '--seed', '1'])
+
+# The fast incremental configurations, beside the defaults: the changed-only back-substitution
+# with a threshold (approximate between batch steps), and with reordering when fill-in has grown
+# instead of every 100 steps.
+FAST_THRESHOLD = '1e-6'
+FAST_MODES = [
+    ('incremental, threshold %s' % FAST_THRESHOLD, ['--propagation-threshold', FAST_THRESHOLD]),
+    ('incremental, threshold %s, reorder at fill x1.5' % FAST_THRESHOLD,
+     ['--propagation-threshold', FAST_THRESHOLD, '--reorder-fill', '1.5', '--reorder-every', '0']),
+]
 
 
 def log(msg):
@@ -171,7 +186,7 @@ def main():
     ap.add_argument('--gtsam-datasets', default=DEFAULT_GTSAM,
                     help='comma-separated dataset stems to run GTSAM on (default %s)' % DEFAULT_GTSAM)
     ap.add_argument('--gtsam-reps', type=int, default=0, help='default: --reps')
-    ap.add_argument('--datasets', default=','.join(d for d, _ in DATASETS))
+    ap.add_argument('--datasets', default=','.join([d for d, _ in DATASETS] + [SIMULATED[0]]))
     ap.add_argument('--out', default=os.path.join(ROOT, 'bench', 'results.md'))
     ap.add_argument('--isam17', metavar='BIN',
                     help='an iSAM 1.7 binary (e.g. built by build-isam17.sh): run it side by side for the incremental '
@@ -202,24 +217,33 @@ def main():
 
     rows = []      # main table
     anchors = []   # GTSAM / g2o detail
-    for name, method in DATASETS:
+    simulated_dir = tempfile.TemporaryDirectory()
+    sets = [(name, method, os.path.join(ROOT, 'datasets', name + '.txt')) for name, method in DATASETS]
+    if SIMULATED[0] in wanted:
+        path = os.path.join(simulated_dir.name, SIMULATED[0] + '.txt')
+        subprocess.run([ISAM_BIN] + SIMULATED[2] + ['--out', path], check=True, capture_output=True)
+        sets.append((SIMULATED[0], SIMULATED[1], path))
+    for name, method, path in sets:
         if name not in wanted:
             continue
-        path = os.path.join(ROOT, 'datasets', name + '.txt')
         log('%s' % name)
         inc = run_ours(path, [], reps)
         full = run_ours(path, ['--full-back-substitution'], reps)
+        fast = [(mode, run_ours(path, extra, reps)) for mode, extra in FAST_MODES]
         bat = run_ours(path, ['--batch', '--method', method], reps)
         g_inc = g_nl = g_bat = None
         if use_gtsam and name in gtsam_sets:
             g_inc = run_anchor('gtsam_bench.py', [path, '--mode', 'isam2'], gtsam_reps)
             g_nl = run_anchor('gtsam_bench.py', [path, '--mode', 'nlisam'], gtsam_reps)
-            g_bat = run_anchor('gtsam_bench.py', [path, '--mode', method], gtsam_reps)
             for tool, mode, res, ours in (('GTSAM ISAM2', 'incremental', g_inc, inc),
-                                          ('GTSAM NonlinearISAM', 'incremental', g_nl, inc),
-                                          ('GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat)):
+                                          ('GTSAM NonlinearISAM', 'incremental', g_nl, inc)):
                 if res:
                     anchors.append((name, tool, mode, res, ours))
+        if use_gtsam and (name in gtsam_sets or name in THREE_D):
+            # batch GTSAM on every 3D dataset too (issue 14 compares batch GN against it there)
+            g_bat = run_anchor('gtsam_bench.py', [path, '--mode', method], gtsam_reps)
+            if g_bat:
+                anchors.append((name, 'GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat))
         if use_g2o and name in TWO_D:
             res = run_anchor('g2o_bench.py', [path, '--algo', method], gtsam_reps)
             if res:
@@ -227,6 +251,8 @@ def main():
         isam17 = run_isam17(args.isam17, path, reps) if args.isam17 else ISAM17_INCREMENTAL.get(name)
         rows.append((name, 'incremental', inc, isam17, g_inc, g_nl))
         rows.append((name, 'incremental, full back-substitution', full, isam17, None, None))
+        for mode, res in fast:
+            rows.append((name, mode, res, isam17, None, None))
         rows.append((name, 'batch ' + method, bat, ISAM17_BATCH.get((name, method)), g_bat, None))
     load_after = uptime()
 
@@ -269,8 +295,14 @@ def main():
         'solver\'s total_seconds (file reading excluded). The default incremental run back-substitutes only the new '
         'variables\' rows on steps whose new rows are exactly as many as the new unknowns (odometry to a new pose, '
         'a first landmark sighting: the older variables\' least-squares values cannot move); "full back-substitution" '
-        'is `--full-back-substitution`, all of R every step as iSAM 1.7 does (same solution up to rounding); peak RSS = max "Maximum resident set size" of '
-        '`/usr/bin/time -v` over the runs (whole process).' % reps,
+        'is `--full-back-substitution`, all of R every step as iSAM 1.7 does (same solution up to rounding). Other '
+        'steps back-substitute only the rows whose inputs changed (exact: the same solution as a full '
+        'back-substitution). "threshold T" is `--propagation-threshold T`: a change below T is not passed on, so '
+        'the estimate between batch steps is approximate (the final batch step solves fully; compare the chi2 '
+        'columns); "reorder at fill x1.5" is `--reorder-fill 1.5 --reorder-every 0`, a batch step when nnz(R)/n '
+        'has grown by 1.5 since the last one instead of every 100 steps. manhattan10000 is `isam simulate %s` '
+        '(not bundled; written to a temporary directory). Peak RSS = max "Maximum resident set size" of '
+        '`/usr/bin/time -v` over the runs (whole process).' % (reps, ' '.join(SIMULATED[2][1:])),
         ('iSAM 1.7 incremental figures were run in this script (`--isam17 %s`, median of %d, its "Accumulated '
          'computation time"); its batch figures are CONSTANTS measured earlier on this kind of machine. ' % (args.isam17, reps)
          if args.isam17 else
