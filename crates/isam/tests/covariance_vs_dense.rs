@@ -138,6 +138,20 @@ fn check_covariances(isam: &Isam, cov_r: &SqrtInformation, rng: &mut Rng) -> Res
                 checked += 1;
             }
         }
+        // The same column restricted to random targets' ancestors (what association solves):
+        // exact on the targets, against the dense reference.
+        let pos = |k: Key| isam.ordering().position[graph.index_of(k).unwrap()];
+        let targets: Vec<Key> = (0..1 + rng.below(3)).map(|_| keys[rng.below(keys.len())]).collect();
+        let target_positions: Vec<usize> = targets.iter().map(|&k| pos(k)).collect();
+        let restricted = covariance::RestrictedColumn::solve(cov_r, pos(last), &target_positions);
+        if restricted.rows_solved() > cov_r.len() {
+            return Err("restricted column: more rows than R".into());
+        }
+        for &j in targets.iter().chain([&last]) {
+            let blk = restricted.block(cov_r, pos(j)).ok_or("restricted column: a target was not solved")?;
+            check_block(isam, &refs, j, last, &blk, "restricted block column")?;
+            checked += 1;
+        }
         // Joint marginal of the last pose with every landmark, after priming with its column.
         let column = cov.block_column(last).map_err(|e| e.to_string())?;
         let mut fresh = Covariances::new(cov_r, isam.ordering(), graph.keys()).map_err(|e| e.to_string())?;

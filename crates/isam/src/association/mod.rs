@@ -39,9 +39,12 @@
 //! caller's [`Isam::update`] completes the step.
 
 pub mod assignment;
+pub mod distance;
 pub mod gate;
 
-use crate::covariance::{conservative_landmark_covariance, BlockColumn, Covariances};
+pub use distance::{distance, distance_lower_bound};
+
+use crate::covariance::{conservative_landmark_covariance, BlockColumn, Covariances, RestrictedColumn};
 use crate::error::{Error, Result};
 use crate::factors::Factor;
 use crate::key::Key;
@@ -253,13 +256,28 @@ pub struct Associator {
 enum Marginals<'a> {
     None,
     /// The pose's block column (eqs. 14-17) of the solver's R, without a [`Covariances`] object
-    /// (whose set-up is O(n) per frame).
-    Column { solver: &'a Isam, column: BlockColumn },
+    /// (whose set-up is O(n) per frame), solved on the rows of the pose and the candidates that
+    /// pass the lower-bound pre-gate ([`distance_lower_bound`]) only.
+    Column { solver: &'a Isam, column: RestrictedColumn },
     Exact(Covariances<'a>),
     Full { covariances: Covariances<'a>, columns: HashMap<usize, BlockColumn> },
 }
 
 impl<'a> Marginals<'a> {
+    /// Column mode: solve the pose's column again, on the rows of `landmarks` (and the pose's)
+    /// as well. Other modes have every entry already.
+    fn restrict(&mut self, pose: Key, landmarks: &[Key]) -> Result<()> {
+        if let Marginals::Column { solver, column } = self {
+            let targets: Vec<usize> = landmarks.iter().map(|&k| position(solver, k)).collect::<Result<_>>()?;
+            *column = RestrictedColumn::solve(solver.sqrt_information(), position(solver, pose)?, &targets);
+        }
+        Ok(())
+    }
+    /// Whether candidates are pre-gated by [`distance_lower_bound`] (the column mode, whose
+    /// cross blocks cost a back-substitution over the candidates' rows).
+    fn pregates(&self) -> bool {
+        matches!(self, Marginals::Column { .. })
+    }
     /// Σ_ab between two landmarks (zero with conservative estimates: the ML mode has no such
     /// entries); `None` in NN mode.
     fn between(&mut self, a: Key, b: Key) -> Result<Option<DMatrix<f64>>> {
@@ -280,7 +298,7 @@ impl<'a> Marginals<'a> {
     fn pose(&mut self, pose: Key) -> Result<Option<DMatrix<f64>>> {
         Ok(match self {
             Marginals::None => None,
-            Marginals::Column { solver, column } => Some(column.block(solver.sqrt_information(), position(solver, pose)?)),
+            Marginals::Column { solver, column } => Some(column_block(solver, column, pose)?),
             Marginals::Exact(c) => Some(c.marginal(pose)?),
             Marginals::Full { covariances, columns } => {
                 let p = covariances.position(pose)?;
@@ -293,7 +311,7 @@ impl<'a> Marginals<'a> {
         Ok(match self {
             Marginals::None => None,
             Marginals::Column { solver, column } => {
-                let cross = column.block(solver.sqrt_information(), position(solver, landmark)?);
+                let cross = column_block(solver, column, landmark)?;
                 let own = conservative.cloned().ok_or_else(|| Error::InvalidInput(format!("landmark {landmark} has no conservative covariance")))?;
                 Some((own, cross))
             }
@@ -373,22 +391,45 @@ impl Associator {
         let (assignment, pose_covariance) = {
             let mut marginals = self.marginals(solver, pose)?;
             let pose_covariance = marginals.pose(pose)?;
+            let values: Vec<Variable> = self.landmarks.iter().map(|l| solver.estimate_of(l.key)).collect::<Result<_>>()?;
+            let kinds: Vec<_> = measurements.iter().map(|m| candidate_kind(m.as_ref(), &x)).collect::<Result<_>>()?;
+            let mut thresholds = Vec::with_capacity(measurements.len());
+            for m in measurements {
+                thresholds.push((gate::chi_square_quantile(m.dim(), self.params.gate)?, gate::chi_square_quantile(m.dim(), self.params.new_landmark_gate)?));
+            }
+            // (pre-gate) a candidate whose lower bound is beyond both levels for every measurement
+            // cannot be matched and cannot stop a new landmark: its cross block is not needed
+            let mut scored = vec![true; values.len()];
+            if let (true, Some(sxx)) = (marginals.pregates(), pose_covariance.as_ref()) {
+                for (j, (l, value)) in self.landmarks.iter().zip(&values).enumerate() {
+                    let Some(sll) = l.covariance.as_ref() else { continue };
+                    let mut needed = false;
+                    for (i, m) in measurements.iter().enumerate() {
+                        if value.kind() == kinds[i] && distance_lower_bound(m.as_ref(), &x, value, sxx, sll, self.params.covariance_scale)? <= thresholds[i].0.max(thresholds[i].1) {
+                            needed = true;
+                            break;
+                        }
+                    }
+                    scored[j] = needed;
+                }
+                let keys: Vec<Key> = self.landmarks.iter().zip(&scored).filter(|p| *p.1).map(|p| p.0.key).collect();
+                marginals.restrict(pose, &keys)?;
+            }
             let mut candidates: Vec<(Variable, Option<(DMatrix<f64>, DMatrix<f64>)>)> = Vec::with_capacity(self.landmarks.len());
-            for l in &self.landmarks {
-                let joint = marginals.landmark(pose, l.key, l.covariance.as_ref())?;
-                candidates.push((solver.estimate_of(l.key)?, joint));
+            for ((l, value), &score) in self.landmarks.iter().zip(values).zip(&scored) {
+                let joint = if score { marginals.landmark(pose, l.key, l.covariance.as_ref())? } else { None };
+                candidates.push((value, joint));
             }
             // columns: the candidates, then per measurement "new landmark", then "rejected"
             let (k, c) = (measurements.len(), candidates.len());
             let cols = c + 2 * k;
             let mut cost = vec![f64::INFINITY; k * cols];
             for (i, m) in measurements.iter().enumerate() {
-                let threshold = gate::chi_square_quantile(m.dim(), self.params.gate)?;
-                let new_threshold = gate::chi_square_quantile(m.dim(), self.params.new_landmark_gate)?;
-                let kind = candidate_kind(m.as_ref(), &x)?;
+                let (threshold, new_threshold) = thresholds[i];
+                let kind = kinds[i];
                 let mut nearest = f64::INFINITY;
                 for (j, (value, joint)) in candidates.iter().enumerate() {
-                    if value.kind() != kind {
+                    if value.kind() != kind || !scored[j] {
                         continue;
                     }
                     let d2 = distance(m.as_ref(), &x, value, pose_covariance.as_ref(), joint.as_ref(), self.params.covariance_scale)?;
@@ -486,7 +527,8 @@ impl Associator {
             Mode::NearestNeighbour => Marginals::None,
             Mode::MaximumLikelihood => {
                 // (Covariances::of checks the pivots; R after a successful update has none zero)
-                let column = BlockColumn::solve(solver.sqrt_information(), position(solver, pose)?);
+                // the pose's rows only: the candidates' rows are added by `Marginals::restrict`
+                let column = RestrictedColumn::solve(solver.sqrt_information(), position(solver, pose)?, &[]);
                 Marginals::Column { solver, column }
             }
             Mode::MaximumLikelihoodExact => Marginals::Exact(Covariances::of(solver)?),
@@ -579,6 +621,11 @@ pub fn accuracy(pairs: &[(Option<Key>, Option<Key>)]) -> Accuracy {
     truth.dedup();
     a.true_landmarks = truth.len();
     a
+}
+
+/// Σ_{key,p} from a restricted column: an error if `key`'s row was not solved.
+fn column_block(solver: &Isam, column: &RestrictedColumn, key: Key) -> Result<DMatrix<f64>> {
+    column.block(solver.sqrt_information(), position(solver, key)?).ok_or_else(|| Error::key(key, "is not among the rows of the restricted block column"))
 }
 
 /// The position in R of `key`.
@@ -687,46 +734,6 @@ fn candidate_kind(m: &dyn Factor, pose: &Variable) -> Result<crate::values::Vari
         .back_projection(pose)
         .ok_or_else(|| Error::InvalidInput(format!("association: a {} measurement has no back-projection", m.name())))??;
     Ok(projection.landmark.kind())
-}
-
-/// The squared distance of the innovation e = h(x, l) − z of measurement `m` at pose `x` and
-/// landmark `l`: whitened by Γ alone (NN: no marginals given), or by Ξ = J Σ Jᵀ + Γ (eq. 12) with
-/// the pose marginal Σ_xx and `joint` = (Σ_ll, Σ_lx).
-pub fn distance(
-    m: &dyn Factor,
-    x: &Variable,
-    l: &Variable,
-    pose_covariance: Option<&DMatrix<f64>>,
-    joint: Option<&(DMatrix<f64>, DMatrix<f64>)>,
-    covariance_scale: f64,
-) -> Result<f64> {
-    let rows = m.dim();
-    let (dx, dl) = (x.dim(), l.dim());
-    let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
-    let e = m.error(&[x, l], Some(&mut jacobians))?;
-    let noise = m.noise();
-    match (pose_covariance, joint) {
-        (Some(sxx), Some((sll, slx))) => {
-            let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
-            let jl = DMatrix::from_row_slice(rows, dl, &jacobians[1]);
-            let own = (&jx * sxx * jx.transpose() + &jl * sll * jl.transpose()) * covariance_scale + noise.covariance();
-            let cross = &jl * slx * jx.transpose() * covariance_scale;
-            let xi = &own + &cross + cross.transpose();
-            let e = DVector::from_vec(e);
-            // A conservative Σ_ll with exact cross blocks keeps the joint positive definite while
-            // Σ_ll bounds the exact marginal; should rounding break that, the cross blocks are
-            // dropped (block-diagonal joint, positive definite by construction).
-            let chol = nalgebra::Cholesky::new(xi).or_else(|| nalgebra::Cholesky::new(own)).ok_or_else(|| {
-                Error::Numerical("association: the innovation covariance Ξ is not positive definite".into())
-            })?;
-            Ok(e.dot(&chol.solve(&e)))
-        }
-        _ => {
-            let mut e = e;
-            noise.whiten_in_place(&mut e);
-            Ok(e.iter().map(|v| v * v).sum())
-        }
-    }
 }
 
 /// `factor` with its keys replaced by (pose, landmark), through the kind registry.

@@ -17,7 +17,8 @@
 //!   block (eq. 14), RᵀR X = B (eq. 15) is solved by RᵀY = B, RX = Y (eq. 16). Because R is upper
 //!   triangular, Y is zero above the variable's position, and when the variable is last
 //!   Y = [0, …, 0, R_ii⁻¹]ᵀ (eq. 17). X is the block column Σ_{·,i}: the pose uncertainty Σ_ii
-//!   and all its cross covariances Σ_ji, for d_i triangular solve pairs.
+//!   and all its cross covariances Σ_ji, for d_i triangular solve pairs. [`restricted`] solves
+//!   it on the rows some targets need only (their elimination-tree ancestors).
 //! - **Exact recursion** ([`Covariances`], eqs. 20-23): from RΣ = R⁻ᵀ (eqs. 20-21) and R⁻ᵀ being
 //!   lower triangular with diagonal blocks U_ii⁻ᵀ, block row i of R (diagonal block U_ii, blocks
 //!   U_ij to its right) gives, at block granularity,
@@ -53,10 +54,12 @@ pub mod column;
 pub mod conservative;
 pub mod full;
 pub mod output;
+pub mod restricted;
 
 pub use column::BlockColumn;
 pub use conservative::conservative_landmark_covariance;
 pub use full::{dense_covariance, full_inversion_marginals};
+pub use restricted::RestrictedColumn;
 pub use output::{export_linear_system, marginals, write_covariances, write_marginals, CovarianceSelection};
 
 use crate::error::{Error, Result};

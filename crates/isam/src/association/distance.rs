@@ -1,0 +1,125 @@
+//! The squared Mahalanobis distance of an innovation (paper eq. 12), and a lower bound of it that
+//! needs no cross covariance.
+//!
+//! For a measurement z = h(x, l) + v, v ~ N(0, Γ), the innovation e = h(x, l) − z has covariance
+//! Ξ = J Σ Jᵀ + Γ (eq. 12) with J = [J_x, J_l] and Σ the joint marginal of (x, l) (eq. 13), and
+//! d² = eᵀ Ξ⁻¹ e. The cross block Σ_lx needs the pose's block column (eqs. 14-17) at the
+//! landmark's row. Without it, d² is bounded from below: for a positive semidefinite
+//! Σ = [Σ_xx Σ_xl; Σ_lx Σ_ll], 2 diag(Σ_xx, Σ_ll) − Σ = [Σ_xx −Σ_xl; −Σ_lx Σ_ll] is positive
+//! semidefinite too (congruent to Σ through diag(I, −I)), so Ξ ⪯ Ξ_b = 2 (J_x Σ_xx J_xᵀ +
+//! J_l Σ_ll J_lᵀ) + Γ and d² ≥ eᵀ Ξ_b⁻¹ e. With the conservative Σ_ll of eq. 18 (which bounds
+//! the exact one, so the joint stays positive semidefinite) the bound still holds. A landmark
+//! whose bound is beyond a gate is beyond it for certain, and its cross block is never needed.
+
+use crate::error::{Error, Result};
+use crate::factors::Factor;
+use crate::values::Variable;
+use nalgebra::{DMatrix, DVector};
+
+/// The squared distance of the innovation e = h(x, l) − z of measurement `m` at pose `x` and
+/// landmark `l`: whitened by Γ alone (NN: no marginals given), or by Ξ = J Σ Jᵀ + Γ (eq. 12) with
+/// the pose marginal Σ_xx and `joint` = (Σ_ll, Σ_lx).
+pub fn distance(
+    m: &dyn Factor,
+    x: &Variable,
+    l: &Variable,
+    pose_covariance: Option<&DMatrix<f64>>,
+    joint: Option<&(DMatrix<f64>, DMatrix<f64>)>,
+    covariance_scale: f64,
+) -> Result<f64> {
+    let rows = m.dim();
+    let (dx, dl) = (x.dim(), l.dim());
+    let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
+    let e = m.error(&[x, l], Some(&mut jacobians))?;
+    let noise = m.noise();
+    match (pose_covariance, joint) {
+        (Some(sxx), Some((sll, slx))) => {
+            let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
+            let jl = DMatrix::from_row_slice(rows, dl, &jacobians[1]);
+            let own = (&jx * sxx * jx.transpose() + &jl * sll * jl.transpose()) * covariance_scale + noise.covariance();
+            let cross = &jl * slx * jx.transpose() * covariance_scale;
+            let xi = &own + &cross + cross.transpose();
+            let e = DVector::from_vec(e);
+            // A conservative Σ_ll with exact cross blocks keeps the joint positive definite while
+            // Σ_ll bounds the exact marginal; should rounding break that, the cross blocks are
+            // dropped (block-diagonal joint, positive definite by construction).
+            let chol = nalgebra::Cholesky::new(xi).or_else(|| nalgebra::Cholesky::new(own)).ok_or_else(|| {
+                Error::Numerical("association: the innovation covariance Ξ is not positive definite".into())
+            })?;
+            Ok(e.dot(&chol.solve(&e)))
+        }
+        _ => {
+            let mut e = e;
+            noise.whiten_in_place(&mut e);
+            Ok(e.iter().map(|v| v * v).sum())
+        }
+    }
+}
+
+
+/// A lower bound of [`distance`] from the marginals Σ_xx and Σ_ll alone (see the module docs):
+/// eᵀ Ξ_b⁻¹ e with Ξ_b = 2 s (J_x Σ_xx J_xᵀ + J_l Σ_ll J_lᵀ) + Γ, s the covariance scale.
+pub fn distance_lower_bound(
+    m: &dyn Factor,
+    x: &Variable,
+    l: &Variable,
+    pose_covariance: &DMatrix<f64>,
+    landmark_covariance: &DMatrix<f64>,
+    covariance_scale: f64,
+) -> Result<f64> {
+    let rows = m.dim();
+    let (dx, dl) = (x.dim(), l.dim());
+    let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
+    let e = DVector::from_vec(m.error(&[x, l], Some(&mut jacobians))?);
+    let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
+    let jl = DMatrix::from_row_slice(rows, dl, &jacobians[1]);
+    let xi = (&jx * pose_covariance * jx.transpose() + &jl * landmark_covariance * jl.transpose()) * (2.0 * covariance_scale) + m.noise().covariance();
+    let chol = nalgebra::Cholesky::new(xi).ok_or_else(|| Error::Numerical("association: the bounding covariance Ξ_b is not positive definite".into()))?;
+    Ok(e.dot(&chol.solve(&e)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{PosePoint2, RangeBearing2};
+    use crate::geometry::{Point2, Pose2};
+    use crate::key::Key;
+    use crate::noise::Gaussian;
+    use crate::testing::Rng;
+
+    /// A random positive definite joint Σ of (pose, point): (Σ_xx, Σ_ll, Σ_lx).
+    fn random_joint(rng: &mut Rng) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let a = DMatrix::from_fn(5, 5, |_, _| rng.normal() * 0.5);
+        let s = &a * a.transpose() + DMatrix::identity(5, 5) * 1e-3;
+        (s.view((0, 0), (3, 3)).into_owned(), s.view((3, 3), (2, 2)).into_owned(), s.view((3, 0), (2, 3)).into_owned())
+    }
+
+    #[test]
+    fn the_lower_bound_never_exceeds_the_distance() {
+        let mut rng = Rng::new(11);
+        let noise = Gaussian::from_sigmas(&[0.3, 0.2]).unwrap();
+        let (mut tight, mut count) = (0usize, 0usize);
+        for case in 0..400 {
+            let x: Variable = Pose2::new(rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)).into();
+            let l: Variable = Point2::new(rng.uniform(-9.0, 9.0), rng.uniform(-9.0, 9.0)).into();
+            let m: Box<dyn Factor> = if case % 2 == 0 {
+                Box::new(PosePoint2::new(Key::pose(0), Key::landmark(1), Point2::new(rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0)), noise.clone()).unwrap())
+            } else {
+                Box::new(RangeBearing2::new(Key::pose(0), Key::landmark(1), rng.uniform(-3.0, 3.0), rng.uniform(1.0, 8.0), noise.clone()).unwrap())
+            };
+            let (sxx, sll, slx) = random_joint(&mut rng);
+            // the exact Σ_ll, and a conservative one above it (eq. 18 bounds the exact marginal)
+            let conservative = &sll + DMatrix::identity(2, 2) * rng.uniform(0.0, 1.0);
+            for own in [sll, conservative] {
+                let scale = rng.uniform(0.5, 4.0);
+                let d2 = distance(m.as_ref(), &x, &l, Some(&sxx), Some(&(own.clone(), slx.clone())), scale).unwrap();
+                let lb = distance_lower_bound(m.as_ref(), &x, &l, &sxx, &own, scale).unwrap();
+                assert!(lb <= d2 * (1.0 + 1e-12) + 1e-12, "case {case}: bound {lb} above d² {d2}");
+                tight += (lb > 0.25 * d2) as usize;
+                count += 1;
+            }
+        }
+        // a bound that is useful as a pre-gate (not a trivial 0)
+        assert!(tight > count / 2, "{tight} of {count} within a factor of 4");
+    }
+}
