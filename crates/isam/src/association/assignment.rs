@@ -25,6 +25,14 @@ pub fn assign(cost: &[f64], rows: usize, cols: usize) -> Result<(Vec<usize>, f64
     if cost.iter().any(|c| c.is_nan() || *c == f64::NEG_INFINITY) {
         return Err(Error::InvalidInput("assignment: a cost is NaN or -inf".into()));
     }
+    // columns no row can take (all forbidden) are dropped first: the search scans every column
+    // once per augmentation, and a frame's cost matrix has a column per landmark of the map
+    let open: Vec<usize> = (0..cols).filter(|&j| (0..rows).any(|i| cost[i * cols + j].is_finite())).collect();
+    if open.len() < cols && open.len() >= rows {
+        let compact: Vec<f64> = (0..rows).flat_map(|i| open.iter().map(move |&j| cost[i * cols + j])).collect();
+        let (columns, total) = assign(&compact, rows, open.len())?;
+        return Ok((columns.into_iter().map(|j| open[j]).collect(), total));
+    }
     let at = |i: usize, j: usize| cost[i * cols + j];
     // 1-based potentials and matching as in the classic formulation: column 0 is a virtual start.
     let (mut u, mut v) = (vec![0.0f64; rows + 1], vec![0.0f64; cols + 1]);
@@ -134,7 +142,20 @@ mod tests {
                     cost[i * cols + i] = 9.0;
                 }
             }
+            // and columns nobody may take, anywhere (dropped before the search)
+            let extra = if trial % 3 == 0 { rng.below(3) } else { 0 };
+            let wide = cols + extra;
+            let mut padded = vec![f64::INFINITY; rows * wide];
+            let shift = rng.below(extra + 1);
+            for i in 0..rows {
+                for j in 0..cols {
+                    padded[i * wide + j + if j >= shift { extra } else { 0 }] = cost[i * cols + j];
+                }
+            }
+            let (padded_column, padded_total) = assign(&padded, rows, wide).unwrap();
+            assert!(padded_column.iter().all(|&j| (0..rows).any(|i| padded[i * wide + j].is_finite())), "a forbidden column taken");
             let (column, total) = assign(&cost, rows, cols).unwrap();
+            assert!((padded_total - total).abs() < 1e-9, "trial {trial}: padded {padded_total} vs {total}");
             let mut seen = column.clone();
             seen.sort_unstable();
             seen.dedup();

@@ -59,6 +59,8 @@ pub fn distance(
 
 /// A lower bound of [`distance`] from the marginals Σ_xx and Σ_ll alone (see the module docs):
 /// eᵀ Ξ_b⁻¹ e with Ξ_b = 2 s (J_x Σ_xx J_xᵀ + J_l Σ_ll J_lᵀ) + Γ, s the covariance scale.
+/// Evaluated whitened, e' = S e and J' = S J with Γ⁻¹ = SᵀS: e'ᵀ (2 s J' Σ J'ᵀ + I)⁻¹ e', on the
+/// stack (it runs for every measurement and candidate of a frame).
 pub fn distance_lower_bound(
     m: &dyn Factor,
     x: &Variable,
@@ -67,15 +69,73 @@ pub fn distance_lower_bound(
     landmark_covariance: &DMatrix<f64>,
     covariance_scale: f64,
 ) -> Result<f64> {
+    const MAX: usize = 6;
     let rows = m.dim();
     let (dx, dl) = (x.dim(), l.dim());
+    if rows > MAX || dx > MAX || dl > MAX {
+        return Err(Error::InvalidInput(format!("association: a {} measurement of dimension {rows} on variables of dimensions {dx}, {dl} (at most {MAX} each)", m.name())));
+    }
     let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
-    let e = DVector::from_vec(m.error(&[x, l], Some(&mut jacobians))?);
-    let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
-    let jl = DMatrix::from_row_slice(rows, dl, &jacobians[1]);
-    let xi = (&jx * pose_covariance * jx.transpose() + &jl * landmark_covariance * jl.transpose()) * (2.0 * covariance_scale) + m.noise().covariance();
-    let chol = nalgebra::Cholesky::new(xi).ok_or_else(|| Error::Numerical("association: the bounding covariance Ξ_b is not positive definite".into()))?;
-    Ok(e.dot(&chol.solve(&e)))
+    let mut e = m.error(&[x, l], Some(&mut jacobians))?;
+    let noise = m.noise();
+    noise.whiten_in_place(&mut e);
+    // xi = I + 2 s Σ_blocks J' Σ J'ᵀ, row-major rows x rows
+    let mut xi = [0.0; MAX * MAX];
+    for i in 0..rows {
+        xi[i * rows + i] = 1.0;
+    }
+    let mut column = [0.0; MAX];
+    for (jac, cov, d) in [(&jacobians[0], pose_covariance, dx), (&jacobians[1], landmark_covariance, dl)] {
+        // J' = S J, one column at a time
+        let mut jw = [0.0; MAX * MAX];
+        for c in 0..d {
+            for r in 0..rows {
+                column[r] = jac[r * d + c];
+            }
+            noise.whiten_in_place(&mut column[..rows]);
+            for r in 0..rows {
+                jw[r * d + c] = column[r];
+            }
+        }
+        // T = J' Σ (rows x d), then xi += 2 s T J'ᵀ
+        let mut t = [0.0; MAX * MAX];
+        for r in 0..rows {
+            for c in 0..d {
+                t[r * d + c] = (0..d).map(|k| jw[r * d + k] * cov[(k, c)]).sum();
+            }
+        }
+        for a in 0..rows {
+            for b in 0..rows {
+                xi[a * rows + b] += 2.0 * covariance_scale * (0..d).map(|k| t[a * d + k] * jw[b * d + k]).sum::<f64>();
+            }
+        }
+    }
+    // Cholesky of xi and eᵀ xi⁻¹ e = |L⁻¹ e|²
+    let mut lo = [0.0; MAX * MAX];
+    for i in 0..rows {
+        for j in 0..=i {
+            let mut sum = xi[i * rows + j];
+            for k in 0..j {
+                sum -= lo[i * rows + k] * lo[j * rows + k];
+            }
+            if i == j {
+                if !(sum > 0.0) {
+                    return Err(Error::Numerical("association: the bounding covariance Ξ_b is not positive definite".into()));
+                }
+                lo[i * rows + i] = sum.sqrt();
+            } else {
+                lo[i * rows + j] = sum / lo[j * rows + j];
+            }
+        }
+    }
+    let mut y = [0.0; MAX];
+    let mut d2 = 0.0;
+    for i in 0..rows {
+        let sum = e[i] - (0..i).map(|k| lo[i * rows + k] * y[k]).sum::<f64>();
+        y[i] = sum / lo[i * rows + i];
+        d2 += y[i] * y[i];
+    }
+    Ok(d2)
 }
 
 #[cfg(test)]
@@ -114,6 +174,14 @@ mod tests {
                 let scale = rng.uniform(0.5, 4.0);
                 let d2 = distance(m.as_ref(), &x, &l, Some(&sxx), Some(&(own.clone(), slx.clone())), scale).unwrap();
                 let lb = distance_lower_bound(m.as_ref(), &x, &l, &sxx, &own, scale).unwrap();
+                // the same bound with nalgebra, unwhitened
+                let rows = m.dim();
+                let mut jac = vec![vec![0.0; rows * 3], vec![0.0; rows * 2]];
+                let e = DVector::from_vec(m.error(&[&x, &l], Some(&mut jac)).unwrap());
+                let (jx, jl) = (DMatrix::from_row_slice(rows, 3, &jac[0]), DMatrix::from_row_slice(rows, 2, &jac[1]));
+                let xi_b = (&jx * &sxx * jx.transpose() + &jl * &own * jl.transpose()) * (2.0 * scale) + m.noise().covariance();
+                let reference = e.dot(&xi_b.cholesky().unwrap().solve(&e));
+                assert!((lb - reference).abs() <= 1e-9 * reference.max(1.0), "case {case}: bound {lb} vs {reference}");
                 assert!(lb <= d2 * (1.0 + 1e-12) + 1e-12, "case {case}: bound {lb} above d² {d2}");
                 tight += (lb > 0.25 * d2) as usize;
                 count += 1;

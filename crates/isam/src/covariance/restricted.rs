@@ -12,15 +12,17 @@
 use crate::sparse::SqrtInformation;
 use nalgebra::DMatrix;
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::BinaryHeap;
 
 /// The rows of the block column Σ_{·,p} at a set of target positions and their ancestors.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RestrictedColumn {
     position: usize,
     dim: usize,
-    /// Scalar offset in `x` of each solved position's block.
-    local: HashMap<usize, usize>,
+    /// Scalar offset in `x` of each position's block; `usize::MAX` for the rows not solved.
+    local: Vec<usize>,
+    /// The block rows solved.
+    rows_solved: usize,
     /// The solved rows of X, row-major (local scalar rows x dim).
     x: Vec<f64>,
 }
@@ -34,27 +36,28 @@ impl RestrictedColumn {
         let dp = if position < nb { r.block_dim(position) } else { 0 };
         // the closure A, visited in ascending order (every row reaches only larger positions)
         let mut heap: BinaryHeap<Reverse<usize>> = targets.iter().copied().chain([position]).filter(|&p| p < nb).map(Reverse).collect();
-        let mut local = HashMap::new();
+        let mut local = vec![usize::MAX; nb];
         let mut rows_a = Vec::new();
         let mut t = 0usize;
         while let Some(Reverse(q)) = heap.pop() {
-            if local.contains_key(&q) {
+            if local[q] != usize::MAX {
                 continue;
             }
-            local.insert(q, t);
+            local[q] = t;
             t += r.block_dim(q);
             rows_a.push(q);
             for &c in r.row(q).cols.iter().skip(1) {
-                if !local.contains_key(&c) {
+                if local[c] == usize::MAX {
                     heap.push(Reverse(c));
                 }
             }
         }
+        let rows_solved = rows_a.len();
         let mut y = vec![0.0; t * dp];
         if dp == 0 {
-            return RestrictedColumn { position, dim: dp, local, x: y };
+            return RestrictedColumn { position, dim: dp, local, rows_solved, x: y };
         }
-        let p0 = local[&position];
+        let p0 = local[position];
         for c in 0..dp {
             y[(p0 + c) * dp + c] = 1.0;
         }
@@ -62,7 +65,7 @@ impl RestrictedColumn {
         let mut yk = vec![0.0; 0];
         for &k in rows_a.iter().filter(|&&k| k >= position) {
             let row = r.row(k);
-            let (d, w, base) = (row.dim(), row.width(), local[&k]);
+            let (d, w, base) = (row.dim(), row.width(), local[k]);
             yk.clear();
             yk.extend_from_slice(&y[base * dp..(base + d) * dp]);
             if yk.iter().all(|&v| v == 0.0) {
@@ -81,7 +84,7 @@ impl RestrictedColumn {
             y[base * dp..(base + d) * dp].copy_from_slice(&yk);
             for (bi, &pj) in row.cols.iter().enumerate().skip(1) {
                 let (o0, o1) = (row.offsets[bi], row.offsets[bi + 1]);
-                let pb = local[&pj];
+                let pb = local[pj];
                 for i in 0..d {
                     let yi = &yk[i * dp..(i + 1) * dp];
                     for (cc, &u) in row.values[i * w + o0..i * w + o1].iter().enumerate() {
@@ -99,7 +102,7 @@ impl RestrictedColumn {
         let mut acc = vec![0.0; dp];
         for &k in rows_a.iter().rev() {
             let row = r.row(k);
-            let (d, w, base) = (row.dim(), row.width(), local[&k]);
+            let (d, w, base) = (row.dim(), row.width(), local[k]);
             for i in (0..d).rev() {
                 let rv = &row.values[i * w..(i + 1) * w];
                 acc.copy_from_slice(&y[(base + i) * dp..(base + i + 1) * dp]);
@@ -111,7 +114,7 @@ impl RestrictedColumn {
                 }
                 for (bi, &pj) in row.cols.iter().enumerate().skip(1) {
                     let (o0, o1) = (row.offsets[bi], row.offsets[bi + 1]);
-                    let pb = local[&pj];
+                    let pb = local[pj];
                     for (cc, &u) in rv[o0..o1].iter().enumerate() {
                         for (a, xv) in acc.iter_mut().zip(&y[(pb + cc) * dp..(pb + cc + 1) * dp]) {
                             *a -= u * xv;
@@ -124,7 +127,7 @@ impl RestrictedColumn {
                 }
             }
         }
-        RestrictedColumn { position, dim: dp, local, x: y }
+        RestrictedColumn { position, dim: dp, local, rows_solved, x: y }
     }
 
     /// The position p of the column's variable.
@@ -134,13 +137,13 @@ impl RestrictedColumn {
 
     /// The number of block rows solved (the closure A).
     pub fn rows_solved(&self) -> usize {
-        self.local.len()
+        self.rows_solved
     }
 
     /// Σ_{j,p} (d_j x d_p) for the variable at position `j` of `r` (the R this column was solved
     /// from); `None` when `j` is not among the rows solved.
     pub fn block(&self, r: &SqrtInformation, j: usize) -> Option<DMatrix<f64>> {
-        let o = *self.local.get(&j)?;
+        let o = *self.local.get(j).filter(|&&o| o != usize::MAX)?;
         let dj = r.block_dim(j);
         Some(DMatrix::from_row_slice(dj, self.dim, &self.x[o * self.dim..(o + dj) * self.dim]))
     }
