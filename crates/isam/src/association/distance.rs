@@ -69,14 +69,29 @@ pub fn distance_lower_bound(
     landmark_covariance: &DMatrix<f64>,
     covariance_scale: f64,
 ) -> Result<f64> {
+    let mut jacobians = [Vec::new(), Vec::new()];
+    lower_bound_with(m, x, l, pose_covariance, landmark_covariance, covariance_scale, &mut jacobians)
+}
+
+/// [`distance_lower_bound`] with the Jacobians' buffers given (reused over a frame's candidates).
+pub(crate) fn lower_bound_with(
+    m: &dyn Factor,
+    x: &Variable,
+    l: &Variable,
+    pose_covariance: &DMatrix<f64>,
+    landmark_covariance: &DMatrix<f64>,
+    covariance_scale: f64,
+    jacobians: &mut [Vec<f64>; 2],
+) -> Result<f64> {
     const MAX: usize = 6;
     let rows = m.dim();
     let (dx, dl) = (x.dim(), l.dim());
     if rows > MAX || dx > MAX || dl > MAX {
         return Err(Error::InvalidInput(format!("association: a {} measurement of dimension {rows} on variables of dimensions {dx}, {dl} (at most {MAX} each)", m.name())));
     }
-    let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
-    let mut e = m.error(&[x, l], Some(&mut jacobians))?;
+    jacobians[0].resize(rows * dx, 0.0);
+    jacobians[1].resize(rows * dl, 0.0);
+    let mut e = m.error(&[x, l], Some(&mut jacobians[..]))?;
     let noise = m.noise();
     noise.whiten_in_place(&mut e);
     // xi = I + 2 s Σ_blocks J' Σ J'ᵀ, row-major rows x rows
@@ -97,16 +112,24 @@ pub fn distance_lower_bound(
                 jw[r * d + c] = column[r];
             }
         }
-        // T = J' Σ (rows x d), then xi += 2 s T J'ᵀ
+        // T = J' Σ (rows x d), then xi += 2 s T J'ᵀ (Σ column-major, as nalgebra stores it)
+        let sigma = cov.as_slice();
+        if sigma.len() != d * d {
+            return Err(Error::InvalidInput(format!("association: a {}x{} covariance for a variable of dimension {d}", cov.nrows(), cov.ncols())));
+        }
         let mut t = [0.0; MAX * MAX];
         for r in 0..rows {
+            let jr = &jw[r * d..(r + 1) * d];
             for c in 0..d {
-                t[r * d + c] = (0..d).map(|k| jw[r * d + k] * cov[(k, c)]).sum();
+                let col = &sigma[c * d..(c + 1) * d];
+                t[r * d + c] = jr.iter().zip(col).map(|(a, b)| a * b).sum();
             }
         }
         for a in 0..rows {
+            let ta = &t[a * d..(a + 1) * d];
             for b in 0..rows {
-                xi[a * rows + b] += 2.0 * covariance_scale * (0..d).map(|k| t[a * d + k] * jw[b * d + k]).sum::<f64>();
+                let jb = &jw[b * d..(b + 1) * d];
+                xi[a * rows + b] += 2.0 * covariance_scale * ta.iter().zip(jb).map(|(x, y)| x * y).sum::<f64>();
             }
         }
     }

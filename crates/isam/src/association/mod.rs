@@ -401,11 +401,13 @@ impl Associator {
             // cannot be matched and cannot stop a new landmark: its cross block is not needed
             let mut scored = vec![true; values.len()];
             if let (true, Some(sxx)) = (marginals.pregates(), pose_covariance.as_ref()) {
+                let mut jacobians = [Vec::new(), Vec::new()];
                 for (j, (l, value)) in self.landmarks.iter().zip(&values).enumerate() {
                     let Some(sll) = l.covariance.as_ref() else { continue };
                     let mut needed = false;
                     for (i, m) in measurements.iter().enumerate() {
-                        if value.kind() == kinds[i] && distance_lower_bound(m.as_ref(), &x, value, sxx, sll, self.params.covariance_scale)? <= thresholds[i].0.max(thresholds[i].1) {
+                        if value.kind() == kinds[i] && distance::lower_bound_with(m.as_ref(), &x, value, sxx, sll, self.params.covariance_scale, &mut jacobians)?
+                                <= thresholds[i].0.max(thresholds[i].1) {
                             needed = true;
                             break;
                         }
