@@ -10,7 +10,11 @@
 //!   uncertainty Ξ = J Σ Jᵀ + Γ (eq. 12), J = [∂h/∂x, ∂h/∂l] and Σ the joint marginal of (x, l_j)
 //!   (eq. 13). The pose block Σ_xx and the cross blocks Σ_jx come from the last block column of the
 //!   covariance by back-substitution (eqs. 14-17: the new pose is last in R); the landmark blocks
-//!   Σ_jj are the conservative estimates of eq. 18, fixed when the landmark was first seen;
+//!   Σ_jj are the conservative estimates of eq. 18, fixed when the landmark was first seen.
+//!   Only the candidates whose lower bound of d² ([`distance_lower_bound`], no cross block needed)
+//!   is within the gates are scored, and the column is solved on their rows and the pose's only
+//!   ([`crate::covariance::RestrictedColumn`]): the same decisions at a fraction of the
+//!   back-substitution;
 //! - **ML exact** ([`Mode::MaximumLikelihoodExact`]): Σ_jj, Σ_jx and Σ_xx exact, by the sparse
 //!   recursion (eqs. 22-23) with one cache per frame;
 //! - **ML full** ([`Mode::MaximumLikelihoodFull`]): the same entries from the full inverse of the
