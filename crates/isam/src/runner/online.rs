@@ -54,6 +54,12 @@ impl OnlineRun {
         &self.solver
     }
 
+    /// The associator, for the association module's tests.
+    #[cfg(test)]
+    pub(crate) fn associator_mut(&mut self) -> Option<&mut Associator> {
+        self.associator.as_mut()
+    }
+
     /// With association: what it did so far.
     pub fn association(&self) -> Option<&AssociationRun> {
         self.associator.as_ref().map(|_| &self.association)
