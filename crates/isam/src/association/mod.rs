@@ -584,16 +584,32 @@ pub fn relabelling(pairs: &[(Key, Option<Key>)]) -> (HashMap<Key, Key>, f64) {
     let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
     reference.sort_unstable();
     reference.dedup();
-    let (rows, cols) = (ours.len(), reference.len() + ours.len());
-    let mut counts = vec![0.0; rows * cols];
+    // counts[i][j]: measurements of reference landmark j that we gave to our landmark i. The
+    // assignment runs with the smaller side as rows (O(rows² cols)); a pair of zero count is a
+    // non-match, so no dummy columns are needed.
+    let mut counts = vec![0.0; ours.len() * reference.len()];
     for &(r, o) in pairs {
         if let Some(o) = o {
-            let (i, j) = (ours.binary_search(&o).unwrap_or(0), reference.binary_search(&r).unwrap_or(0));
-            counts[i * cols + j] -= 1.0;
+            if let (Ok(i), Ok(j)) = (ours.binary_search(&o), reference.binary_search(&r)) {
+                counts[i * reference.len() + j] -= 1.0;
+            }
         }
     }
-    let (columns, total) = assignment::assign(&counts, rows, cols).unwrap_or_else(|_| ((0..rows).map(|i| reference.len() + i).collect(), 0.0));
-    let map = columns.iter().enumerate().filter(|(_, &j)| j < reference.len()).map(|(i, &j)| (ours[i], reference[j])).collect();
+    let ours_are_rows = ours.len() <= reference.len();
+    let (rows, cols) = if ours_are_rows { (ours.len(), reference.len()) } else { (reference.len(), ours.len()) };
+    let cost: Vec<f64> = if ours_are_rows {
+        counts
+    } else {
+        (0..rows).flat_map(|j| (0..cols).map(move |i| (i, j))).map(|(i, j)| counts[i * reference.len() + j]).collect()
+    };
+    let (columns, total) = assignment::assign(&cost, rows, cols).unwrap_or_else(|_| (Vec::new(), 0.0));
+    let mut map = HashMap::new();
+    for (row, &col) in columns.iter().enumerate() {
+        let (i, j) = if ours_are_rows { (row, col) } else { (col, row) };
+        if cost[row * cols + col] < 0.0 {
+            map.insert(ours[i], reference[j]);
+        }
+    }
     (map, -total / pairs.len() as f64)
 }
 
@@ -810,6 +826,51 @@ mod tests {
         assert_eq!(all.0, all.1);
         assert_eq!(scored.0, all.0);
         assert!(scored.1 * 4 < scored.0, "the pre-gate scored {} of {} candidates", scored.1, scored.0);
+    }
+
+    /// The most measurements any one-to-one relabelling of `ours` to `reference` agrees on.
+    fn brute_force_agreement(pairs: &[(Key, Option<Key>)], ours: &[Key], reference: &[Key], used: &mut Vec<bool>, map: &mut Vec<Option<Key>>) -> usize {
+        if map.len() == ours.len() {
+            return pairs.iter().filter(|&&(r, o)| o.is_some_and(|o| map[ours.iter().position(|&k| k == o).unwrap()] == Some(r))).count();
+        }
+        map.push(None);
+        let mut best = brute_force_agreement(pairs, ours, reference, used, map);
+        for j in 0..reference.len() {
+            if !used[j] {
+                used[j] = true;
+                *map.last_mut().unwrap() = Some(reference[j]);
+                best = best.max(brute_force_agreement(pairs, ours, reference, used, map));
+                used[j] = false;
+            }
+        }
+        map.pop();
+        best
+    }
+
+    #[test]
+    fn agreement_matches_brute_force_on_random_labellings() {
+        let mut rng = crate::testing::Rng::new(21);
+        for trial in 0..300 {
+            let (n_ours, n_ref) = (1 + rng.below(5), 1 + rng.below(5));
+            let pairs: Vec<(Key, Option<Key>)> = (0..1 + rng.below(14))
+                .map(|_| (Key::landmark(rng.below(n_ref) as u64), if rng.chance(0.15) { None } else { Some(Key::symbol(b'm', rng.below(n_ours) as u64)) }))
+                .collect();
+            let mut ours: Vec<Key> = pairs.iter().filter_map(|p| p.1).collect();
+            ours.sort_unstable();
+            ours.dedup();
+            let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
+            reference.sort_unstable();
+            reference.dedup();
+            let best = brute_force_agreement(&pairs, &ours, &reference, &mut vec![false; reference.len()], &mut Vec::new());
+            let (map, got) = relabelling(&pairs);
+            assert!((got - best as f64 / pairs.len() as f64).abs() < 1e-12, "trial {trial}: {got} vs brute force {best} of {}", pairs.len());
+            // the map is one-to-one and scores what it claims
+            let mut targets: Vec<Key> = map.values().copied().collect();
+            targets.sort_unstable();
+            targets.dedup();
+            assert_eq!(targets.len(), map.len());
+            assert_eq!(pairs.iter().filter(|&&(r, o)| o.and_then(|o| map.get(&o)) == Some(&r)).count(), best);
+        }
     }
 
     #[test]
