@@ -27,11 +27,17 @@ pub fn distance(
     joint: Option<&(DMatrix<f64>, DMatrix<f64>)>,
     covariance_scale: f64,
 ) -> Result<f64> {
+    let noise = m.noise();
+    if pose_covariance.is_none() || joint.is_none() {
+        // NN: no Jacobians needed
+        let mut e = m.error(&[x, l], None)?;
+        noise.whiten_in_place(&mut e);
+        return Ok(e.iter().map(|v| v * v).sum());
+    }
     let rows = m.dim();
     let (dx, dl) = (x.dim(), l.dim());
     let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
     let e = m.error(&[x, l], Some(&mut jacobians))?;
-    let noise = m.noise();
     match (pose_covariance, joint) {
         (Some(sxx), Some((sll, slx))) => {
             let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
@@ -55,7 +61,6 @@ pub fn distance(
         }
     }
 }
-
 
 /// A lower bound of [`distance`] from the marginals Σ_xx and Σ_ll alone (see the module docs):
 /// eᵀ Ξ_b⁻¹ e with Ξ_b = 2 s (J_x Σ_xx J_xᵀ + J_l Σ_ll J_lᵀ) + Γ, s the covariance scale.
