@@ -10,7 +10,11 @@
 //!   uncertainty Ξ = J Σ Jᵀ + Γ (eq. 12), J = [∂h/∂x, ∂h/∂l] and Σ the joint marginal of (x, l_j)
 //!   (eq. 13). The pose block Σ_xx and the cross blocks Σ_jx come from the last block column of the
 //!   covariance by back-substitution (eqs. 14-17: the new pose is last in R); the landmark blocks
-//!   Σ_jj are the conservative estimates of eq. 18, fixed when the landmark was first seen;
+//!   Σ_jj are the conservative estimates of eq. 18, fixed when the landmark was first seen.
+//!   Only the candidates whose lower bound of d² ([`distance_lower_bound`], no cross block needed)
+//!   is within the gates are scored, and the column is solved on their rows and the pose's only
+//!   ([`crate::covariance::RestrictedColumn`]): the same decisions at a fraction of the
+//!   back-substitution;
 //! - **ML exact** ([`Mode::MaximumLikelihoodExact`]): Σ_jj, Σ_jx and Σ_xx exact, by the sparse
 //!   recursion (eqs. 22-23) with one cache per frame;
 //! - **ML full** ([`Mode::MaximumLikelihoodFull`]): the same entries from the full inverse of the
@@ -39,9 +43,12 @@
 //! caller's [`Isam::update`] completes the step.
 
 pub mod assignment;
+pub mod distance;
 pub mod gate;
 
-use crate::covariance::{conservative_landmark_covariance, BlockColumn, Covariances};
+pub use distance::{distance, distance_lower_bound};
+
+use crate::covariance::{conservative_landmark_covariance, BlockColumn, Covariances, RestrictedColumn};
 use crate::error::{Error, Result};
 use crate::factors::Factor;
 use crate::key::Key;
@@ -247,19 +254,40 @@ pub struct Associator {
     stats: AssociationStats,
     /// Character of the keys of created landmarks.
     key_character: u8,
+    /// Whether ML candidates are pre-gated by [`distance_lower_bound`]: always, except in the
+    /// test that checks that the pre-gate changes no decision.
+    pregate: bool,
+    /// Candidate pairs (measurement's frame, landmark) considered and scored over the run: the
+    /// pre-gate's effect, for that test.
+    candidates_scored: (usize, usize),
 }
 
 /// The candidate landmarks' marginals for one frame, by mode.
 enum Marginals<'a> {
     None,
     /// The pose's block column (eqs. 14-17) of the solver's R, without a [`Covariances`] object
-    /// (whose set-up is O(n) per frame).
-    Column { solver: &'a Isam, column: BlockColumn },
+    /// (whose set-up is O(n) per frame), solved on the rows of the pose and the candidates that
+    /// pass the lower-bound pre-gate ([`distance_lower_bound`]) only.
+    Column { solver: &'a Isam, column: RestrictedColumn },
     Exact(Covariances<'a>),
     Full { covariances: Covariances<'a>, columns: HashMap<usize, BlockColumn> },
 }
 
 impl<'a> Marginals<'a> {
+    /// Column mode: solve the pose's column again, on the rows of `landmarks` (and the pose's)
+    /// as well. Other modes have every entry already.
+    fn restrict(&mut self, pose: Key, landmarks: &[Key]) -> Result<()> {
+        if let Marginals::Column { solver, column } = self {
+            let targets: Vec<usize> = landmarks.iter().map(|&k| position(solver, k)).collect::<Result<_>>()?;
+            *column = RestrictedColumn::solve(solver.sqrt_information(), position(solver, pose)?, &targets);
+        }
+        Ok(())
+    }
+    /// Whether candidates are pre-gated by [`distance_lower_bound`] (the column mode, whose
+    /// cross blocks cost a back-substitution over the candidates' rows).
+    fn pregates(&self) -> bool {
+        matches!(self, Marginals::Column { .. })
+    }
     /// Σ_ab between two landmarks (zero with conservative estimates: the ML mode has no such
     /// entries); `None` in NN mode.
     fn between(&mut self, a: Key, b: Key) -> Result<Option<DMatrix<f64>>> {
@@ -280,7 +308,7 @@ impl<'a> Marginals<'a> {
     fn pose(&mut self, pose: Key) -> Result<Option<DMatrix<f64>>> {
         Ok(match self {
             Marginals::None => None,
-            Marginals::Column { solver, column } => Some(column.block(solver.sqrt_information(), position(solver, pose)?)),
+            Marginals::Column { solver, column } => Some(column_block(solver, column, pose)?),
             Marginals::Exact(c) => Some(c.marginal(pose)?),
             Marginals::Full { covariances, columns } => {
                 let p = covariances.position(pose)?;
@@ -293,7 +321,7 @@ impl<'a> Marginals<'a> {
         Ok(match self {
             Marginals::None => None,
             Marginals::Column { solver, column } => {
-                let cross = column.block(solver.sqrt_information(), position(solver, landmark)?);
+                let cross = column_block(solver, column, landmark)?;
                 let own = conservative.cloned().ok_or_else(|| Error::InvalidInput(format!("landmark {landmark} has no conservative covariance")))?;
                 Some((own, cross))
             }
@@ -319,6 +347,8 @@ impl Associator {
             frame: 0,
             stats: AssociationStats::default(),
             key_character: b'l',
+            pregate: true,
+            candidates_scored: (0, 0),
         })
     }
 
@@ -373,22 +403,53 @@ impl Associator {
         let (assignment, pose_covariance) = {
             let mut marginals = self.marginals(solver, pose)?;
             let pose_covariance = marginals.pose(pose)?;
+            let values: Vec<Variable> = self.landmarks.iter().map(|l| solver.estimate_of(l.key)).collect::<Result<_>>()?;
+            let kinds: Vec<_> = measurements.iter().map(|m| candidate_kind(m.as_ref(), &x)).collect::<Result<_>>()?;
+            let mut thresholds = Vec::with_capacity(measurements.len());
+            for m in measurements {
+                thresholds.push((gate::chi_square_quantile(m.dim(), self.params.gate)?, gate::chi_square_quantile(m.dim(), self.params.new_landmark_gate)?));
+            }
+            // (pre-gate) a candidate whose lower bound is beyond both levels for every measurement
+            // cannot be matched and cannot stop a new landmark: its cross block is not needed
+            let mut scored = vec![true; values.len()];
+            if let (true, true, Some(sxx)) = (self.pregate, marginals.pregates(), pose_covariance.as_ref()) {
+                let mut jacobians = [Vec::new(), Vec::new()];
+                for (j, (l, value)) in self.landmarks.iter().zip(&values).enumerate() {
+                    let Some(sll) = l.covariance.as_ref() else { continue };
+                    let mut needed = false;
+                    for (i, m) in measurements.iter().enumerate() {
+                        if value.kind() == kinds[i] && distance::lower_bound_with(m.as_ref(), &x, value, sxx, sll, self.params.covariance_scale, &mut jacobians)?
+                                <= thresholds[i].0.max(thresholds[i].1) {
+                            needed = true;
+                            break;
+                        }
+                    }
+                    scored[j] = needed;
+                }
+                let keys: Vec<Key> = self.landmarks.iter().zip(&scored).filter(|p| *p.1).map(|p| p.0.key).collect();
+                marginals.restrict(pose, &keys)?;
+            }
+            if !self.pregate {
+                let keys: Vec<Key> = self.landmarks.iter().map(|l| l.key).collect();
+                marginals.restrict(pose, &keys)?;
+            }
+            self.candidates_scored.0 += scored.len();
+            self.candidates_scored.1 += scored.iter().filter(|&&s| s).count();
             let mut candidates: Vec<(Variable, Option<(DMatrix<f64>, DMatrix<f64>)>)> = Vec::with_capacity(self.landmarks.len());
-            for l in &self.landmarks {
-                let joint = marginals.landmark(pose, l.key, l.covariance.as_ref())?;
-                candidates.push((solver.estimate_of(l.key)?, joint));
+            for ((l, value), &score) in self.landmarks.iter().zip(values).zip(&scored) {
+                let joint = if score { marginals.landmark(pose, l.key, l.covariance.as_ref())? } else { None };
+                candidates.push((value, joint));
             }
             // columns: the candidates, then per measurement "new landmark", then "rejected"
             let (k, c) = (measurements.len(), candidates.len());
             let cols = c + 2 * k;
             let mut cost = vec![f64::INFINITY; k * cols];
             for (i, m) in measurements.iter().enumerate() {
-                let threshold = gate::chi_square_quantile(m.dim(), self.params.gate)?;
-                let new_threshold = gate::chi_square_quantile(m.dim(), self.params.new_landmark_gate)?;
-                let kind = candidate_kind(m.as_ref(), &x)?;
+                let (threshold, new_threshold) = thresholds[i];
+                let kind = kinds[i];
                 let mut nearest = f64::INFINITY;
                 for (j, (value, joint)) in candidates.iter().enumerate() {
-                    if value.kind() != kind {
+                    if value.kind() != kind || !scored[j] {
                         continue;
                     }
                     let d2 = distance(m.as_ref(), &x, value, pose_covariance.as_ref(), joint.as_ref(), self.params.covariance_scale)?;
@@ -486,7 +547,8 @@ impl Associator {
             Mode::NearestNeighbour => Marginals::None,
             Mode::MaximumLikelihood => {
                 // (Covariances::of checks the pivots; R after a successful update has none zero)
-                let column = BlockColumn::solve(solver.sqrt_information(), position(solver, pose)?);
+                // the pose's rows only: the candidates' rows are added by `Marginals::restrict`
+                let column = RestrictedColumn::solve(solver.sqrt_information(), position(solver, pose)?, &[]);
                 Marginals::Column { solver, column }
             }
             Mode::MaximumLikelihoodExact => Marginals::Exact(Covariances::of(solver)?),
@@ -522,16 +584,32 @@ pub fn relabelling(pairs: &[(Key, Option<Key>)]) -> (HashMap<Key, Key>, f64) {
     let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
     reference.sort_unstable();
     reference.dedup();
-    let (rows, cols) = (ours.len(), reference.len() + ours.len());
-    let mut counts = vec![0.0; rows * cols];
+    // counts[i][j]: measurements of reference landmark j that we gave to our landmark i. The
+    // assignment runs with the smaller side as rows (O(rows² cols)); a pair of zero count is a
+    // non-match, so no dummy columns are needed.
+    let mut counts = vec![0.0; ours.len() * reference.len()];
     for &(r, o) in pairs {
         if let Some(o) = o {
-            let (i, j) = (ours.binary_search(&o).unwrap_or(0), reference.binary_search(&r).unwrap_or(0));
-            counts[i * cols + j] -= 1.0;
+            if let (Ok(i), Ok(j)) = (ours.binary_search(&o), reference.binary_search(&r)) {
+                counts[i * reference.len() + j] -= 1.0;
+            }
         }
     }
-    let (columns, total) = assignment::assign(&counts, rows, cols).unwrap_or_else(|_| ((0..rows).map(|i| reference.len() + i).collect(), 0.0));
-    let map = columns.iter().enumerate().filter(|(_, &j)| j < reference.len()).map(|(i, &j)| (ours[i], reference[j])).collect();
+    let ours_are_rows = ours.len() <= reference.len();
+    let (rows, cols) = if ours_are_rows { (ours.len(), reference.len()) } else { (reference.len(), ours.len()) };
+    let cost: Vec<f64> = if ours_are_rows {
+        counts
+    } else {
+        (0..rows).flat_map(|j| (0..cols).map(move |i| (i, j))).map(|(i, j)| counts[i * reference.len() + j]).collect()
+    };
+    let (columns, total) = assignment::assign(&cost, rows, cols).unwrap_or_else(|_| (Vec::new(), 0.0));
+    let mut map = HashMap::new();
+    for (row, &col) in columns.iter().enumerate() {
+        let (i, j) = if ours_are_rows { (row, col) } else { (col, row) };
+        if cost[row * cols + col] < 0.0 {
+            map.insert(ours[i], reference[j]);
+        }
+    }
     (map, -total / pairs.len() as f64)
 }
 
@@ -579,6 +657,11 @@ pub fn accuracy(pairs: &[(Option<Key>, Option<Key>)]) -> Accuracy {
     truth.dedup();
     a.true_landmarks = truth.len();
     a
+}
+
+/// Σ_{key,p} from a restricted column: an error if `key`'s row was not solved.
+fn column_block(solver: &Isam, column: &RestrictedColumn, key: Key) -> Result<DMatrix<f64>> {
+    column.block(solver.sqrt_information(), position(solver, key)?).ok_or_else(|| Error::key(key, "is not among the rows of the restricted block column"))
 }
 
 /// The position in R of `key`.
@@ -689,46 +772,6 @@ fn candidate_kind(m: &dyn Factor, pose: &Variable) -> Result<crate::values::Vari
     Ok(projection.landmark.kind())
 }
 
-/// The squared distance of the innovation e = h(x, l) − z of measurement `m` at pose `x` and
-/// landmark `l`: whitened by Γ alone (NN: no marginals given), or by Ξ = J Σ Jᵀ + Γ (eq. 12) with
-/// the pose marginal Σ_xx and `joint` = (Σ_ll, Σ_lx).
-pub fn distance(
-    m: &dyn Factor,
-    x: &Variable,
-    l: &Variable,
-    pose_covariance: Option<&DMatrix<f64>>,
-    joint: Option<&(DMatrix<f64>, DMatrix<f64>)>,
-    covariance_scale: f64,
-) -> Result<f64> {
-    let rows = m.dim();
-    let (dx, dl) = (x.dim(), l.dim());
-    let mut jacobians = vec![vec![0.0; rows * dx], vec![0.0; rows * dl]];
-    let e = m.error(&[x, l], Some(&mut jacobians))?;
-    let noise = m.noise();
-    match (pose_covariance, joint) {
-        (Some(sxx), Some((sll, slx))) => {
-            let jx = DMatrix::from_row_slice(rows, dx, &jacobians[0]);
-            let jl = DMatrix::from_row_slice(rows, dl, &jacobians[1]);
-            let own = (&jx * sxx * jx.transpose() + &jl * sll * jl.transpose()) * covariance_scale + noise.covariance();
-            let cross = &jl * slx * jx.transpose() * covariance_scale;
-            let xi = &own + &cross + cross.transpose();
-            let e = DVector::from_vec(e);
-            // A conservative Σ_ll with exact cross blocks keeps the joint positive definite while
-            // Σ_ll bounds the exact marginal; should rounding break that, the cross blocks are
-            // dropped (block-diagonal joint, positive definite by construction).
-            let chol = nalgebra::Cholesky::new(xi).or_else(|| nalgebra::Cholesky::new(own)).ok_or_else(|| {
-                Error::Numerical("association: the innovation covariance Ξ is not positive definite".into())
-            })?;
-            Ok(e.dot(&chol.solve(&e)))
-        }
-        _ => {
-            let mut e = e;
-            noise.whiten_in_place(&mut e);
-            Ok(e.iter().map(|v| v * v).sum())
-        }
-    }
-}
-
 /// `factor` with its keys replaced by (pose, landmark), through the kind registry.
 fn rekey(factor: &dyn Factor, pose: Key, landmark: Key) -> Result<Box<dyn Factor>> {
     let mut saved = registry::save_factor(factor)?;
@@ -752,6 +795,82 @@ mod tests {
         assert_eq!(map[&y], b);
         assert_eq!(agreement(&[]), 1.0);
         assert_eq!(agreement(&[(a, None)]), 0.0);
+    }
+
+    #[test]
+    fn the_pre_gate_changes_no_decision_and_skips_candidates() {
+        use crate::runner::OnlineRun;
+        use crate::simulation::{simulate, Scenario, SimulationParams};
+        let mut params = SimulationParams::new(Scenario::Loop);
+        (params.seed, params.poses, params.landmarks) = (3, Some(150), Some(60));
+        let sim = simulate(&params).unwrap();
+        let dataset = crate::io::read_str(&sim.text, "loop.txt", None).unwrap();
+        let run = |pregate: bool| {
+            let mut online = OnlineRun::new(Isam::new(crate::IsamParams::default()).unwrap(), Some(AssociationParams::default()), None).unwrap();
+            online.associator_mut().unwrap().pregate = pregate;
+            let mut decisions = Vec::new();
+            for range in dataset.steps() {
+                let outcome = online.step(&dataset.entries[range], &dataset.vertices, &dataset.path).unwrap();
+                decisions.extend(outcome.decisions);
+            }
+            let scored = online.associator_mut().unwrap().candidates_scored;
+            (decisions, scored)
+        };
+        let ((with, scored), (without, all)) = (run(true), run(false));
+        assert_eq!(with.len(), without.len());
+        if let Some(i) = (0..with.len()).find(|&i| with[i] != without[i]) {
+            panic!("measurement {i}: {:?} with the pre-gate, {:?} without", with[i], without[i]);
+        }
+        assert!(with.iter().filter(|d| matches!(d.2, Decision::Landmark(_))).count() > with.len() / 2, "too few associations to compare");
+        // every candidate scored without the pre-gate; with it, most are skipped
+        assert_eq!(all.0, all.1);
+        assert_eq!(scored.0, all.0);
+        assert!(scored.1 * 4 < scored.0, "the pre-gate scored {} of {} candidates", scored.1, scored.0);
+    }
+
+    /// The most measurements any one-to-one relabelling of `ours` to `reference` agrees on.
+    fn brute_force_agreement(pairs: &[(Key, Option<Key>)], ours: &[Key], reference: &[Key], used: &mut Vec<bool>, map: &mut Vec<Option<Key>>) -> usize {
+        if map.len() == ours.len() {
+            return pairs.iter().filter(|&&(r, o)| o.is_some_and(|o| map[ours.iter().position(|&k| k == o).unwrap()] == Some(r))).count();
+        }
+        map.push(None);
+        let mut best = brute_force_agreement(pairs, ours, reference, used, map);
+        for j in 0..reference.len() {
+            if !used[j] {
+                used[j] = true;
+                *map.last_mut().unwrap() = Some(reference[j]);
+                best = best.max(brute_force_agreement(pairs, ours, reference, used, map));
+                used[j] = false;
+            }
+        }
+        map.pop();
+        best
+    }
+
+    #[test]
+    fn agreement_matches_brute_force_on_random_labellings() {
+        let mut rng = crate::testing::Rng::new(21);
+        for trial in 0..300 {
+            let (n_ours, n_ref) = (1 + rng.below(5), 1 + rng.below(5));
+            let pairs: Vec<(Key, Option<Key>)> = (0..1 + rng.below(14))
+                .map(|_| (Key::landmark(rng.below(n_ref) as u64), if rng.chance(0.15) { None } else { Some(Key::symbol(b'm', rng.below(n_ours) as u64)) }))
+                .collect();
+            let mut ours: Vec<Key> = pairs.iter().filter_map(|p| p.1).collect();
+            ours.sort_unstable();
+            ours.dedup();
+            let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
+            reference.sort_unstable();
+            reference.dedup();
+            let best = brute_force_agreement(&pairs, &ours, &reference, &mut vec![false; reference.len()], &mut Vec::new());
+            let (map, got) = relabelling(&pairs);
+            assert!((got - best as f64 / pairs.len() as f64).abs() < 1e-12, "trial {trial}: {got} vs brute force {best} of {}", pairs.len());
+            // the map is one-to-one and scores what it claims
+            let mut targets: Vec<Key> = map.values().copied().collect();
+            targets.sort_unstable();
+            targets.dedup();
+            assert_eq!(targets.len(), map.len());
+            assert_eq!(pairs.iter().filter(|&&(r, o)| o.and_then(|o| map.get(&o)) == Some(&r)).count(), best);
+        }
     }
 
     #[test]
