@@ -119,6 +119,7 @@ def summarize(runs, seconds_key, rss_key):
     """The first run's figures, with median/min/max of runs[*][seconds_key] and max of rss_key."""
     times = sorted(r[seconds_key] for r in runs)
     out = dict(runs[0])
+    out['runs'] = runs
     out['median_s'] = statistics.median(times)
     out['min_s'], out['max_s'] = times[0], times[-1]
     out[rss_key] = max(r[rss_key] for r in runs)
@@ -217,6 +218,7 @@ def main():
 
     rows = []      # main table
     anchors = []   # GTSAM / g2o detail
+    solver_rows = []  # batch, optimizer time against optimizer time
     simulated_dir = tempfile.TemporaryDirectory()
     sets = [(name, method, os.path.join(ROOT, 'datasets', name + '.txt')) for name, method in DATASETS]
     if SIMULATED[0] in wanted:
@@ -244,10 +246,12 @@ def main():
             g_bat = run_anchor('gtsam_bench.py', [path, '--mode', method], gtsam_reps)
             if g_bat:
                 anchors.append((name, 'GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat))
+                solver_rows.append((name, 'GTSAM batch ' + method.upper(), g_bat, 'optimize_s', bat))
         if use_g2o and name in TWO_D:
             res = run_anchor('g2o_bench.py', [path, '--algo', method], gtsam_reps)
             if res:
                 anchors.append((name, 'g2o batch ' + method.upper(), 'batch ' + method, res, bat))
+                solver_rows.append((name, 'g2o batch ' + method.upper(), res, 'solve_s', bat))
         isam17 = run_isam17(args.isam17, path, reps) if args.isam17 else ISAM17_INCREMENTAL.get(name)
         rows.append((name, 'incremental', inc, isam17, g_inc, g_nl))
         rows.append((name, 'incremental, full back-substitution', full, isam17, None, None))
@@ -287,6 +291,18 @@ def main():
                 res['peak_rss_mb'], ours['rss_mb']))
     atable = '\n'.join(alines)
 
+    slines = []
+    if solver_rows:
+        slines.append('| dataset | system | its optimizer s | ours: optimizer_seconds | system/ours | its iterations | ours |')
+        slines.append('|' + '---|' * 7)
+        for name, tool, res, key, ours in solver_rows:
+            theirs = statistics.median(r[key] for r in res['runs'])
+            mine = statistics.median(r['optimizer_seconds'] for r in ours['runs'])
+            slines.append('| %s | %s | %s | %s | %s | %s | %d |' % (
+                name, tool, fmt(theirs), fmt(mine), fmt(ratio(theirs, mine), '%.2f'), res.get('iterations', '–'),
+                ours['iterations']))
+    stable = '\n'.join(slines)
+
     uname = subprocess.run(['uname', '-a'], capture_output=True, text=True).stdout.strip()
     nproc = subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()
     notes = [
@@ -325,6 +341,12 @@ def main():
     body = header + ['## Ours vs iSAM 1.7 and GTSAM', '', table, ''] + ['- ' + n for n in notes] + ['']
     if anchors:
         body += ['## GTSAM / g2o runs', '', atable, '']
+    if solver_rows:
+        body += ['## Batch: optimizer time against optimizer time', '', stable, '',
+                 '- Medians over the runs above. Ours: `optimizer_seconds` of `--stats` (ordering, linearizations, '
+                 'factorizations, solves, cost evaluations; building the graph and the initial values excluded). '
+                 'g2o: its `solve_s` (initialize_optimization + optimize, graph building excluded). GTSAM: its '
+                 '`optimize_s` (the optimizer\'s optimize(), the Python loop building the graph excluded).', '']
     text = '\n'.join(body)
     print(text)
     with open(args.out, 'w') as f:

@@ -189,6 +189,19 @@ def test_full_back_substitution_gives_the_same_solution(datasets):
     assert default.stats["chi2"] == pytest.approx(full.stats["chi2"], rel=1e-10)
     assert default.solver.partial_solves == default.stats["partial_solves"] == (rows < full_rows).sum()
     assert full.solver.partial_solves == 0
+    assert default.stats["solved_rows"] == rows.sum() and full.stats["solved_rows"] == full_rows.sum()
+
+
+def test_propagation_threshold_solves_fewer_rows_close_to_the_exact_solution(datasets):
+    d = isam.load(datasets / "manhattanOlson3500.txt")
+    exact = isam.run(d, final_batch=False)
+    approximate = isam.run(d, final_batch=False, propagation_threshold=1e-4)
+    assert approximate.stats["solved_rows"] < 0.8 * exact.stats["solved_rows"]
+    # each row solved against inputs within the threshold of current: a small multiple of it
+    assert np.abs(approximate.poses() - exact.poses()).max() < 1e-2
+    with pytest.raises(isam.InvalidParameterError) as e:
+        isam.Isam(propagation_threshold=-1.0)
+    assert e.value.name == "propagation_threshold"
 
 
 def _loop_text():

@@ -572,18 +572,24 @@ pub fn agreement(pairs: &[(Key, Option<Key>)]) -> f64 {
     relabelling(pairs).1
 }
 
-/// The best one-to-one relabelling of `pairs`' landmarks (ours → reference) and the agreement it
-/// gives (see [`agreement`]).
-pub fn relabelling(pairs: &[(Key, Option<Key>)]) -> (HashMap<Key, Key>, f64) {
-    if pairs.is_empty() {
-        return (HashMap::new(), 1.0);
-    }
+/// Our landmarks and the reference's in `pairs` (reference, ours), each sorted and distinct.
+fn landmark_sets(pairs: &[(Key, Option<Key>)]) -> (Vec<Key>, Vec<Key>) {
     let mut ours: Vec<Key> = pairs.iter().filter_map(|p| p.1).collect();
     ours.sort_unstable();
     ours.dedup();
     let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
     reference.sort_unstable();
     reference.dedup();
+    (ours, reference)
+}
+
+/// The best one-to-one relabelling of `pairs`' landmarks (ours → reference) and the agreement it
+/// gives (see [`agreement`]).
+pub fn relabelling(pairs: &[(Key, Option<Key>)]) -> (HashMap<Key, Key>, f64) {
+    if pairs.is_empty() {
+        return (HashMap::new(), 1.0);
+    }
+    let (ours, reference) = landmark_sets(pairs);
     // counts[i][j]: measurements of reference landmark j that we gave to our landmark i. The
     // assignment runs with the smaller side as rows (O(rows² cols)); a pair of zero count is a
     // non-match, so no dummy columns are needed.
@@ -855,12 +861,7 @@ mod tests {
             let pairs: Vec<(Key, Option<Key>)> = (0..1 + rng.below(14))
                 .map(|_| (Key::landmark(rng.below(n_ref) as u64), if rng.chance(0.15) { None } else { Some(Key::symbol(b'm', rng.below(n_ours) as u64)) }))
                 .collect();
-            let mut ours: Vec<Key> = pairs.iter().filter_map(|p| p.1).collect();
-            ours.sort_unstable();
-            ours.dedup();
-            let mut reference: Vec<Key> = pairs.iter().map(|p| p.0).collect();
-            reference.sort_unstable();
-            reference.dedup();
+            let (ours, reference) = landmark_sets(&pairs);
             let best = brute_force_agreement(&pairs, &ours, &reference, &mut vec![false; reference.len()], &mut Vec::new());
             let (map, got) = relabelling(&pairs);
             assert!((got - best as f64 / pairs.len() as f64).abs() < 1e-12, "trial {trial}: {got} vs brute force {best} of {}", pairs.len());

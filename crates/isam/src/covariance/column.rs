@@ -41,16 +41,7 @@ impl BlockColumn {
                 continue;
             }
             // U_kkᵀ y_k = b_k (lower-triangular).
-            for i in 0..d {
-                let pivot = row.values[i * w + i];
-                for c in 0..dp {
-                    let mut acc = yk[i * dp + c];
-                    for j in 0..i {
-                        acc -= row.values[j * w + i] * yk[j * dp + c];
-                    }
-                    yk[i * dp + c] = acc / pivot;
-                }
-            }
+            solve_diagonal_transposed(&row.values, d, w, yk, dp);
             let yk: Vec<f64> = yk.to_vec();
             // b_J -= U_kJᵀ y_k.
             for (bi, &pj) in row.cols.iter().enumerate().skip(1) {
@@ -272,4 +263,19 @@ pub(crate) fn joint_by_columns(r: &SqrtInformation, positions: &[usize]) -> DMat
         ro += dims[k];
     }
     (&out + out.transpose()) * 0.5
+}
+
+/// U_kkᵀ y = b in place for the d x d upper-triangular diagonal block of a row-major panel of
+/// width `w` (a lower-triangular solve), with `dp` right-hand sides interleaved in `y` (d x dp).
+pub(super) fn solve_diagonal_transposed(values: &[f64], d: usize, w: usize, y: &mut [f64], dp: usize) {
+    for i in 0..d {
+        let pivot = values[i * w + i];
+        for c in 0..dp {
+            let mut acc = y[i * dp + c];
+            for j in 0..i {
+                acc -= values[j * w + i] * y[j * dp + c];
+            }
+            y[i * dp + c] = acc / pivot;
+        }
+    }
 }

@@ -71,16 +71,7 @@ impl RestrictedColumn {
             if yk.iter().all(|&v| v == 0.0) {
                 continue;
             }
-            for i in 0..d {
-                let pivot = row.values[i * w + i];
-                for c in 0..dp {
-                    let mut acc = yk[i * dp + c];
-                    for j in 0..i {
-                        acc -= row.values[j * w + i] * yk[j * dp + c];
-                    }
-                    yk[i * dp + c] = acc / pivot;
-                }
-            }
+            super::column::solve_diagonal_transposed(&row.values, d, w, &mut yk, dp);
             y[base * dp..(base + d) * dp].copy_from_slice(&yk);
             for (bi, &pj) in row.cols.iter().enumerate().skip(1) {
                 let (o0, o1) = (row.offsets[bi], row.offsets[bi + 1]);

@@ -116,6 +116,11 @@ pub struct RunStats {
     pub stop_reason: Option<crate::solver::StopReason>,
     /// Wall-clock seconds of the solve (reading the file excluded).
     pub total_seconds: f64,
+    /// Batch: seconds in the optimizer alone (ordering, linearizations, factorizations, solves and
+    /// cost evaluations; building the graph and the initial values excluded), the figure to set
+    /// against another solver's optimization time. 0 for incremental runs.
+    #[serde(default)]
+    pub optimizer_seconds: f64,
     /// Incremental steps (0 for batch).
     pub steps: usize,
     /// Batch steps of an incremental run, the final one included.
@@ -408,6 +413,7 @@ pub fn run_batch_from(dataset: &Dataset, params: &BatchParams, init: Option<Init
     stats.stop_reason = Some(result.stats.stop_reason);
     stats.initialization = init;
     stats.initialization_seconds = initialization_seconds;
+    stats.optimizer_seconds = result.stats.seconds;
     stats.total_seconds = start.elapsed().as_secs_f64();
     Ok(BatchRun {
         values: result.values,

@@ -330,6 +330,7 @@ pub(crate) fn optimize_indexed(
                     Some(lins) => lins,
                     None => linearize_all(graph, &x)?,
                 };
+                symbolic.recycle(std::mem::take(&mut r));
                 r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
             }
         }
@@ -359,6 +360,7 @@ pub(crate) fn optimize_indexed(
                         .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
                         retract_all(&ordering, &rd, &x, &delta, &mut candidate);
+                        symbolic.recycle(rd);
                         let new = graph.chi2(&candidate)?;
                         // (AᵀA + λD)δ = Aᵀb gives the model's decrease 2δᵀg - δᵀAᵀAδ = δᵀ(g + λDδ)
                         let predicted: f64 = delta.iter().zip(&g).zip(&diagonal).map(|((d, g), h)| d * (g + lambda * h * d)).sum();
@@ -442,6 +444,7 @@ pub(crate) fn optimize_indexed(
                     let done = converged_by(chi2, new, max_abs(&delta), gn_norm <= radius_used, predicted);
                     chi2 = new;
                     lins = linearize_all(graph, &x)?;
+                    symbolic.recycle(std::mem::take(&mut r));
                     r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
                     if let Some(reason) = done {
                         stats.stop_reason = reason;

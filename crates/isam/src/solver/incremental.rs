@@ -11,8 +11,11 @@
 //!    many rows as its new variables' dimensions, the new variables absorb those rows (their block
 //!    of the new rows is square; if it is singular, so is R, and the pivot check of the solve
 //!    reports it), the least-squares values of the older variables are those of the previous solve,
-//!    and only the new variables' rows, the bottom of R, are back-substituted: R_SS δ_S = d_S
-//!    ([`IsamParams::full_back_substitution`] turns this off);
+//!    and only the new variables' rows, the bottom of R, are back-substituted: R_SS δ_S = d_S.
+//!    Otherwise only the rows whose inputs changed since the last solve are (the rows the Givens
+//!    updates touched, and those with a variable in their pattern that moved; exact, or
+//!    approximate with [`IsamParams::propagation_threshold`]; see `sparse::changed`).
+//!    [`IsamParams::full_back_substitution`] turns both off;
 //! 4. every `reorder_every` steps (and, with [`IsamParams::reorder_fill_factor`], whenever nnz(R)/n
 //!    has grown by that factor since the last one) a batch step instead: x⁰ ← estimate, every factor relinearized, the
 //!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).

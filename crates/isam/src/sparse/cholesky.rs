@@ -79,24 +79,62 @@ pub(crate) fn factor(
 pub(crate) struct Symbolic {
     dims: Vec<usize>,
     patterns: Vec<Vec<usize>>,
+    /// The rows of an R of these patterns that is no longer needed ([`Symbolic::recycle`]): the
+    /// next factorization zeroes and refills them instead of allocating its own.
+    spare: std::cell::RefCell<Option<Vec<BlockRow>>>,
 }
 
 impl Symbolic {
     /// Row patterns of R for factors with the given positions; `dims[k]` is the dimension at k.
     pub(crate) fn new<'a>(dims: &[usize], patterns: impl Iterator<Item = &'a [usize]>) -> Symbolic {
-        Symbolic { dims: dims.to_vec(), patterns: symbolic(dims.len(), patterns) }
+        Symbolic { dims: dims.to_vec(), patterns: symbolic(dims.len(), patterns), spare: Default::default() }
     }
 
     /// The numeric phase: R and d of the factors (whose positions must be those given to
     /// [`Symbolic::new`]), with optional damping.
     pub(crate) fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-        numeric(&self.dims, self.patterns.clone(), factors, damping)
+        let rows = match self.spare.take() {
+            Some(mut rows) if rows.len() == self.patterns.len() && rows.iter().zip(&self.patterns).all(|(r, p)| &r.cols == p) => {
+                for row in &mut rows {
+                    row.values.iter_mut().for_each(|v| *v = 0.0);
+                    row.rhs.iter_mut().for_each(|v| *v = 0.0);
+                }
+                rows
+            }
+            _ => empty_rows(&self.dims, self.patterns.clone()),
+        };
+        numeric(rows, factors, damping)
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
     pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-        numeric(&self.dims, self.patterns, factors, damping)
+        numeric(empty_rows(&self.dims, self.patterns), factors, damping)
     }
+
+    /// Give back an R factored from these patterns that is no longer needed (the previous
+    /// iteration's): the next [`Symbolic::factor`] reuses its memory. An R of other patterns is
+    /// dropped.
+    pub(crate) fn recycle(&self, r: SqrtInformation) {
+        self.spare.replace(Some(r.into_rows()));
+    }
+}
+
+/// Zeroed block rows of R for the patterns (`dims[k]` the dimension at position k).
+pub(super) fn empty_rows(dims: &[usize], patterns: Vec<Vec<usize>>) -> Vec<BlockRow> {
+    patterns
+        .into_iter()
+        .enumerate()
+        .map(|(k, cols)| {
+            let mut offsets = Vec::with_capacity(cols.len() + 1);
+            offsets.push(0);
+            for &c in &cols {
+                let last = *offsets.last().unwrap();
+                offsets.push(last + dims[c]);
+            }
+            let w = *offsets.last().unwrap();
+            BlockRow { cols, offsets, values: vec![0.0; dims[k] * w], rhs: vec![0.0; dims[k]] }
+        })
+        .collect()
 }
 
 impl SqrtInformation {
@@ -126,18 +164,14 @@ pub(crate) fn placed<'a>(dims: &[usize], system: &'a [(Vec<usize>, LinearizedRow
         .collect()
 }
 
-fn numeric(
-    dims: &[usize],
-    patterns: Vec<Vec<usize>>,
-    factors: &[PlacedRows<'_>],
-    damping: Option<Damping>,
-) -> Result<SqrtInformation, SingularPivot> {
+/// The numeric phase into zeroed rows of R's symbolic patterns.
+fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
     #[cfg(target_arch = "x86_64")]
     if super::simd::has_avx2_fma() {
         // SAFETY: the CPU has the features.
-        return unsafe { numeric_avx2(dims, patterns, factors, damping) };
+        return unsafe { numeric_avx2(rows, factors, damping) };
     }
-    numeric_generic(dims, patterns, factors, damping)
+    numeric_generic(rows, factors, damping)
 }
 
 /// [`numeric`] compiled for AVX2 + FMA (see `simd`).
@@ -146,38 +180,15 @@ fn numeric(
 /// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn numeric_avx2(
-    dims: &[usize],
-    patterns: Vec<Vec<usize>>,
-    factors: &[PlacedRows<'_>],
-    damping: Option<Damping>,
-) -> Result<SqrtInformation, SingularPivot> {
-    numeric_generic(dims, patterns, factors, damping)
+pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+    numeric_generic(rows, factors, damping)
 }
 
 /// The portable build of [`numeric`].
 #[inline(always)]
-pub(super) fn numeric_generic(
-    dims: &[usize],
-    patterns: Vec<Vec<usize>>,
-    factors: &[PlacedRows<'_>],
-    damping: Option<Damping>,
-) -> Result<SqrtInformation, SingularPivot> {
-    let n_pos = dims.len();
-    let mut rows: Vec<BlockRow> = patterns
-        .into_iter()
-        .enumerate()
-        .map(|(k, cols)| {
-            let mut offsets = Vec::with_capacity(cols.len() + 1);
-            offsets.push(0);
-            for &c in &cols {
-                let last = *offsets.last().unwrap();
-                offsets.push(last + dims[c]);
-            }
-            let w = *offsets.last().unwrap();
-            BlockRow { cols, offsets, values: vec![0.0; dims[k] * w], rhs: vec![0.0; dims[k]] }
-        })
-        .collect();
+pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+    let n_pos = rows.len();
+    let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
     // Scatter H = AᵀA (upper blocks) and g = Aᵀb.
     let mut b_squared = 0.0;
     for f in factors {
