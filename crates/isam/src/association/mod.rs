@@ -255,11 +255,11 @@ pub struct Associator {
     /// Character of the keys of created landmarks.
     key_character: u8,
     /// Whether ML candidates are pre-gated by [`distance_lower_bound`]: always, except in the
-    /// test that checks that the pre-gate changes no decision.
-    pregate: bool,
+    /// test that checks that the pre-gate changes no decision (`runner::online`'s tests).
+    pub(crate) pregate: bool,
     /// Candidate pairs (measurement's frame, landmark) considered and scored over the run: the
     /// pre-gate's effect, for that test.
-    candidates_scored: (usize, usize),
+    pub(crate) candidates_scored: (usize, usize),
 }
 
 /// The candidate landmarks' marginals for one frame, by mode.
@@ -801,37 +801,6 @@ mod tests {
         assert_eq!(map[&y], b);
         assert_eq!(agreement(&[]), 1.0);
         assert_eq!(agreement(&[(a, None)]), 0.0);
-    }
-
-    #[test]
-    fn the_pre_gate_changes_no_decision_and_skips_candidates() {
-        use crate::runner::OnlineRun;
-        use crate::simulation::{simulate, Scenario, SimulationParams};
-        let mut params = SimulationParams::new(Scenario::Loop);
-        (params.seed, params.poses, params.landmarks) = (3, Some(150), Some(60));
-        let sim = simulate(&params).unwrap();
-        let dataset = crate::io::read_str(&sim.text, "loop.txt", None).unwrap();
-        let run = |pregate: bool| {
-            let mut online = OnlineRun::new(Isam::new(crate::IsamParams::default()).unwrap(), Some(AssociationParams::default()), None).unwrap();
-            online.associator_mut().unwrap().pregate = pregate;
-            let mut decisions = Vec::new();
-            for range in dataset.steps() {
-                let outcome = online.step(&dataset.entries[range], &dataset.vertices, &dataset.path).unwrap();
-                decisions.extend(outcome.decisions);
-            }
-            let scored = online.associator_mut().unwrap().candidates_scored;
-            (decisions, scored)
-        };
-        let ((with, scored), (without, all)) = (run(true), run(false));
-        assert_eq!(with.len(), without.len());
-        if let Some(i) = (0..with.len()).find(|&i| with[i] != without[i]) {
-            panic!("measurement {i}: {:?} with the pre-gate, {:?} without", with[i], without[i]);
-        }
-        assert!(with.iter().filter(|d| matches!(d.2, Decision::Landmark(_))).count() > with.len() / 2, "too few associations to compare");
-        // every candidate scored without the pre-gate; with it, most are skipped
-        assert_eq!(all.0, all.1);
-        assert_eq!(scored.0, all.0);
-        assert!(scored.1 * 4 < scored.0, "the pre-gate scored {} of {} candidates", scored.1, scored.0);
     }
 
     /// The most measurements any one-to-one relabelling of `ours` to `reference` agrees on.
