@@ -16,6 +16,7 @@ STATS_KEYS = {
     "batch_steps", "givens_rotations", "partial_solves", "max_step_seconds", "read_seconds", "phase_seconds",
     "unknowns", "skipped_records", "repaired_records",
     "incremental_method", "rejected_steps", "rejected_relinearizations", "ill_scaled_solves", "initialization_seconds",
+    "solved_rows", "optimizer_seconds",
 }
 
 
