@@ -547,7 +547,7 @@ pub fn run_incremental_with(
         return Err(Error::Numerical(format!("the final estimate of {key} is not finite")));
     }
     stats.chi2 = solver.chi2()?;
-    if options.robust.is_some() || solver.graph().num_factors() > 0 && (0..solver.graph().num_factors()).any(|f| solver.graph().factor(f).robust_kernel().is_some()) {
+    if options.robust.is_some() || solver.graph().has_robust_kernel() {
         stats.robust_chi2 = Some(solver.robust_chi2()?);
     }
     stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.unknowns);

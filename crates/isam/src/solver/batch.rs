@@ -82,18 +82,12 @@ pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<L
 /// the errors serves both. With a robust kernel (the rhs is reweighted) or a linearization that
 /// fails (non-finite), chi2 is evaluated on its own and the linearizations are `None`.
 fn chi2_and_linearization(graph: &FactorGraph, x: &[Variable]) -> Result<(f64, Option<Vec<Linearization>>)> {
-    if !has_robust_kernel(graph) {
+    if !graph.has_robust_kernel() {
         if let Ok(lins) = linearize_all(graph, x) {
             return Ok((chi2_of(&lins), Some(lins)));
         }
     }
     Ok((graph.chi2(x)?, None))
-}
-
-/// Whether any factor of the graph has a robust kernel (then the linearizations' rhs are
-/// reweighted and do not give chi2).
-pub(crate) fn has_robust_kernel(graph: &FactorGraph) -> bool {
-    (0..graph.num_factors()).any(|f| graph.factor(f).robust_kernel().is_some())
 }
 
 /// Σ ||b_f||² of linearizations without robust kernels: chi2 at their point (b_f = −S e_f).

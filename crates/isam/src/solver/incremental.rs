@@ -26,7 +26,7 @@
 //! removal takes effect by a batch step at the next update (see [`FactorId`]). The complete solver
 //! state can be saved and restored bit for bit ([`Isam::save`], [`Isam::load`]).
 
-use super::batch::{add_column_norms, chi2_of, factor_system, has_robust_kernel, last_poses, linearize_all, order, retract_all, solve};
+use super::batch::{add_column_norms, chi2_of, factor_system, last_poses, linearize_all, order, retract_all, solve};
 use super::params::{Factorization, IsamParams, Method};
 use crate::sparse::cholesky::Symbolic;
 use super::stats::UpdateStats;
@@ -400,7 +400,7 @@ impl Isam {
             // Gauss-Newton from the relinearized point must not end above where it starts.
             // (at the estimate, where the factors were just linearized: without robust kernels
             // their rhs give the cost)
-            let before = if has_robust_kernel(&self.problem.graph) { self.problem.graph.robust_cost(&estimate)? } else { chi2_of(&lins) };
+            let before = if self.problem.graph.has_robust_kernel() { self.problem.graph.robust_cost(&estimate)? } else { chi2_of(&lins) };
             let mut after = Vec::new();
             retract_all(&ordering, &r, &estimate, &delta, &mut after);
             let after = self.problem.graph.robust_cost(&after).unwrap_or(f64::INFINITY);

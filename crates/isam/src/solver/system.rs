@@ -113,6 +113,11 @@ impl FactorGraph {
         }
         Ok(total)
     }
+    /// Whether any factor has a robust kernel (then its linearized rows are reweighted, and their
+    /// rhs do not give chi2).
+    pub fn has_robust_kernel(&self) -> bool {
+        self.factors.iter().any(|f| f.robust_kernel().is_some())
+    }
     /// The robust cost Σ ρ(||S e||) over all factors at `values` (equal to [`FactorGraph::chi2`] when
     /// no factor has a robust kernel): what the dog leg and the relinearization guard compare.
     pub fn robust_cost(&self, values: &[Variable]) -> Result<f64> {

@@ -25,7 +25,7 @@ pub struct ChangeTracking {
     touched: Vec<bool>,
     /// Per scalar: θ as last passed on to the rows that depend on it.
     propagated: Vec<f64>,
-    /// Per scalar, during one solve: the block moved in this solve. All `false` between solves.
+    /// Per scalar, during one solve: the block moved in this solve (reset at the start of each).
     #[serde(skip)]
     moved: Vec<bool>,
     /// Per block row, during one solve: a block on the path to the root of the elimination tree
@@ -112,7 +112,6 @@ impl SqrtInformation {
             }
             tracking.touched.iter_mut().for_each(|t| *t = false);
         }
-        tracking.moved.iter_mut().for_each(|m| *m = false);
         solved
     }
 
