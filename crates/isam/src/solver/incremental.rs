@@ -38,7 +38,7 @@ use crate::factors::Factor;
 use crate::key::Key;
 use crate::ordering::Ordering;
 use crate::sparse::givens::NewRows;
-use crate::sparse::SqrtInformation;
+use crate::sparse::{ChangedSolve, SqrtInformation};
 use crate::values::{Values, Variable};
 use super::system::FactorGraph;
 use std::time::Instant;
@@ -472,8 +472,6 @@ impl Isam {
     /// Back-substitution of the rows whose inputs changed, in place; a failure restores δ and
     /// leaves the next solve a full one. Returns the number of block rows solved.
     fn solve_changed(&mut self) -> Result<usize> {
-        self.linear.scratch.clear();
-        self.linear.scratch.extend_from_slice(&self.linear.delta);
         let threshold = self.params.propagation_threshold;
         let solved = {
             let LinearState { r, delta, changes, column_norms_squared, .. } = &mut self.linear;
@@ -481,21 +479,20 @@ impl Isam {
         };
         let solved = match solved {
             Err(_) if self.small_pivots_are_determined()? => {
-                let LinearState { r, delta, changes, scratch, .. } = &mut self.linear;
-                delta.copy_from_slice(scratch);
+                let LinearState { r, delta, changes, .. } = &mut self.linear;
                 r.back_substitute_changed(delta, changes, threshold, None)
             }
             other => other,
         };
-        let (finite, largest) = finite_and_largest(&self.linear.delta);
         match solved {
-            Ok(rows) if finite => {
+            Ok(ChangedSolve::Solved { rows, largest }) => {
                 self.linear.solved = true;
+                // (the rows not recomputed passed this check when they were)
                 self.check_estimate_finite_with(largest)?;
                 Ok(rows)
             }
+            // δ is as it was
             _ => {
-                std::mem::swap(&mut self.linear.delta, &mut self.linear.scratch);
                 self.linear.forget_partial_solution();
                 self.solve_failed().map(|_| 0)
             }

@@ -6,7 +6,10 @@
 //! was, bit for bit: the solve may skip the row. [`ChangeTracking`] records the block rows that the
 //! Givens updates (eqs. 10-11) and new variables touched; [`SqrtInformation::back_substitute_changed`]
 //! walks R from the bottom and recomputes a row only if it was touched or a block of its pattern
-//! moved in this solve.
+//! moved in this solve. It finds those rows one of two ways, with the same result: *push* marks the
+//! dependants of each row that moved (R's transposed pattern, kept by
+//! [`SqrtInformation::dependants`]), so a solve that recomputes few rows costs only those; *pull*
+//! checks each row's pattern against the moved blocks, cheaper when most rows move.
 //!
 //! With threshold 0 a block moves when any of its scalars changed at all, and the result equals a
 //! full back-substitution exactly. A threshold τ > 0 lets a block move only when a scalar differs
@@ -19,20 +22,64 @@ use super::SqrtInformation;
 
 /// Which block rows of [R | d] changed since the last solve, and the solution values the rows
 /// were last solved against: the state of [`SqrtInformation::back_substitute_changed`].
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct ChangeTracking {
     /// Per block row: touched since the last solve (its θ must be recomputed).
     touched: Vec<bool>,
     /// Per scalar: θ as last passed on to the rows that depend on it.
     propagated: Vec<f64>,
-    /// Per scalar, during one solve: the block moved in this solve (reset at the start of each).
+    /// Block rows the last solve recomputed: chooses how the next one searches.
+    #[serde(skip)]
+    last_solved: usize,
+    /// During one solve (push): one bit per block row, set when the row must be solved (touched,
+    /// or a block of its pattern moved); the solve takes the highest set bit next.
+    #[serde(skip)]
+    candidates: Vec<u64>,
+    /// During one solve (pull): per scalar, the block moved in this solve.
     #[serde(skip)]
     moved: Vec<bool>,
-    /// Per block row, during one solve: a block on the path to the root of the elimination tree
-    /// moved. A row's pattern lies on that path (the blocks right of its diagonal are its
+    /// During one solve (pull): per block row, a block on the path to the root of the elimination
+    /// tree moved. A row's pattern lies on that path (the blocks right of its diagonal are its
     /// ancestors), so an untouched row without it is skipped without reading its pattern.
     #[serde(skip)]
     ancestor_moved: Vec<bool>,
+    /// During one solve: the rows that moved, in the order solved.
+    #[serde(skip)]
+    moved_rows: Vec<u32>,
+    /// During one solve: the rows solved and, in `journal`, their θ before, to undo a failed solve.
+    #[serde(skip)]
+    journal_rows: Vec<u32>,
+    #[serde(skip)]
+    journal: Vec<f64>,
+}
+
+impl PartialEq for ChangeTracking {
+    fn eq(&self, other: &Self) -> bool {
+        // the rest is scratch of one solve
+        self.touched == other.touched && self.propagated == other.propagated
+    }
+}
+
+/// What one solve has done so far.
+#[derive(Clone, Copy, Debug, Default)]
+struct Progress {
+    solved: usize,
+    largest: f64,
+    finite: bool,
+}
+
+/// The outcome of a [`SqrtInformation::back_substitute_changed`] without a singular pivot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum ChangedSolve {
+    /// θ is solved: `rows` block rows were recomputed, and `largest` is the largest |θ_i| among them.
+    Solved {
+        /// Block rows recomputed.
+        rows: usize,
+        /// The largest magnitude of a recomputed entry.
+        largest: f64,
+    },
+    /// A recomputed entry was not finite: θ and the tracking are as they were before.
+    NonFinite,
 }
 
 impl ChangeTracking {
@@ -78,39 +125,63 @@ impl ChangeTracking {
         self.propagated[first_scalar..].copy_from_slice(&theta[first_scalar..]);
     }
 
-    /// Whether the state fits an R of `rows` block rows and dimension `dim`.
+    /// Whether the state fits an R of `rows` block rows and dimension `dim` (and every value passed
+    /// on is finite: the check of a loaded checkpoint).
     pub fn fits(&self, rows: usize, dim: usize) -> bool {
         self.touched.len() == rows && self.propagated.len() == dim && self.propagated.iter().all(|v| v.is_finite())
     }
+
+    /// Undo the solve in progress: θ of every row solved so far as it was before.
+    fn undo(&self, view: ThetaView, scalar_offset: impl Fn(usize) -> usize) {
+        let mut at = 0;
+        for &k in &self.journal_rows {
+            let base = scalar_offset(k as usize);
+            let d = scalar_offset(k as usize + 1) - base;
+            for (i, &v) in self.journal[at..at + d].iter().enumerate() {
+                // SAFETY: the row is inside θ (it was solved).
+                unsafe { view.set(base + i, v) };
+            }
+            at += d;
+        }
+    }
+}
+
+/// The push search is taken when the last solve recomputed at most 1 / this of R's rows.
+const PULL_FRACTION: usize = 8;
+
+/// The highest set bit of `words[..end]`, looking at the last two words only (a hint for a
+/// prefetch, not a search).
+#[inline(always)]
+fn next_candidate(words: &[u64], end: usize) -> Option<usize> {
+    (end.saturating_sub(2)..end).rev().find(|&w| words[w] != 0).map(|w| w * 64 + 63 - words[w].leading_zeros() as usize)
 }
 
 impl SqrtInformation {
     /// Back-substitution of what changed (module docs): recompute θ of the block rows that were
     /// touched or whose pattern holds a block that moved in this solve, in place, from the bottom
     /// of R. A block moves when a scalar differs from its `propagated` value by more than
-    /// `threshold` (0: by anything). Returns the number of block rows solved. Pivot checks as in
-    /// [`SqrtInformation::back_substitute_checked`]; on a singular pivot θ is partly updated (the
-    /// caller restores it) and `tracking` is as before.
+    /// `threshold` (0: by anything); its dependants (R's transposed pattern) are then marked, so
+    /// the cost is that of the rows solved, not of R. Pivot checks as in
+    /// [`SqrtInformation::back_substitute_checked`]. On a singular pivot, or when a recomputed
+    /// entry is not finite ([`ChangedSolve::NonFinite`]), θ and `tracking` are left as they were.
     ///
     /// # Panics
     /// If `theta` or `tracking` do not fit R.
-    pub(crate) fn back_substitute_changed(&self, theta: &mut [f64], tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<usize, SingularPivot> {
+    pub(crate) fn back_substitute_changed(&self, theta: &mut [f64], tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
         assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
-        assert!(tracking.fits(self.len(), self.dim()), "the change tracking does not fit R");
-        tracking.moved.clear();
-        tracking.moved.resize(self.dim(), false);
-        tracking.ancestor_moved.clear();
-        tracking.ancestor_moved.resize(self.len(), false);
+        assert!(tracking.touched.len() == self.len() && tracking.propagated.len() == self.dim(), "the change tracking does not fit R");
         let view = ThetaView::new(theta);
         // SAFETY: one thread; θ has R's dimension.
         let solved = unsafe { self.solve_changed_rows(view, tracking, threshold, scale) };
-        if solved.is_ok() {
-            for (i, moved) in tracking.moved.iter().enumerate() {
-                if *moved {
-                    tracking.propagated[i] = theta[i];
+        match solved {
+            Ok(ChangedSolve::Solved { .. }) => {
+                for &k in &tracking.moved_rows {
+                    let (base, d) = (self.scalar_offset(k as usize), self.block_dim(k as usize));
+                    tracking.propagated[base..base + d].copy_from_slice(&theta[base..base + d]);
                 }
+                tracking.touched.iter_mut().for_each(|t| *t = false);
             }
-            tracking.touched.iter_mut().for_each(|t| *t = false);
+            _ => tracking.undo(ThetaView::new(theta), |k| self.scalar_offset(k)),
         }
         solved
     }
@@ -120,7 +191,7 @@ impl SqrtInformation {
     ///
     /// # Safety
     /// `view` is θ of R's dimension, and `tracking` fits R.
-    unsafe fn solve_changed_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<usize, SingularPivot> {
+    unsafe fn solve_changed_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
             return self.solve_changed_rows_avx2(view, tracking, threshold, scale);
@@ -134,44 +205,157 @@ impl SqrtInformation {
     /// As [`SqrtInformation::solve_changed_rows`], and the CPU must have AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn solve_changed_rows_avx2(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<usize, SingularPivot> {
+    unsafe fn solve_changed_rows_avx2(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
         self.solve_changed_rows_generic(view, tracking, threshold, scale)
     }
 
     /// # Safety
     /// As [`SqrtInformation::solve_changed_rows`].
     #[inline(always)]
-    unsafe fn solve_changed_rows_generic(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<usize, SingularPivot> {
+    unsafe fn solve_changed_rows_generic(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
+        tracking.moved_rows.clear();
+        tracking.journal_rows.clear();
+        tracking.journal.clear();
+        let mut progress = Progress { solved: 0, largest: 0.0, finite: true };
+        // Two searches find the same rows. Push marks the dependants of each row that moved: its
+        // cost is that of the rows solved and their columns, best when few rows move. Pull checks
+        // each row's pattern against the moved blocks, stopping at the first: its cost is R's
+        // length, best when many do (an exact solve after a loop closure). The last solve's count
+        // chooses.
+        if self.has_dependants() && PULL_FRACTION * tracking.last_solved <= self.len() {
+            self.push_rows(view, tracking, threshold, scale, &mut progress)?;
+        } else {
+            self.pull_rows(view, tracking, threshold, scale, &mut progress)?;
+        }
+        tracking.last_solved = progress.solved;
+        Ok(if progress.finite { ChangedSolve::Solved { rows: progress.solved, largest: progress.largest } } else { ChangedSolve::NonFinite })
+    }
+
+    /// The push search of [`SqrtInformation::solve_changed_rows_generic`].
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_changed_rows`], and R's dependants are current.
+    #[inline(always)]
+    unsafe fn push_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
+        let len = self.len();
+        let mut candidates = std::mem::take(&mut tracking.candidates);
+        candidates.clear();
+        candidates.resize(len.div_ceil(64), 0);
+        for (k, &t) in tracking.touched.iter().enumerate() {
+            if t {
+                candidates[k >> 6] |= 1u64 << (k & 63);
+            }
+        }
         let mut gathered = Vec::new();
-        let mut solved = 0;
+        let mut end = candidates.len();
+        let mut outcome = Ok(());
+        while end > 0 {
+            let word = candidates[end - 1];
+            if word == 0 {
+                end -= 1;
+                continue;
+            }
+            let bit = 63 - word.leading_zeros() as usize;
+            candidates[end - 1] = word & !(1u64 << bit);
+            let k = (end - 1) * 64 + bit;
+            // The rows live in separate allocations: ask for the next candidate's while this one
+            // is solved.
+            if let Some(next) = next_candidate(&candidates, end) {
+                self.prefetch_row(next);
+            }
+            match self.solve_tracked(k, view, tracking, threshold, scale, &mut gathered, progress) {
+                Ok(true) => {
+                    for &i in self.dependants(k).unwrap_or(&[]) {
+                        let i = i as usize;
+                        candidates[i >> 6] |= 1u64 << (i & 63);
+                    }
+                }
+                Ok(false) => {}
+                Err(pivot) => {
+                    outcome = Err(pivot);
+                    break;
+                }
+            }
+        }
+        tracking.candidates = candidates;
+        outcome
+    }
+
+    /// The pull search of [`SqrtInformation::solve_changed_rows_generic`].
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_changed_rows`].
+    #[inline(always)]
+    unsafe fn pull_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
+        let mut moved = std::mem::take(&mut tracking.moved);
+        let mut ancestor_moved = std::mem::take(&mut tracking.ancestor_moved);
+        moved.clear();
+        moved.resize(self.dim(), false);
+        ancestor_moved.clear();
+        ancestor_moved.resize(self.len(), false);
+        let mut gathered = Vec::new();
+        let mut outcome = Ok(());
         for k in (0..self.len()).rev() {
             // the parent in the elimination tree: the first block right of the diagonal
             if let Some(parent) = self.parent(k) {
-                tracking.ancestor_moved[k] = tracking.ancestor_moved[parent] || tracking.moved[self.scalar_offset(parent)];
+                ancestor_moved[k] = ancestor_moved[parent] || moved[self.scalar_offset(parent)];
             }
-            if !tracking.touched[k] && !(tracking.ancestor_moved[k] && self.pattern_moved(k, &tracking.moved)) {
+            if !tracking.touched[k] && !(ancestor_moved[k] && self.pattern_moved(k, &moved)) {
                 continue;
             }
             // Ask for the next row while this one is solved if it will likely be solved too:
             // touched, or its parent is this row or has moved or has a moved ancestor.
             if k > 0 {
                 let next = k - 1;
-                let likely = tracking.touched[next]
-                    || self.parent(next).is_some_and(|p| p == k || tracking.ancestor_moved[p] || tracking.moved[self.scalar_offset(p)]);
+                let likely = tracking.touched[next] || self.parent(next).is_some_and(|p| p == k || ancestor_moved[p] || moved[self.scalar_offset(p)]);
                 if likely {
                     self.prefetch_row(next);
                 }
             }
-            self.solve_row(k, view, &mut gathered, scale)?;
-            solved += 1;
-            let (base, d) = (self.scalar_offset(k), self.block_dim(k));
-            // (NaN counts as moved: the caller's finiteness check then sees it)
-            let moved = (base..base + d).any(|i| !((view.get(i) - tracking.propagated[i]).abs() <= threshold));
-            if moved {
-                tracking.moved[base..base + d].iter_mut().for_each(|m| *m = true);
+            match self.solve_tracked(k, view, tracking, threshold, scale, &mut gathered, progress) {
+                Ok(true) => {
+                    let (base, d) = (self.scalar_offset(k), self.block_dim(k));
+                    moved[base..base + d].iter_mut().for_each(|m| *m = true);
+                }
+                Ok(false) => {}
+                Err(pivot) => {
+                    outcome = Err(pivot);
+                    break;
+                }
             }
         }
-        Ok(solved)
+        tracking.moved = moved;
+        tracking.ancestor_moved = ancestor_moved;
+        outcome
+    }
+
+    /// Solve row `k` for either search, recording θ_K's old value in the journal and, if it moved
+    /// (by more than `threshold` from what its dependants last saw), the row in `moved_rows`.
+    /// Returns whether it moved.
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_changed_rows`].
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn solve_tracked(&self, k: usize, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, gathered: &mut Vec<f64>, progress: &mut Progress) -> Result<bool, SingularPivot> {
+        let (base, d) = (self.scalar_offset(k), self.block_dim(k));
+        tracking.journal_rows.push(k as u32);
+        tracking.journal.extend_from_slice(view.slice(base, d));
+        self.solve_row(k, view, gathered, scale)?;
+        progress.solved += 1;
+        let mut moved = false;
+        for (i, &last) in (base..base + d).zip(&tracking.propagated[base..base + d]) {
+            let v = view.get(i);
+            let magnitude = v.abs();
+            progress.finite &= magnitude <= f64::MAX;
+            progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+            // (NaN counts as moved)
+            moved |= !((v - last).abs() <= threshold);
+        }
+        if moved {
+            tracking.moved_rows.push(k as u32);
+        }
+        Ok(moved)
     }
 
     /// Whether a block of row `k`'s pattern right of the diagonal moved (`moved` per scalar; every
@@ -190,6 +374,14 @@ mod tests {
     use super::*;
     use crate::sparse::{LinearizedRows, Workspace};
     use crate::testing::Rng;
+
+    /// The rows a successful changed-only solve recomputed.
+    fn rows_solved(solve: Result<ChangedSolve, SingularPivot>) -> usize {
+        match solve.unwrap() {
+            ChangedSolve::Solved { rows, .. } => rows,
+            ChangedSolve::NonFinite => panic!("non-finite solve"),
+        }
+    }
 
     /// A random chain-with-loops system: `n` blocks of dimension 1-3, each new block tied to the
     /// previous one and, sometimes, to a random older one.
@@ -216,6 +408,12 @@ mod tests {
     /// Grow R step by step; after each step solve by changed rows only and compare with a full
     /// back-substitution. Returns the largest difference and the rows the changed-only solves did.
     fn run(threshold: f64, seed: u64) -> (f64, usize, usize) {
+        run_with(threshold, seed, None)
+    }
+
+    /// [`run`] with the search forced before each solve (`Some(true)` push, `Some(false)` pull),
+    /// or chosen as the solver chooses it (`None`).
+    fn run_with(threshold: f64, seed: u64, push: Option<bool>) -> (f64, usize, usize) {
         let mut rng = Rng::new(seed);
         let n = 120;
         let dims: Vec<usize> = (0..n).map(|_| 1 + (rng.uniform(0.0, 3.0) as usize).min(2)).collect();
@@ -234,7 +432,12 @@ mod tests {
                     tracking.touch(k);
                 }
             }
-            solved += r.back_substitute_changed(&mut theta, &mut tracking, threshold, None).unwrap();
+            match push {
+                Some(true) => tracking.last_solved = 0,
+                Some(false) => tracking.last_solved = usize::MAX / PULL_FRACTION,
+                None => {}
+            }
+            solved += rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, threshold, None));
             full += r.len();
             let mut reference = vec![0.0; r.dim()];
             r.back_substitute(&mut reference).unwrap();
@@ -252,6 +455,52 @@ mod tests {
             assert_eq!(worst, 0.0, "seed {seed}");
             assert!(solved <= full);
         }
+    }
+
+    #[test]
+    fn push_and_pull_solve_the_same_rows_to_the_same_bits() {
+        for threshold in [0.0, 1e-3] {
+            for seed in 1..4 {
+                let push = run_with(threshold, seed, Some(true));
+                let pull = run_with(threshold, seed, Some(false));
+                assert_eq!(push.1, pull.1, "seed {seed}, threshold {threshold}: rows solved");
+                assert_eq!(push.0.to_bits(), pull.0.to_bits(), "seed {seed}, threshold {threshold}: difference from the full solve");
+                if threshold == 0.0 {
+                    assert_eq!(push.0, 0.0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_failed_solve_leaves_theta_and_the_tracking_as_they_were() {
+        // x0 = 1 and x_k - x_(k-1) = 1: a chain, every pivot 1
+        let mut r = SqrtInformation::new();
+        let mut ws = Workspace::default();
+        let mut tracking = ChangeTracking::new();
+        let mut theta = Vec::new();
+        for k in 0..3 {
+            r.push_variable(1);
+            theta.resize(r.dim(), 0.0);
+            tracking.extend(r.len(), &theta);
+            let rows = if k == 0 { LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] } } else { LinearizedRows { rows: 1, blocks: vec![vec![-1.0], vec![1.0]], rhs: vec![1.0] } };
+            let positions: Vec<usize> = if k == 0 { vec![0] } else { vec![k - 1, k] };
+            r.add_linearized_rows(&positions, &rows, &mut ws);
+            for &t in ws.touched() {
+                tracking.touch(t);
+            }
+        }
+        let (theta_before, tracking_before) = (theta.clone(), tracking.clone());
+        // A column norm of 1e20 calls x0's pivot negligible: the solve fails at the last row it
+        // solves, after x2 and x1 were written.
+        let mut huge = vec![1.0; r.dim()];
+        huge[0] = 1e20;
+        assert!(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).is_err());
+        assert_eq!(theta, theta_before);
+        assert_eq!(tracking, tracking_before);
+        // and then it solves
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
+        assert_eq!(theta, vec![1.0, 2.0, 3.0]);
     }
 
     #[test]
@@ -280,16 +529,16 @@ mod tests {
             for &t in ws.touched() {
                 tracking.touch(t);
             }
-            r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap();
+            rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None));
         }
         assert_eq!(theta, vec![1.0, 2.0, 3.0, 4.0]);
         // nothing touched: nothing solved
-        assert_eq!(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap(), 0);
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 0);
         // a prior on the last position moves it, and every row above depends on it
         r.add_linearized_rows(&[3], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![5.0] }, &mut ws);
         for &t in ws.touched() {
             tracking.touch(t);
         }
-        assert_eq!(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap(), 4);
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 4);
     }
 }

@@ -70,6 +70,8 @@ pub struct Workspace {
     spans: Vec<(usize, usize, usize)>,
     /// The block rows of R the last update changed (rotated into), in the order met.
     touched: Vec<usize>,
+    /// The blocks a row's pattern gains in the current fill-in.
+    added: Vec<usize>,
 }
 
 impl Workspace {
@@ -220,6 +222,15 @@ impl SqrtInformation {
                     copy_spans(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
                 }
                 std::mem::swap(&mut row.values, &mut ws.relayout);
+                ws.added.clear();
+                let mut old = row.cols.iter().peekable();
+                for &c in &ws.union_cols {
+                    if old.peek() == Some(&&c) {
+                        old.next();
+                    } else {
+                        ws.added.push(c);
+                    }
+                }
                 row.cols.clear();
                 row.cols.extend_from_slice(&ws.union_cols);
                 row.offsets.clear();
@@ -257,6 +268,7 @@ impl SqrtInformation {
             }
             if grown > 0 {
                 self.refresh_theta_index(k_pos);
+                self.note_new_blocks(k_pos, &ws.added);
                 self.note_fill(k_pos, grown);
             }
             // The pending rows continue over the union pattern minus this block.

@@ -44,7 +44,7 @@ mod reconstruct;
 mod simd;
 pub(crate) mod solve;
 
-pub(crate) use changed::ChangeTracking;
+pub(crate) use changed::{ChangeTracking, ChangedSolve};
 pub use givens::Workspace;
 pub use solve::SingularPivot;
 
@@ -133,6 +133,7 @@ fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u3
     }
 }
 
+
 /// The parent of a root of the elimination tree in [`SqrtInformation`]'s parent array.
 const NO_PARENT: u32 = u32::MAX;
 
@@ -157,6 +158,11 @@ pub struct SqrtInformation {
     /// changes; empty (and then unused) after deserialization until [`SqrtInformation::from_rows`].
     #[serde(skip)]
     theta_index: Vec<Vec<u32>>,
+    /// Derived from `rows`, kept with `theta_index`: per block column J, the rows K < J whose
+    /// pattern holds J (the transposed pattern; each row once). When θ_J moves these are the rows
+    /// a changed-only back-substitution must recompute, found without reading any other row.
+    #[serde(skip)]
+    dependants: Vec<Vec<u32>>,
     /// Derived from `rows`, kept with `theta_index`: per block row, its parent in the elimination
     /// tree (the first block right of its diagonal), [`NO_PARENT`] for a root. One contiguous array,
     /// so that walking the tree does not touch the rows' own allocations.
@@ -178,7 +184,7 @@ impl PartialEq for SqrtInformation {
 impl SqrtInformation {
     /// An empty factor.
     pub(crate) fn new() -> SqrtInformation {
-        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), parents: Vec::new(), nnz: Some(0) }
+        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), parents: Vec::new(), nnz: Some(0) }
     }
     /// Empty rows for variables of the given dimensions, in position order.
     pub(crate) fn with_dims(dims: &[usize]) -> SqrtInformation {
@@ -212,8 +218,15 @@ impl SqrtInformation {
             scalar_offsets.push(last + row.dim());
         }
         let nnz = rows.iter().map(|r| r.nnz()).sum();
-        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), parents: Vec::new(), nnz: Some(nnz) };
+        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), parents: Vec::new(), nnz: Some(nnz) };
         r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
+        let mut dependants = vec![Vec::new(); r.rows.len()];
+        for (k, row) in r.rows.iter().enumerate() {
+            for &j in &row.cols[1..] {
+                dependants[j].push(k as u32);
+            }
+        }
+        r.dependants = dependants;
         r.parents = r.rows.iter().map(parent_of).collect();
         r
     }
@@ -232,6 +245,7 @@ impl SqrtInformation {
         self.scalar_offsets.push(last + dim);
         if self.theta_index.len() + 1 == self.rows.len() {
             self.theta_index.push(Vec::new());
+            self.dependants.push(Vec::new());
             self.parents.push(NO_PARENT);
         }
         position
@@ -258,6 +272,31 @@ impl SqrtInformation {
     pub(crate) fn parent(&self, k: usize) -> Option<usize> {
         let parent = if self.parents.len() == self.rows.len() { self.parents[k] } else { parent_of(&self.rows[k]) };
         (parent != NO_PARENT).then_some(parent as usize)
+    }
+
+    /// Row `k`'s pattern gained the blocks `added` (fill-in): keep the transposed pattern current.
+    pub(crate) fn note_new_blocks(&mut self, k: usize, added: &[usize]) {
+        if self.has_dependants() {
+            for &j in added {
+                self.dependants[j].push(k as u32);
+            }
+        }
+    }
+
+    /// Whether the transposed pattern ([`SqrtInformation::dependants`]) is current.
+    #[inline]
+    pub(crate) fn has_dependants(&self) -> bool {
+        self.dependants.len() == self.rows.len()
+    }
+
+    /// The rows whose pattern holds block column `j`, when the transposed pattern is current.
+    #[inline]
+    pub(crate) fn dependants(&self, j: usize) -> Option<&[u32]> {
+        if self.has_dependants() {
+            Some(&self.dependants[j])
+        } else {
+            None
+        }
     }
 
     /// The θ index of row `k`, when it is current.

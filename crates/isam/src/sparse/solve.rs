@@ -39,8 +39,17 @@ impl ThetaView {
         assert!(i < self.len, "θ index {i} out of bounds ({})", self.len);
         *self.ptr.add(i)
     }
+    /// θ[start..start + len].
+    ///
+    /// # Safety
+    /// No write to those entries while the slice lives.
     #[inline(always)]
-    unsafe fn set(&self, i: usize, v: f64) {
+    pub(super) unsafe fn slice(&self, start: usize, len: usize) -> &[f64] {
+        assert!(start + len <= self.len, "θ range {start}..{} out of bounds ({})", start + len, self.len);
+        std::slice::from_raw_parts(self.ptr.add(start), len)
+    }
+    #[inline(always)]
+    pub(super) unsafe fn set(&self, i: usize, v: f64) {
         assert!(i < self.len, "θ index {i} out of bounds ({})", self.len);
         *self.ptr.add(i) = v;
     }
