@@ -44,6 +44,10 @@ ANCHORS = os.environ.get('ISAM_ANCHORS', os.path.join(ROOT, 'bench', 'anchors'))
 GTSAM_PY = os.environ.get('GTSAM_PYTHON', '/work/venv-gtsam/bin/python')
 ISAM_BIN = os.path.join(ROOT, 'target', 'release', 'isam')
 
+# GTSAM's default relativeErrorTol (GaussNewtonParams, LevenbergMarquardtParams), for the batch rows
+# that compare at the same stopping rule
+GTSAM_RELATIVE_TOLERANCE = '1e-5'
+
 # (dataset stem, batch method)
 DATASETS = [
     ('manhattanOlson3500', 'gn'),
@@ -74,11 +78,16 @@ SIMULATED = ('manhattan10000', 'gn', ['simulate', 'manhattan', '--poses', '10000
 # The fast incremental configurations, beside the defaults: the changed-only back-substitution
 # with a threshold (approximate between batch steps), and with reordering when fill-in has grown
 # instead of every 100 steps.
+# 1e-3 is GTSAM ISAM2's default wildfireThreshold.
 FAST_THRESHOLD = '1e-6'
+WILDFIRE_THRESHOLD = '1e-3'
 FAST_MODES = [
+    ('incremental, reorder at fill x1.5', ['--reorder-fill', '1.5', '--reorder-every', '0']),
     ('incremental, threshold %s' % FAST_THRESHOLD, ['--propagation-threshold', FAST_THRESHOLD]),
     ('incremental, threshold %s, reorder at fill x1.5' % FAST_THRESHOLD,
      ['--propagation-threshold', FAST_THRESHOLD, '--reorder-fill', '1.5', '--reorder-every', '0']),
+    ('incremental, threshold %s (ISAM2\'s default), reorder at fill x1.5' % WILDFIRE_THRESHOLD,
+     ['--propagation-threshold', WILDFIRE_THRESHOLD, '--reorder-fill', '1.5', '--reorder-every', '0']),
 ]
 
 
@@ -247,6 +256,10 @@ def main():
             if g_bat:
                 anchors.append((name, 'GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat))
                 solver_rows.append((name, 'GTSAM batch ' + method.upper(), g_bat, 'optimize_s', bat))
+                # the same stopping rule as GTSAM's default (relativeErrorTol 1e-5; ours is 1e-6)
+                bat_tol = run_ours(path, ['--batch', '--method', method, '--relative-tolerance', GTSAM_RELATIVE_TOLERANCE], reps)
+                solver_rows.append((name, 'GTSAM batch %s, ours at its tolerance %s' % (method.upper(), GTSAM_RELATIVE_TOLERANCE),
+                                    g_bat, 'optimize_s', bat_tol))
         if use_g2o and name in TWO_D:
             res = run_anchor('g2o_bench.py', [path, '--algo', method], gtsam_reps)
             if res:

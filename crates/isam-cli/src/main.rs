@@ -180,6 +180,10 @@ struct RunArgs {
     /// Maximum batch iterations.
     #[arg(long, default_value_t = BatchParams::default().max_iterations, requires = "batch")]
     max_iterations: usize,
+    /// Batch: converged when an undamped step lowers chi2 by at most this fraction (and the model
+    /// predicted little more). GTSAM's Gauss-Newton and Levenberg-Marquardt default is 1e-5.
+    #[arg(long, value_name = "T", default_value_t = BatchParams::default().relative_tolerance, requires = "batch")]
+    relative_tolerance: f64,
     /// Incremental: back-substitute for the full solution every N steps.
     #[arg(long, value_name = "N", help = format!("Incremental: solve every N steps [default: {}]", IsamParams::default().solve_every))]
     solve_every: Option<usize>,
@@ -386,6 +390,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         let params = BatchParams {
             method: args.method.unwrap_or(Method::GaussNewton),
             max_iterations: args.max_iterations,
+            relative_tolerance: args.relative_tolerance,
             factorization: match args.factorization {
                 FactorizationArg::Cholesky => isam::Factorization::Cholesky,
                 FactorizationArg::Qr => isam::Factorization::Qr,
