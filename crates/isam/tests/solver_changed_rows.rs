@@ -112,7 +112,7 @@ fn exact_mode_equals_full_back_substitution_on_city_trees() {
 fn threshold_solves_fewer_rows_within_a_bounded_error() {
     let exact = compare_dataset("manhattanOlson3500.txt", 2500, 0.0);
     let mut previous_rows = exact.rows.0;
-    for threshold in [1e-8, 1e-6, 1e-4] {
+    for threshold in [1e-8, 1e-6, 1e-4, 1e-3] {
         let c = compare_dataset("manhattanOlson3500.txt", 2500, threshold);
         eprintln!("threshold {threshold:e}: {} rows (exact {}, full {}), worst difference {:e}", c.rows.0, exact.rows.0, c.rows.1, c.worst);
         assert!(c.rows.0 < previous_rows, "threshold {threshold:e}: {} rows, not fewer than {previous_rows}", c.rows.0);

@@ -487,8 +487,12 @@ impl Isam {
         match solved {
             Ok(ChangedSolve::Solved { rows, largest }) => {
                 self.linear.solved = true;
-                // (the rows not recomputed passed this check when they were)
-                self.check_estimate_finite_with(largest)?;
+                // (the rows not recomputed passed this check when they were; after a failed one
+                // the next solve recomputes every row, whichever caller sees the error)
+                if let Err(e) = self.check_estimate_finite_with(largest) {
+                    self.linear.forget_partial_solution();
+                    return Err(e);
+                }
                 Ok(rows)
             }
             // δ is as it was

@@ -8,8 +8,9 @@
 //! walks R from the bottom and recomputes a row only if it was touched or a block of its pattern
 //! moved in this solve. It finds those rows one of two ways, with the same result: *push* marks the
 //! dependants of each row that moved (R's transposed pattern, kept by
-//! [`SqrtInformation::dependants`]), so a solve that recomputes few rows costs only those; *pull*
-//! checks each row's pattern against the moved blocks, cheaper when most rows move.
+//! [`SqrtInformation::dependants`]), so a solve that recomputes few rows reads only those (and one
+//! flag per row); *pull* checks each row's pattern against the moved blocks, cheaper when most
+//! rows move.
 //!
 //! With threshold 0 a block moves when any of its scalars changed at all, and the result equals a
 //! full back-substitution exactly. A threshold τ > 0 lets a block move only when a scalar differs
@@ -61,7 +62,7 @@ impl PartialEq for ChangeTracking {
 }
 
 /// What one solve has done so far.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 struct Progress {
     solved: usize,
     largest: f64,
@@ -132,16 +133,12 @@ impl ChangeTracking {
     }
 
     /// Undo the solve in progress: θ of every row solved so far as it was before.
-    fn undo(&self, view: ThetaView, scalar_offset: impl Fn(usize) -> usize) {
+    fn undo(&self, theta: &mut [f64], scalar_offset: impl Fn(usize) -> usize) {
         let mut at = 0;
         for &k in &self.journal_rows {
-            let base = scalar_offset(k as usize);
-            let d = scalar_offset(k as usize + 1) - base;
-            for (i, &v) in self.journal[at..at + d].iter().enumerate() {
-                // SAFETY: the row is inside θ (it was solved).
-                unsafe { view.set(base + i, v) };
-            }
-            at += d;
+            let (base, end) = (scalar_offset(k as usize), scalar_offset(k as usize + 1));
+            theta[base..end].copy_from_slice(&self.journal[at..at + end - base]);
+            at += end - base;
         }
     }
 }
@@ -160,8 +157,8 @@ impl SqrtInformation {
     /// Back-substitution of what changed (module docs): recompute θ of the block rows that were
     /// touched or whose pattern holds a block that moved in this solve, in place, from the bottom
     /// of R. A block moves when a scalar differs from its `propagated` value by more than
-    /// `threshold` (0: by anything); its dependants (R's transposed pattern) are then marked, so
-    /// the cost is that of the rows solved, not of R. Pivot checks as in
+    /// `threshold` (0: by anything); the rows that depend on it are then solved too (module docs:
+    /// push or pull). Pivot checks as in
     /// [`SqrtInformation::back_substitute_checked`]. On a singular pivot, or when a recomputed
     /// entry is not finite ([`ChangedSolve::NonFinite`]), θ and `tracking` are left as they were.
     ///
@@ -181,7 +178,7 @@ impl SqrtInformation {
                 }
                 tracking.touched.iter_mut().for_each(|t| *t = false);
             }
-            _ => tracking.undo(ThetaView::new(theta), |k| self.scalar_offset(k)),
+            _ => tracking.undo(theta, |k| self.scalar_offset(k)),
         }
         solved
     }
@@ -265,7 +262,7 @@ impl SqrtInformation {
             }
             match self.solve_tracked(k, view, tracking, threshold, scale, &mut gathered, progress) {
                 Ok(true) => {
-                    for &i in self.dependants(k).unwrap_or(&[]) {
+                    for &i in self.dependants(k).expect("push needs R's dependants") {
                         let i = i as usize;
                         candidates[i >> 6] |= 1u64 << (i & 63);
                     }

@@ -133,7 +133,6 @@ fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u3
     }
 }
 
-
 /// The parent of a root of the elimination tree in [`SqrtInformation`]'s parent array.
 const NO_PARENT: u32 = u32::MAX;
 

@@ -49,7 +49,7 @@ impl ThetaView {
         std::slice::from_raw_parts(self.ptr.add(start), len)
     }
     #[inline(always)]
-    pub(super) unsafe fn set(&self, i: usize, v: f64) {
+    unsafe fn set(&self, i: usize, v: f64) {
         assert!(i < self.len, "θ index {i} out of bounds ({})", self.len);
         *self.ptr.add(i) = v;
     }
