@@ -469,23 +469,28 @@ mod tests {
         }
     }
 
+    /// Link `k` of a chain of scalars: x0 = 1 (k = 0), else x_k − x_(k−1) = 1, every pivot 1; the
+    /// rows it touches are recorded.
+    fn add_chain_link(k: usize, r: &mut SqrtInformation, ws: &mut Workspace, tracking: &mut ChangeTracking, theta: &mut Vec<f64>) {
+        r.push_variable(1);
+        theta.resize(r.dim(), 0.0);
+        tracking.extend(r.len(), theta);
+        let rows = if k == 0 { LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] } } else { LinearizedRows { rows: 1, blocks: vec![vec![-1.0], vec![1.0]], rhs: vec![1.0] } };
+        let positions: Vec<usize> = if k == 0 { vec![0] } else { vec![k - 1, k] };
+        r.add_linearized_rows(&positions, &rows, ws);
+        for &t in ws.touched() {
+            tracking.touch(t);
+        }
+    }
+
     #[test]
     fn a_failed_solve_leaves_theta_and_the_tracking_as_they_were() {
-        // x0 = 1 and x_k - x_(k-1) = 1: a chain, every pivot 1
         let mut r = SqrtInformation::new();
         let mut ws = Workspace::default();
         let mut tracking = ChangeTracking::new();
         let mut theta = Vec::new();
         for k in 0..3 {
-            r.push_variable(1);
-            theta.resize(r.dim(), 0.0);
-            tracking.extend(r.len(), &theta);
-            let rows = if k == 0 { LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] } } else { LinearizedRows { rows: 1, blocks: vec![vec![-1.0], vec![1.0]], rhs: vec![1.0] } };
-            let positions: Vec<usize> = if k == 0 { vec![0] } else { vec![k - 1, k] };
-            r.add_linearized_rows(&positions, &rows, &mut ws);
-            for &t in ws.touched() {
-                tracking.touch(t);
-            }
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
         }
         let (theta_before, tracking_before) = (theta.clone(), tracking.clone());
         // A column norm of 1e20 calls x0's pivot negligible: the solve fails at the last row it
@@ -517,15 +522,7 @@ mod tests {
         let mut tracking = ChangeTracking::new();
         let mut theta = Vec::new();
         for k in 0..4 {
-            r.push_variable(1);
-            theta.resize(r.dim(), 0.0);
-            tracking.extend(r.len(), &theta);
-            let rows = if k == 0 { LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] } } else { LinearizedRows { rows: 1, blocks: vec![vec![-1.0], vec![1.0]], rhs: vec![1.0] } };
-            let positions: Vec<usize> = if k == 0 { vec![0] } else { vec![k - 1, k] };
-            r.add_linearized_rows(&positions, &rows, &mut ws);
-            for &t in ws.touched() {
-                tracking.touch(t);
-            }
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
             rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None));
         }
         assert_eq!(theta, vec![1.0, 2.0, 3.0, 4.0]);
