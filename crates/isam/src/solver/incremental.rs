@@ -475,6 +475,7 @@ impl Isam {
         let threshold = self.params.propagation_threshold;
         let solved = {
             let LinearState { r, delta, changes, column_norms_squared, .. } = &mut self.linear;
+            r.ensure_dependants();
             r.back_substitute_changed(delta, changes, threshold, Some((column_norms_squared.as_slice(), RELATIVE_PIVOT_TOLERANCE)))
         };
         let solved = match solved {

@@ -157,9 +157,11 @@ pub struct SqrtInformation {
     /// changes; empty (and then unused) after deserialization until [`SqrtInformation::from_rows`].
     #[serde(skip)]
     theta_index: Vec<Vec<u32>>,
-    /// Derived from `rows`, kept with `theta_index`: per block column J, the rows K < J whose
-    /// pattern holds J (the transposed pattern; each row once). When θ_J moves these are the rows
-    /// a changed-only back-substitution must recompute, found without reading any other row.
+    /// Derived from `rows`, built on demand ([`SqrtInformation::ensure_dependants`], by the
+    /// incremental solver only: batch optimizations never read it) and then kept current: per
+    /// block column J, the rows K < J whose pattern holds J (the transposed pattern; each row
+    /// once). When θ_J moves these are the rows a changed-only back-substitution must recompute,
+    /// found without reading any other row.
     #[serde(skip)]
     dependants: Vec<Vec<u32>>,
     /// Derived from `rows`, kept with `theta_index`: per block row, its parent in the elimination
@@ -219,13 +221,6 @@ impl SqrtInformation {
         let nnz = rows.iter().map(|r| r.nnz()).sum();
         let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), parents: Vec::new(), nnz: Some(nnz) };
         r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
-        let mut dependants = vec![Vec::new(); r.rows.len()];
-        for (k, row) in r.rows.iter().enumerate() {
-            for &j in &row.cols[1..] {
-                dependants[j].push(k as u32);
-            }
-        }
-        r.dependants = dependants;
         r.parents = r.rows.iter().map(parent_of).collect();
         r
     }
@@ -244,8 +239,10 @@ impl SqrtInformation {
         self.scalar_offsets.push(last + dim);
         if self.theta_index.len() + 1 == self.rows.len() {
             self.theta_index.push(Vec::new());
-            self.dependants.push(Vec::new());
             self.parents.push(NO_PARENT);
+        }
+        if self.dependants.len() + 1 == self.rows.len() {
+            self.dependants.push(Vec::new());
         }
         position
     }
@@ -280,6 +277,20 @@ impl SqrtInformation {
                 self.dependants[j].push(k as u32);
             }
         }
+    }
+
+    /// Build the transposed pattern ([`SqrtInformation::dependants`]) unless it is current.
+    pub(crate) fn ensure_dependants(&mut self) {
+        if self.has_dependants() {
+            return;
+        }
+        let mut dependants = vec![Vec::new(); self.rows.len()];
+        for (k, row) in self.rows.iter().enumerate() {
+            for &j in &row.cols[1..] {
+                dependants[j].push(k as u32);
+            }
+        }
+        self.dependants = dependants;
     }
 
     /// Whether the transposed pattern ([`SqrtInformation::dependants`]) is current.
