@@ -303,9 +303,18 @@ pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>
                 t += 1;
                 let (s0, s1) = (row.offsets[run_start], row.offsets[b]);
                 let toff = target.offsets[target_start];
-                for i in 0..da {
-                    let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
-                    schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
+                match (d, da) {
+                    // all the target's scalar rows in one pass (each source entry read once)
+                    (2, 2) => schur_update_rows::<2, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+                    (3, 3) => schur_update_rows::<3, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+                    (3, 2) => schur_update_rows::<3, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+                    (2, 3) => schur_update_rows::<2, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+                    _ => {
+                        for i in 0..da {
+                            let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
+                            schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
+                        }
+                    }
                 }
             }
             for i in 0..da {
@@ -369,6 +378,33 @@ fn scatter_product(values: &mut [f64], w: usize, off: usize, ja: &[f64], da: usi
                     }
                 }
             }
+        }
+    }
+}
+
+/// [`schur_update`] for all `DA` scalar rows of a target block at once (rows `i` of the target's
+/// panel of width `tw`, columns `toff..`, against panel columns `oa0 + i`), for small blocks: each
+/// source entry is read once for all of them. Per entry the same sum in the same order as
+/// [`schur_update`], so the same bits.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn schur_update_rows<const D: usize, const DA: usize>(target: &mut [f64], tw: usize, toff: usize, panel: &[f64], w: usize, oa0: usize, s0: usize, s1: usize) {
+    let n = s1 - s0;
+    let coef: [[f64; D]; DA] = std::array::from_fn(|i| std::array::from_fn(|r| panel[r * w + oa0 + i]));
+    // every slice exactly n long, so that the loop runs without bounds checks
+    let src: [&[f64]; D] = std::array::from_fn(|r| &panel[r * w + s0..][..n]);
+    let mut rows = target.chunks_exact_mut(tw);
+    let dst: [&mut [f64]; DA] = std::array::from_fn(|_| match rows.next() {
+        Some(row) => &mut row[toff..toff + n],
+        None => &mut [],
+    });
+    for j in 0..n {
+        for i in 0..DA {
+            let mut s = 0.0;
+            for r in 0..D {
+                s += coef[i][r] * src[r][j];
+            }
+            dst[i][j] -= s;
         }
     }
 }
