@@ -15,7 +15,8 @@ per-round ratios.
   (`cargo build --release`).
 - 2D datasets against g2o (`bench/anchors/g2o_bench.py --algo gn`, its `solve_s`:
   initialize_optimization + optimize), 3D datasets against GTSAM (`bench/anchors/gtsam_bench.py
-  --mode gn`, its `solve_s`), both in the Python of `GTSAM_PYTHON` (default
+  --mode gn`, its `optimize_s`: optimize(), the Python loop building its graph excluded), both in
+  the Python of `GTSAM_PYTHON` (default
   /work/venv-gtsam/bin/python; `pip install gtsam==4.3.0 g2opy` into a venv).
 - `--relative-tolerance T` also runs ours at that stopping rule (GTSAM's default is 1e-5, ours
   1e-6) and reports that column too.
@@ -36,12 +37,14 @@ ANCHORS = os.path.join(ROOT, 'bench', 'anchors')
 GTSAM_PY = os.environ.get('GTSAM_PYTHON', '/work/venv-gtsam/bin/python')
 ISAM_BIN = os.path.join(ROOT, 'target', 'release', 'isam')
 
-# (dataset stem, the other tool's anchor script, its arguments, its name)
+# dataset stem: the other tool's anchor script, its arguments, its name, and its key for the
+# optimizer's time (g2o: initialize_optimization + optimize; GTSAM: optimize(), the Python loop
+# that builds its graph excluded)
 OTHERS = {
-    'manhattanOlson3500': ('g2o_bench.py', ['--algo', 'gn'], 'g2o GN'),
-    'cityTrees10000': ('g2o_bench.py', ['--algo', 'gn'], 'g2o GN'),
-    'sphere400': ('gtsam_bench.py', ['--mode', 'gn'], 'GTSAM GN'),
-    'sphere2500': ('gtsam_bench.py', ['--mode', 'gn'], 'GTSAM GN'),
+    'manhattanOlson3500': ('g2o_bench.py', ['--algo', 'gn'], 'g2o GN', 'solve_s'),
+    'cityTrees10000': ('g2o_bench.py', ['--algo', 'gn'], 'g2o GN', 'solve_s'),
+    'sphere400': ('gtsam_bench.py', ['--mode', 'gn'], 'GTSAM GN', 'optimize_s'),
+    'sphere2500': ('gtsam_bench.py', ['--mode', 'gn'], 'GTSAM GN', 'optimize_s'),
 }
 
 
@@ -58,13 +61,13 @@ def ours(path, extra):
     return s['optimizer_seconds'], s['iterations']
 
 
-def other(script, args, path):
-    """One run of an anchor script; its solve seconds."""
+def other(script, args, key, path):
+    """One run of an anchor script; its optimizer seconds (`key` of its JSON)."""
     cmd = [GTSAM_PY, os.path.join(ANCHORS, script), path] + args + ['--json']
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit('anchor failed: %s\n%s' % (' '.join(cmd), p.stderr[-1500:]))
-    return json.loads(p.stdout.strip().splitlines()[-1])['solve_s']
+    return json.loads(p.stdout.strip().splitlines()[-1])[key]
 
 
 def main():
@@ -85,11 +88,11 @@ def main():
     for r in range(args.rounds):
         for n in names:
             path = os.path.join(ROOT, 'datasets', n + '.txt')
-            script, extra, _ = OTHERS[n]
+            script, extra, _, key = OTHERS[n]
             t, it = ours(path, [])
             runs[n]['ours'].append(t)
             runs[n]['iters'] = it
-            runs[n]['other'].append(other(script, extra, path))
+            runs[n]['other'].append(other(script, extra, key, path))
             if args.relative_tolerance:
                 t, it = ours(path, ['--relative-tolerance', args.relative_tolerance])
                 runs[n]['tol'].append(t)
@@ -112,7 +115,8 @@ def main():
             mtol = statistics.median(d['tol'])
             line += ' %.4f (%d) | %.2fx |' % (mtol, d['tol_iters'], mo / mtol)
         print(line)
-    print('\n%d interleaved rounds; medians. Ours: `optimizer_seconds`; g2o and GTSAM: their `solve_s`.' % args.rounds)
+    print('\n%d interleaved rounds; medians. Ours: `optimizer_seconds`; g2o: its `solve_s`; GTSAM: its '
+          '`optimize_s`.' % args.rounds)
 
 
 if __name__ == '__main__':
