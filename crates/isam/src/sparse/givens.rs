@@ -213,22 +213,40 @@ impl SqrtInformation {
             merge_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
             let uw = *ws.union_offsets.last().unwrap_or(&0);
             // Fill-in: R's row takes the union pattern.
+            let mut appended = false;
             if ws.union_cols.len() != row.cols.len() {
                 let w = row.width();
-                ws.relayout.clear();
-                ws.relayout.resize(dk * uw, 0.0);
-                spans(&row.cols, &row.offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
-                for i in 0..dk {
-                    copy_spans(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
+                let old_len = row.cols.len();
+                // The common fill: blocks right of the row's last one only (the newest variables,
+                // at the end of the ordering). The scalar rows then keep their columns and only
+                // move apart, in place; otherwise they are re-laid by spans into a new panel.
+                appended = ws.union_cols[..old_len] == row.cols[..];
+                if appended {
+                    row.values.resize(dk * uw, 0.0);
+                    for i in (0..dk).rev() {
+                        row.values.copy_within(i * w..(i + 1) * w, i * uw);
+                        row.values[i * uw + w..(i + 1) * uw].iter_mut().for_each(|v| *v = 0.0);
+                    }
+                } else {
+                    ws.relayout.clear();
+                    ws.relayout.resize(dk * uw, 0.0);
+                    spans(&row.cols, &row.offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
+                    for i in 0..dk {
+                        copy_spans(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
+                    }
+                    std::mem::swap(&mut row.values, &mut ws.relayout);
                 }
-                std::mem::swap(&mut row.values, &mut ws.relayout);
                 ws.added.clear();
-                let mut old = row.cols.iter().peekable();
-                for &c in &ws.union_cols {
-                    if old.peek() == Some(&&c) {
-                        old.next();
-                    } else {
-                        ws.added.push(c);
+                if appended {
+                    ws.added.extend_from_slice(&ws.union_cols[old_len..]);
+                } else {
+                    let mut old = row.cols.iter().peekable();
+                    for &c in &ws.union_cols {
+                        if old.peek() == Some(&&c) {
+                            old.next();
+                        } else {
+                            ws.added.push(c);
+                        }
                     }
                 }
                 row.cols.clear();
@@ -267,7 +285,11 @@ impl SqrtInformation {
                 }
             }
             if grown > 0 {
-                self.refresh_theta_index(k_pos);
+                if appended {
+                    self.extend_theta_index(k_pos, &ws.added);
+                } else {
+                    self.refresh_theta_index(k_pos);
+                }
                 self.note_new_blocks(k_pos, &ws.added);
                 self.note_fill(k_pos, grown);
             }
@@ -321,6 +343,83 @@ impl BlockRow {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::Rng;
+    use nalgebra::{DMatrix, DVector};
+
+    /// Fill-in of both kinds: each step appends a variable tied to the previous one (its block
+    /// lands right of every block of the rows it meets: the in-place widening) and sometimes ties
+    /// it or an old variable to another old one (blocks land between others: re-laid by spans).
+    /// After every factor the θ index and parents kept by the update equal those rebuilt from the
+    /// rows, and RᵀR, Rᵀd equal the dense AᵀA, Aᵀb of every row added so far.
+    #[test]
+    fn both_kinds_of_fill_keep_r_and_its_index_exact() {
+        for seed in 1..5 {
+            let mut rng = Rng::new(seed);
+            let mut r = SqrtInformation::new();
+            let mut ws = Workspace::default();
+            let mut dims = Vec::new();
+            let mut a_rows: Vec<(Vec<usize>, LinearizedRows)> = Vec::new();
+            let (mut appended, mut inserted) = (0, 0);
+            for k in 0..40 {
+                let dim = 1 + (rng.uniform(0.0, 3.0) as usize).min(2);
+                dims.push(dim);
+                r.push_variable(dim);
+                let mut factors = vec![if k == 0 { vec![0] } else { vec![k - 1, k] }];
+                if k > 4 && rng.uniform(0.0, 1.0) < 0.4 {
+                    let a = (rng.uniform(0.0, 1.0) * (k - 2) as f64) as usize;
+                    let b = if rng.uniform(0.0, 1.0) < 0.5 { k } else { a + 1 + (rng.uniform(0.0, 1.0) * (k - 1 - a) as f64) as usize };
+                    factors.push(vec![a, b]);
+                }
+                for positions in factors {
+                    let rows = positions.iter().map(|&p| dims[p]).max().unwrap_or(1) + 1;
+                    let blocks = positions.iter().map(|&p| (0..rows * dims[p]).map(|_| rng.uniform(-1.0, 1.0)).collect()).collect();
+                    let rhs = (0..rows).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                    let lin = LinearizedRows { rows, blocks, rhs };
+                    let before: Vec<Vec<usize>> = r.rows().iter().map(|row| row.cols.clone()).collect();
+                    r.add_linearized_rows(&positions, &lin, &mut ws);
+                    for (old, row) in before.iter().zip(r.rows()) {
+                        if row.cols.len() > old.len() {
+                            if row.cols[..old.len()] == old[..] {
+                                appended += 1;
+                            } else {
+                                inserted += 1;
+                            }
+                        }
+                    }
+                    a_rows.push((positions, lin));
+                    let rebuilt = SqrtInformation::from_rows(r.rows().to_vec());
+                    for j in 0..r.len() {
+                        assert_eq!(r.theta_index(j), rebuilt.theta_index(j), "seed {seed}, step {k}: θ index of row {j}");
+                        assert_eq!(r.parent(j), rebuilt.parent(j), "seed {seed}, step {k}: parent of row {j}");
+                    }
+                    // the dense oracle
+                    let n = r.dim();
+                    let offsets: Vec<usize> = (0..=r.len()).map(|j| if j < r.len() { r.scalar_offset(j) } else { n }).collect();
+                    let m: usize = a_rows.iter().map(|(_, l)| l.rows).sum();
+                    let (mut a, mut b) = (DMatrix::zeros(m, n), DVector::zeros(m));
+                    let mut at = 0;
+                    for (positions, l) in &a_rows {
+                        for (&p, block) in positions.iter().zip(&l.blocks) {
+                            for i in 0..l.rows {
+                                for c in 0..dims[p] {
+                                    a[(at + i, offsets[p] + c)] += block[i * dims[p] + c];
+                                }
+                            }
+                        }
+                        for i in 0..l.rows {
+                            b[at + i] = l.rhs[i];
+                        }
+                        at += l.rows;
+                    }
+                    let dense_r = r.to_dense();
+                    let d = r.rhs_dense();
+                    let gap = (dense_r.transpose() * &dense_r - a.transpose() * &a).abs().max() + (dense_r.transpose() * d - a.transpose() * b).abs().max();
+                    assert!(gap < 1e-9, "seed {seed}, step {k}: RᵀR, Rᵀd against AᵀA, Aᵀb: {gap}");
+                }
+            }
+            assert!(appended > 20 && inserted > 3, "seed {seed}: both kinds of fill ({appended} appended, {inserted} inserted)");
+        }
+    }
 
     #[test]
     fn rotation_zeroes_beta_and_is_orthonormal() {

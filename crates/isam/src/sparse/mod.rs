@@ -262,6 +262,22 @@ impl SqrtInformation {
         }
     }
 
+    /// Row `k`'s pattern gained the blocks `added`, all right of its previous last block: its θ
+    /// index gains their scalars at the end (the rest is as it was), and its parent is the first
+    /// of them if it had none.
+    pub(crate) fn extend_theta_index(&mut self, k: usize, added: &[usize]) {
+        if self.theta_index.len() == self.rows.len() {
+            let n = *self.scalar_offsets.last().unwrap_or(&0);
+            let index = &mut self.theta_index[k];
+            for &p in added {
+                let (o, end) = (self.scalar_offsets[p], self.scalar_offsets[p + 1]);
+                assert!(end <= n && n <= u32::MAX as usize, "block row pattern out of R's range");
+                index.extend((o..end).map(|c| c as u32));
+            }
+            self.parents[k] = parent_of(&self.rows[k]);
+        }
+    }
+
     /// The parent of row `k` in the elimination tree (the first block right of its diagonal), if
     /// it has one.
     #[inline]
