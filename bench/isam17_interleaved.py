@@ -73,9 +73,10 @@ def main():
     args = ap.parse_args()
     if args.rounds < 1:
         sys.exit('--rounds must be at least 1')
-    for binary in (ISAM_BIN, args.isam17):
-        if not os.path.exists(binary):
-            sys.exit('%s is missing (ours: run `cargo build --release` first)' % binary)
+    if not os.path.exists(ISAM_BIN):
+        sys.exit('%s is missing: run `cargo build --release` first' % ISAM_BIN)
+    if not os.path.exists(args.isam17):
+        sys.exit('no iSAM 1.7 binary at %s (build one with ../shared/anchors/build-isam17.sh)' % args.isam17)
     tmp = tempfile.TemporaryDirectory()
     paths = []
     for n in [n for n in args.datasets.split(',') if n]:
