@@ -212,21 +212,25 @@ impl SqrtInformation {
             let dk = row.dim();
             merge_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
             let uw = *ws.union_offsets.last().unwrap_or(&0);
-            // Fill-in: R's row takes the union pattern.
-            let mut appended = false;
+            // Fill-in: R's row takes the union pattern (`appended_from`: the first new block, when
+            // the fill only appends blocks).
+            let mut appended_from = None;
             if ws.union_cols.len() != row.cols.len() {
                 let w = row.width();
                 let old_len = row.cols.len();
                 // The common fill: blocks right of the row's last one only (the newest variables,
                 // at the end of the ordering). The scalar rows then keep their columns and only
                 // move apart, in place; otherwise they are re-laid by spans into a new panel.
-                appended = ws.union_cols[..old_len] == row.cols[..];
-                if appended {
+                // (the union holds every old block: if the old last one keeps its place, all do)
+                ws.added.clear();
+                if ws.union_cols[old_len - 1] == row.cols[old_len - 1] {
+                    appended_from = Some(old_len);
                     row.values.resize(dk * uw, 0.0);
                     for i in (0..dk).rev() {
                         row.values.copy_within(i * w..(i + 1) * w, i * uw);
                         row.values[i * uw + w..(i + 1) * uw].iter_mut().for_each(|v| *v = 0.0);
                     }
+                    ws.added.extend_from_slice(&ws.union_cols[old_len..]);
                 } else {
                     ws.relayout.clear();
                     ws.relayout.resize(dk * uw, 0.0);
@@ -235,11 +239,6 @@ impl SqrtInformation {
                         copy_spans(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
                     }
                     std::mem::swap(&mut row.values, &mut ws.relayout);
-                }
-                ws.added.clear();
-                if appended {
-                    ws.added.extend_from_slice(&ws.union_cols[old_len..]);
-                } else {
                     let mut old = row.cols.iter().peekable();
                     for &c in &ws.union_cols {
                         if old.peek() == Some(&&c) {
@@ -285,10 +284,9 @@ impl SqrtInformation {
                 }
             }
             if grown > 0 {
-                if appended {
-                    self.extend_theta_index(k_pos, &ws.added);
-                } else {
-                    self.refresh_theta_index(k_pos);
+                match appended_from {
+                    Some(first_new) => self.extend_theta_index(k_pos, first_new),
+                    None => self.refresh_theta_index(k_pos),
                 }
                 self.note_new_blocks(k_pos, &ws.added);
                 self.note_fill(k_pos, grown);

@@ -122,8 +122,14 @@ impl BlockRow {
 /// without bounds checks).
 fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u32>) {
     index.clear();
+    extend_theta_index_from(row, 1, scalar_offsets, index);
+}
+
+/// Append to `index` the θ positions of row `row`'s panel columns in its blocks `first..` (the
+/// part of [`fill_theta_index`] from that block on), with the same checks.
+fn extend_theta_index_from(row: &BlockRow, first: usize, scalar_offsets: &[usize], index: &mut Vec<u32>) {
     let n = *scalar_offsets.last().unwrap_or(&0);
-    for (b, &p) in row.cols.iter().enumerate().skip(1) {
+    for (b, &p) in row.cols.iter().enumerate().skip(first) {
         let o = scalar_offsets[p];
         let dim = row.offsets[b + 1].checked_sub(row.offsets[b]);
         let end = dim.and_then(|dim| o.checked_add(dim));
@@ -262,18 +268,12 @@ impl SqrtInformation {
         }
     }
 
-    /// Row `k`'s pattern gained the blocks `added`, all right of its previous last block: its θ
-    /// index gains their scalars at the end (the rest is as it was), and its parent is the first
-    /// of them if it had none.
-    pub(crate) fn extend_theta_index(&mut self, k: usize, added: &[usize]) {
+    /// Row `k`'s pattern gained blocks right of its previous last one only, from its block
+    /// `first_new` on: its θ index gains their scalars at the end (the rest is as it was), and its
+    /// parent is recomputed (the first of them, if it had none).
+    pub(crate) fn extend_theta_index(&mut self, k: usize, first_new: usize) {
         if self.theta_index.len() == self.rows.len() {
-            let n = *self.scalar_offsets.last().unwrap_or(&0);
-            let index = &mut self.theta_index[k];
-            for &p in added {
-                let (o, end) = (self.scalar_offsets[p], self.scalar_offsets[p + 1]);
-                assert!(end <= n && n <= u32::MAX as usize, "block row pattern out of R's range");
-                index.extend((o..end).map(|c| c as u32));
-            }
+            extend_theta_index_from(&self.rows[k], first_new, &self.scalar_offsets, &mut self.theta_index[k]);
             self.parents[k] = parent_of(&self.rows[k]);
         }
     }
