@@ -12,6 +12,7 @@
 //! for all pairs I ≤ J of the row's off-diagonal blocks. With g = Aᵀb this yields Rᵀd = Aᵀb.
 
 use super::solve::{SingularPivot, PIVOT_TOLERANCE};
+use super::split::{TreeSplit, TOP};
 use super::{BlockRow, LinearizedRows, SqrtInformation};
 
 /// One linearized factor placed in the ordering: the position of each of its blocks.
@@ -79,6 +80,8 @@ pub(crate) fn factor(
 pub(crate) struct Symbolic {
     dims: Vec<usize>,
     patterns: Vec<Vec<usize>>,
+    /// How the numeric phase splits the elimination tree over two threads (`split`), if it pays.
+    split: Option<TreeSplit>,
     /// The rows of an R of these patterns that is no longer needed ([`Symbolic::recycle`]): the
     /// next factorization zeroes and refills them instead of allocating its own.
     spare: std::cell::RefCell<Option<Vec<BlockRow>>>,
@@ -87,7 +90,9 @@ pub(crate) struct Symbolic {
 impl Symbolic {
     /// Row patterns of R for factors with the given positions; `dims[k]` is the dimension at k.
     pub(crate) fn new<'a>(dims: &[usize], patterns: impl Iterator<Item = &'a [usize]>) -> Symbolic {
-        Symbolic { dims: dims.to_vec(), patterns: symbolic(dims.len(), patterns), spare: Default::default() }
+        let patterns = symbolic(dims.len(), patterns);
+        let split = TreeSplit::plan(dims, &patterns);
+        Symbolic { dims: dims.to_vec(), patterns, split, spare: Default::default() }
     }
 
     /// The numeric phase: R and d of the factors (whose positions must be those given to
@@ -103,12 +108,12 @@ impl Symbolic {
             }
             _ => empty_rows(&self.dims, self.patterns.clone()),
         };
-        numeric(rows, factors, damping)
+        numeric(rows, factors, damping, self.split.as_ref())
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
     pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-        numeric(empty_rows(&self.dims, self.patterns), factors, damping)
+        numeric(empty_rows(&self.dims, self.patterns), factors, damping, self.split.as_ref())
     }
 
     /// Give back an R factored from these patterns that is no longer needed (the previous
@@ -165,13 +170,13 @@ pub(crate) fn placed<'a>(dims: &[usize], system: &'a [(Vec<usize>, LinearizedRow
 }
 
 /// The numeric phase into zeroed rows of R's symbolic patterns.
-fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
+fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>) -> Result<SqrtInformation, SingularPivot> {
     #[cfg(target_arch = "x86_64")]
     if super::simd::has_avx2_fma() {
         // SAFETY: the CPU has the features.
-        return unsafe { numeric_avx2(rows, factors, damping) };
+        return unsafe { numeric_avx2(rows, factors, damping, split) };
     }
-    numeric_generic(rows, factors, damping)
+    numeric_generic(rows, factors, damping, split)
 }
 
 /// [`numeric`] compiled for AVX2 + FMA (see `simd`).
@@ -180,14 +185,13 @@ fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damp
 /// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-    numeric_generic(rows, factors, damping)
+pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>) -> Result<SqrtInformation, SingularPivot> {
+    numeric_generic(rows, factors, damping, split)
 }
 
 /// The portable build of [`numeric`].
 #[inline(always)]
-pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-    let n_pos = rows.len();
+pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>) -> Result<SqrtInformation, SingularPivot> {
     let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
     // Scatter H = AᵀA (upper blocks) and g = Aᵀb.
     let mut b_squared = 0.0;
@@ -228,102 +232,16 @@ pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>
             }
         }
     }
-    // Numeric factorization, right-looking.
+    // Numeric factorization, right-looking: in one pass, or the two subtrees of `split` on two
+    // threads and then the top of the tree (the same operations in the same order, `split`).
+    match split {
+        Some(split) => eliminate_split(&mut rows, split)?,
+        None => eliminate(&mut rows, usize::MAX, Some, |_| true, |_| 1)?,
+    }
     let mut d_squared = 0.0;
-    for k in 0..n_pos {
-        let (head, tail) = rows.split_at_mut(k + 1);
-        let row = &mut head[k];
-        let d = row.dim();
-        let w = row.width();
-        // Cholesky of the diagonal block, upper: UᵀU = H_KK, and U⁻ᵀ applied to the rest of the panel.
-        for i in 0..d {
-            let mut piv = row.values[i * w + i];
-            for k2 in 0..i {
-                let u = row.values[k2 * w + i];
-                piv -= u * u;
-            }
-            let scale = row.values[i * w + i].abs().max(f64::MIN_POSITIVE);
-            if !(piv > PIVOT_TOLERANCE * scale) {
-                return Err(SingularPivot { position: k, row: i, pivot: piv });
-            }
-            let u_ii = piv.sqrt();
-            row.values[i * w + i] = u_ii;
-            // Row i of the panel right of the pivot: (H_i - Σ_{k2<i} u_{k2,i} U_{k2}) / u_ii, as axpys
-            // over whole scalar rows (contiguous, vectorized).
-            {
-                let (done, rest) = row.values.split_at_mut(i * w);
-                let target = &mut rest[i + 1..w];
-                for k2 in 0..i {
-                    let u = done[k2 * w + i];
-                    let src = &done[k2 * w + i + 1..(k2 + 1) * w];
-                    for (t, x) in target.iter_mut().zip(src) {
-                        *t -= u * x;
-                    }
-                }
-                let inverse = 1.0 / u_ii;
-                for t in target.iter_mut() {
-                    *t *= inverse;
-                }
-            }
-            let mut s = row.rhs[i];
-            for k2 in 0..i {
-                s -= row.values[k2 * w + i] * row.rhs[k2];
-            }
-            row.rhs[i] = s / u_ii;
-        }
-        for i in 0..d {
-            for j in 0..i {
-                row.values[i * w + j] = 0.0;
-            }
-            d_squared += row.rhs[i] * row.rhs[i];
-        }
-        // Schur complement update of the rows to the right.
-        let nb = row.cols.len();
-        for a in 1..nb {
-            let pa = row.cols[a];
-            let target = &mut tail[pa - k - 1];
-            let tw = target.width();
-            let (oa0, oa1) = (row.offsets[a], row.offsets[a + 1]);
-            let da = oa1 - oa0;
-            // The blocks a.. of this row in runs that are also consecutive in the target's pattern
-            // (the target's pattern contains this row's blocks right of it, usually as one run): each
-            // run is one contiguous span in both panels.
-            let mut t = 0; // walk target's blocks
-            let mut b = a;
-            while b < nb {
-                while target.cols[t] != row.cols[b] {
-                    t += 1;
-                }
-                let (run_start, target_start) = (b, t);
-                while b + 1 < nb && t + 1 < target.cols.len() && target.cols[t + 1] == row.cols[b + 1] {
-                    b += 1;
-                    t += 1;
-                }
-                b += 1;
-                t += 1;
-                let (s0, s1) = (row.offsets[run_start], row.offsets[b]);
-                let toff = target.offsets[target_start];
-                match (d, da) {
-                    // all the target's scalar rows in one pass (each source entry read once)
-                    (2, 2) => schur_update_rows::<2, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-                    (3, 3) => schur_update_rows::<3, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-                    (3, 2) => schur_update_rows::<3, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-                    (2, 3) => schur_update_rows::<2, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-                    _ => {
-                        for i in 0..da {
-                            let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
-                            schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
-                        }
-                    }
-                }
-            }
-            for i in 0..da {
-                let mut acc = 0.0;
-                for r in 0..d {
-                    acc += row.values[r * w + oa0 + i] * row.rhs[r];
-                }
-                target.rhs[i] -= acc;
-            }
+    for row in &rows {
+        for v in &row.rhs {
+            d_squared += v * v;
         }
     }
     let mut r = SqrtInformation::from_checked_rows(rows);
@@ -331,6 +249,270 @@ pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>
         r.add_residual((b_squared - d_squared).max(0.0));
     }
     Ok(r)
+}
+
+/// Row `k` of the numeric phase on its own: R_KK = chol(H_KK) (upper, UᵀU = H_KK), U⁻ᵀ applied to
+/// the rest of the panel and to the rhs, the lower triangle of the diagonal block zeroed.
+#[inline(always)]
+fn factor_row(row: &mut BlockRow, k: usize) -> Result<(), SingularPivot> {
+    let d = row.dim();
+    let w = row.width();
+    for i in 0..d {
+        let mut piv = row.values[i * w + i];
+        for k2 in 0..i {
+            let u = row.values[k2 * w + i];
+            piv -= u * u;
+        }
+        let scale = row.values[i * w + i].abs().max(f64::MIN_POSITIVE);
+        if !(piv > PIVOT_TOLERANCE * scale) {
+            return Err(SingularPivot { position: k, row: i, pivot: piv });
+        }
+        let u_ii = piv.sqrt();
+        row.values[i * w + i] = u_ii;
+        // Row i of the panel right of the pivot: (H_i - Σ_{k2<i} u_{k2,i} U_{k2}) / u_ii, as axpys
+        // over whole scalar rows (contiguous, vectorized).
+        {
+            let (done, rest) = row.values.split_at_mut(i * w);
+            let target = &mut rest[i + 1..w];
+            for k2 in 0..i {
+                let u = done[k2 * w + i];
+                let src = &done[k2 * w + i + 1..(k2 + 1) * w];
+                for (t, x) in target.iter_mut().zip(src) {
+                    *t -= u * x;
+                }
+            }
+            let inverse = 1.0 / u_ii;
+            for t in target.iter_mut() {
+                *t *= inverse;
+            }
+        }
+        let mut s = row.rhs[i];
+        for k2 in 0..i {
+            s -= row.values[k2 * w + i] * row.rhs[k2];
+        }
+        row.rhs[i] = s / u_ii;
+    }
+    for i in 0..d {
+        for j in 0..i {
+            row.values[i * w + j] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// The Schur complement update that the factored row `row` sends to the row of its block `a`
+/// (`target`, at position `row.cols[a]`): H_IJ -= R_KIᵀ R_KJ for the blocks J = a.. of the row, and
+/// g_I -= R_KIᵀ d_K.
+#[inline(always)]
+fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
+    let d = row.dim();
+    let w = row.width();
+    let nb = row.cols.len();
+    let tw = target.width();
+    let (oa0, oa1) = (row.offsets[a], row.offsets[a + 1]);
+    let da = oa1 - oa0;
+    // The blocks a.. of this row in runs that are also consecutive in the target's pattern (the
+    // target's pattern contains this row's blocks right of it, usually as one run): each run is one
+    // contiguous span in both panels.
+    let mut t = 0; // walk target's blocks
+    let mut b = a;
+    while b < nb {
+        while target.cols[t] != row.cols[b] {
+            t += 1;
+        }
+        let (run_start, target_start) = (b, t);
+        while b + 1 < nb && t + 1 < target.cols.len() && target.cols[t + 1] == row.cols[b + 1] {
+            b += 1;
+            t += 1;
+        }
+        b += 1;
+        t += 1;
+        let (s0, s1) = (row.offsets[run_start], row.offsets[b]);
+        let toff = target.offsets[target_start];
+        match (d, da) {
+            // all the target's scalar rows in one pass (each source entry read once)
+            (2, 2) => schur_update_rows::<2, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+            (3, 3) => schur_update_rows::<3, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+            (3, 2) => schur_update_rows::<3, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+            (2, 3) => schur_update_rows::<2, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
+            _ => {
+                for i in 0..da {
+                    let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
+                    schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
+                }
+            }
+        }
+    }
+    for i in 0..da {
+        let mut acc = 0.0;
+        for r in 0..d {
+            acc += row.values[r * w + oa0 + i] * row.rhs[r];
+        }
+        target.rhs[i] -= acc;
+    }
+}
+
+/// The right-looking elimination of `rows` (ascending positions, `local(p)` the index in `rows` of
+/// position `p`, or `None` when `p` is not among them) with the updates each row sends: for every
+/// row, [`factor_row`] when `factor(row)`, then the updates to its blocks from the first one
+/// [`first_target`] gives, up to the first block that is not among `rows`. Stops before position
+/// `stop` and at the first singular pivot.
+#[inline(always)]
+fn eliminate(
+    rows: &mut [BlockRow],
+    stop: usize,
+    local: impl Fn(usize) -> Option<usize>,
+    factor: impl Fn(&BlockRow) -> bool,
+    first_target: impl Fn(&BlockRow) -> usize,
+) -> Result<(), SingularPivot> {
+    for i in 0..rows.len() {
+        let (head, tail) = rows.split_at_mut(i + 1);
+        let row = &mut head[i];
+        let k = row.cols[0];
+        if k >= stop {
+            break;
+        }
+        if factor(row) {
+            factor_row(row, k)?;
+        }
+        for a in first_target(row)..row.cols.len() {
+            let Some(t) = local(row.cols[a]) else { break };
+            update_target(row, a, &mut tail[t - i - 1]);
+        }
+    }
+    Ok(())
+}
+
+/// One subtree of a [`TreeSplit`] (its rows moved out of R, ascending): each row factored and its
+/// updates applied inside the subtree; the updates to the top part wait for [`eliminate_split`].
+#[inline(always)]
+fn eliminate_subtree(rows: &mut [BlockRow], split: &TreeSplit, bin: u8, local: &[u32]) -> Result<(), SingularPivot> {
+    eliminate(rows, usize::MAX, |p| (split.owner(p) == bin).then(|| local[p] as usize), |_| true, |_| 1)
+}
+
+/// [`eliminate_subtree`] compiled for AVX2 + FMA (the second thread does not inherit the caller's
+/// features).
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn eliminate_subtree_avx2(rows: &mut [BlockRow], split: &TreeSplit, bin: u8, local: &[u32]) -> Result<(), SingularPivot> {
+    eliminate_subtree(rows, split, bin, local)
+}
+
+/// [`eliminate_subtree`] with the AVX2 build when the CPU has it.
+fn eliminate_subtree_dispatch(rows: &mut [BlockRow], split: &TreeSplit, bin: u8, local: &[u32]) -> Result<(), SingularPivot> {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::has_avx2_fma() {
+        // SAFETY: the CPU has the features.
+        return unsafe { eliminate_subtree_avx2(rows, split, bin, local) };
+    }
+    eliminate_subtree(rows, split, bin, local)
+}
+
+/// Run `a` and `b`, on two threads when [`super::parallel::threads`] allows (`b` on the second).
+fn both<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+    if super::parallel::threads() > 1 {
+        std::thread::scope(|scope| {
+            let helper = scope.spawn(b);
+            let mine = a();
+            (mine, helper.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+        })
+    } else {
+        (a(), b())
+    }
+}
+
+/// The updates the subtree rows `below` (positions `0..start`, all factored) send to the top rows
+/// `start + 2i + parity` (`targets[i]`), each row's in position order.
+#[inline(always)]
+fn updates_to_top(below: &[BlockRow], targets: &mut [&mut BlockRow], start: usize, parity: usize) {
+    for row in below {
+        let first = row.cols.partition_point(|&p| p < start);
+        for a in first..row.cols.len() {
+            let i = row.cols[a] - start;
+            if i % 2 == parity {
+                update_target(row, a, targets[i / 2]);
+            }
+        }
+    }
+}
+
+/// [`updates_to_top`] compiled for AVX2 + FMA.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn updates_to_top_avx2(below: &[BlockRow], targets: &mut [&mut BlockRow], start: usize, parity: usize) {
+    updates_to_top(below, targets, start, parity)
+}
+
+/// [`updates_to_top`] with the AVX2 build when the CPU has it.
+fn updates_to_top_dispatch(below: &[BlockRow], targets: &mut [&mut BlockRow], start: usize, parity: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::has_avx2_fma() {
+        // SAFETY: the CPU has the features.
+        return unsafe { updates_to_top_avx2(below, targets, start, parity) };
+    }
+    updates_to_top(below, targets, start, parity)
+}
+
+/// The numeric phase by a [`TreeSplit`] (module `split`): the two subtrees on two threads (one when
+/// [`super::parallel::threads`] says so), then the top. When the top is the last positions, the
+/// subtrees' updates to it come first, on two threads by halves of the top's rows, and the top is
+/// eliminated after; otherwise the top's rows are factored and every row's updates to the top
+/// applied in one pass in position order. Either way each top row receives its updates in position
+/// order, as in a single pass over R, so R is the same bit for bit; a singular pivot is the one a
+/// single pass meets first.
+fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit) -> Result<(), SingularPivot> {
+    assert_eq!(rows.len(), split.len(), "the split is for another R");
+    let mut local = vec![u32::MAX; rows.len()];
+    let mut parts: [Vec<BlockRow>; 2] = [1u8, 2].map(|bin| {
+        let members = split.members(bin);
+        for (i, &p) in members.iter().enumerate() {
+            local[p] = i as u32;
+        }
+        members.iter().map(|&p| std::mem::take(&mut rows[p])).collect()
+    });
+    let [first, second] = &mut parts;
+    let (done_first, done_second) = both(|| eliminate_subtree_dispatch(first, split, 1, &local), || eliminate_subtree_dispatch(second, split, 2, &local));
+    for (bin, part) in [1u8, 2].into_iter().zip(parts) {
+        for (&p, row) in split.members(bin).iter().zip(part) {
+            rows[p] = row;
+        }
+    }
+    // A subtree stopped at its first singular pivot: the rows before it are complete everywhere.
+    let failed = [&done_first, &done_second].into_iter().filter_map(|r| r.as_ref().err()).min_by_key(|e| e.position).copied();
+    let stop = failed.map_or(usize::MAX, |e| e.position);
+    let first_top = |row: &BlockRow| {
+        if split.owner(row.cols[0]) == TOP {
+            1
+        } else {
+            row.cols.iter().position(|&p| split.owner(p) == TOP).unwrap_or(row.cols.len())
+        }
+    };
+    match (failed, split.top_start()) {
+        (None, Some(start)) => {
+            // The top is the last rows: every subtree row comes before it, so each top row gets
+            // all its updates from the subtrees first, in position order, and then those from the
+            // top. The first part runs on two threads, each for half of the top's rows.
+            let (below, top) = rows.split_at_mut(start);
+            let below: &[BlockRow] = below;
+            let (mut even, mut odd): (Vec<&mut BlockRow>, Vec<&mut BlockRow>) = (Vec::new(), Vec::new());
+            for (i, row) in top.iter_mut().enumerate() {
+                if i % 2 == 0 { even.push(row) } else { odd.push(row) }
+            }
+            both(|| updates_to_top_dispatch(below, &mut even, start, 0), || updates_to_top_dispatch(below, &mut odd, start, 1));
+            eliminate(top, usize::MAX, |p| Some(p - start), |_| true, |_| 1)?;
+        }
+        _ => eliminate(rows, stop, Some, |row| split.owner(row.cols[0]) == TOP, first_top)?,
+    }
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }
 
 /// H_AB += J_Aᵀ J_B into a row-major panel of width `w` at column `off`: `ja` is m x da, `jb`
@@ -441,6 +623,125 @@ fn schur_update(dst: &mut [f64], panel: &[f64], w: usize, d: usize, column: usiz
                     *t -= x * y;
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+
+    /// A problem whose natural order has a bushy elimination tree: two chains with loops (positions
+    /// `0..half` and `half..2 half`), tied to a separator of `top` positions at the end. Dimensions
+    /// 2, 3 and 6 mixed; the positions `unconstrained` get no factors.
+    fn two_chains(half: usize, top: usize, rng: &mut Rng, unconstrained: &[usize]) -> (Vec<usize>, Vec<(Vec<usize>, LinearizedRows)>) {
+        let n = 2 * half + top;
+        let dims: Vec<usize> = (0..n).map(|k| [2, 3, 6][k % 3]).collect();
+        let mut system = Vec::new();
+        let mut add = |positions: Vec<usize>, rng: &mut Rng| {
+            if positions.iter().any(|p| unconstrained.contains(p)) {
+                return;
+            }
+            let rows = positions.iter().map(|&p| dims[p]).max().unwrap();
+            let blocks = positions.iter().map(|&p| (0..rows * dims[p]).map(|_| rng.uniform(-1.0, 1.0)).collect()).collect();
+            let rhs = (0..rows).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            system.push((positions, LinearizedRows { rows, blocks, rhs }));
+        };
+        for chain in 0..2 {
+            let base = chain * half;
+            add(vec![base], rng);
+            for k in 1..half {
+                add(vec![base + k - 1, base + k], rng);
+                if k > 3 && rng.uniform(0.0, 1.0) < 0.3 {
+                    let j = base + (rng.uniform(0.0, 1.0) * (k - 2) as f64) as usize;
+                    add(vec![j, base + k], rng);
+                }
+            }
+            for s in 0..top {
+                add(vec![base + half - 1 - s, 2 * half + s], rng);
+            }
+        }
+        for s in 1..top {
+            add(vec![2 * half + s - 1, 2 * half + s], rng);
+        }
+        (dims, system)
+    }
+
+    /// R by one pass, or by a split of its tree (module `split`, whatever its size) on the threads
+    /// `threads`.
+    fn factor_with(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)], split: bool, threads: usize) -> Result<SqrtInformation, SingularPivot> {
+        let patterns = symbolic(dims.len(), system.iter().map(|f| f.0.as_slice()));
+        let plan = split.then(|| TreeSplit::plan_above(dims, &patterns, 0.0).expect("the test tree splits"));
+        factor_by(dims, system, plan, threads)
+    }
+
+    /// R by the split `plan` (or one pass) on `threads` threads.
+    fn factor_by(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)], plan: Option<TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
+        let placed = placed(dims, system);
+        let patterns = symbolic(dims.len(), placed.iter().map(|f| f.positions));
+        super::super::parallel::set_threads(threads);
+        numeric(empty_rows(dims, patterns), &placed, None, plan.as_ref())
+    }
+
+    fn same_bits(a: &SqrtInformation, b: &SqrtInformation) -> bool {
+        a.residual_squared().to_bits() == b.residual_squared().to_bits()
+            && a.rows().iter().zip(b.rows()).all(|(x, y)| {
+                x.cols == y.cols && x.values.iter().zip(&y.values).all(|(p, q)| p.to_bits() == q.to_bits()) && x.rhs.iter().zip(&y.rhs).all(|(p, q)| p.to_bits() == q.to_bits())
+            })
+    }
+
+    #[test]
+    fn a_split_factorization_equals_one_pass_bit_for_bit_on_one_thread_or_two() {
+        for seed in 1..4 {
+            let mut rng = Rng::new(seed);
+            let (dims, system) = two_chains(60, 4, &mut rng, &[]);
+            let one_pass = factor_with(&dims, &system, false, 1).unwrap();
+            let patterns: Vec<Vec<usize>> = one_pass.rows().iter().map(|r| r.cols.clone()).collect();
+            let split = TreeSplit::plan_above(&dims, &patterns, 0.0).unwrap();
+            assert!(split.top_start().is_some() && !split.members(1).is_empty() && !split.members(2).is_empty());
+            for threads in [1, 2] {
+                let by_split = factor_with(&dims, &system, true, threads).unwrap();
+                assert!(same_bits(&one_pass, &by_split), "seed {seed}, {threads} threads");
+            }
+        }
+    }
+
+    #[test]
+    fn a_split_factorization_reports_the_singular_pivot_one_pass_meets_first() {
+        for unconstrained in [5, 70, 121] {
+            let mut rng = Rng::new(9);
+            let (dims, system) = two_chains(60, 4, &mut rng, &[unconstrained]);
+            let one_pass = factor_with(&dims, &system, false, 1).unwrap_err();
+            for threads in [1, 2] {
+                let by_split = factor_with(&dims, &system, true, threads).unwrap_err();
+                assert_eq!(one_pass, by_split, "variable {unconstrained}, {threads} threads");
+            }
+        }
+    }
+
+    #[test]
+    fn a_top_row_before_the_subtrees_is_factored_in_position_order() {
+        // Position 59 (no factors: a root of its own) on top although it comes before the second
+        // chain; 70 in that chain is unconstrained too. One pass meets 59 first; so must the split,
+        // whose second subtree stops at 70.
+        let mut rng = Rng::new(3);
+        let (dims, system) = two_chains(60, 4, &mut rng, &[59, 70]);
+        let owner: Vec<u8> = (0..dims.len()).map(|k| if k == 59 || k >= 120 { TOP } else if k < 60 { 1 } else { 2 }).collect();
+        let one_pass = factor_with(&dims, &system, false, 1).unwrap_err();
+        assert_eq!(one_pass.position, 59);
+        for threads in [1, 2] {
+            assert_eq!(factor_by(&dims, &system, Some(TreeSplit::from_owner(owner.clone())), threads).unwrap_err(), one_pass);
+        }
+        // and without the failures, the same bits as one pass with that top
+        // (59 with a prior of its own, so that the factorization succeeds)
+        let (dims, mut system) = two_chains(60, 4, &mut rng, &[59]);
+        let d = dims[59];
+        system.push((vec![59], LinearizedRows { rows: d, blocks: vec![(0..d * d).map(|i| if i % (d + 1) == 0 { 2.0 } else { 0.0 }).collect()], rhs: vec![1.0; d] }));
+        let one_pass = factor_with(&dims, &system, false, 1).unwrap();
+        for threads in [1, 2] {
+            let by_split = factor_by(&dims, &system, Some(TreeSplit::from_owner(owner.clone())), threads).unwrap();
+            assert!(same_bits(&one_pass, &by_split), "{threads} threads");
         }
     }
 }

@@ -42,6 +42,8 @@ mod product;
 pub(crate) mod qr;
 mod reconstruct;
 mod simd;
+mod split;
+pub mod parallel;
 pub(crate) mod solve;
 
 pub(crate) use changed::{ChangeTracking, ChangedSolve};
