@@ -8,7 +8,7 @@ comes from the same minute, and reports the medians over the rounds and the medi
 per-round ratios.
 
     bench/batch_interleaved.py [--rounds 5] [--datasets manhattanOlson3500,cityTrees10000,...]
-                               [--relative-tolerance 1e-5]
+                               [--relative-tolerance 1e-5] [--one-thread]
 
 - ours: `target/release/isam run FILE --batch --method gn --stats S -q`, its `optimizer_seconds`
   (ordering, linearizations, factorizations and solves; file reading excluded). Build it first
@@ -20,6 +20,9 @@ per-round ratios.
   /work/venv-gtsam/bin/python; `pip install gtsam==4.3.0 g2opy` into a venv).
 - `--relative-tolerance T` also runs ours at that stopping rule (GTSAM's default is 1e-5, ours
   1e-6) and reports that column too.
+- `--one-thread` also runs ours with `--threads 1` (the default uses two threads for the numeric
+  factorization of large problems, with the same results; g2o and GTSAM's wheels run on one) and
+  reports that column too.
 
 Reads only the repository's datasets; prints a Markdown table to stdout.
 """
@@ -75,6 +78,7 @@ def main():
     ap.add_argument('--rounds', type=int, default=5)
     ap.add_argument('--datasets', default=','.join(OTHERS))
     ap.add_argument('--relative-tolerance', metavar='T', help='also run ours at this relative tolerance')
+    ap.add_argument('--one-thread', action='store_true', help='also run ours on one thread (--threads 1)')
     args = ap.parse_args()
     if args.rounds < 1:
         sys.exit('--rounds must be at least 1')
@@ -84,7 +88,7 @@ def main():
     for n in names:
         if n not in OTHERS:
             sys.exit('unknown dataset %r (known: %s)' % (n, ', '.join(OTHERS)))
-    runs = {n: {'ours': [], 'other': [], 'tol': [], 'iters': None, 'tol_iters': None} for n in names}
+    runs = {n: {'ours': [], 'other': [], 'tol': [], 'one': [], 'iters': None, 'tol_iters': None} for n in names}
     for r in range(args.rounds):
         for n in names:
             path = os.path.join(ROOT, 'datasets', n + '.txt')
@@ -97,12 +101,17 @@ def main():
                 t, it = ours(path, ['--relative-tolerance', args.relative_tolerance])
                 runs[n]['tol'].append(t)
                 runs[n]['tol_iters'] = it
+            if args.one_thread:
+                runs[n]['one'].append(ours(path, ['--threads', '1'])[0])
             print('round %d %s: ours %.4f s, other %.4f s' % (r + 1, n, runs[n]['ours'][-1], runs[n]['other'][-1]),
                   file=sys.stderr, flush=True)
     head = '| dataset | other | its s | ours s (iterations) | ratio of medians | median of round ratios |'
     sep = '|---|---|---|---|---|---|'
     if args.relative_tolerance:
         head += ' ours at %s s (iterations) | ratio |' % args.relative_tolerance
+        sep += '---|---|'
+    if args.one_thread:
+        head += ' ours on one thread s | ratio |'
         sep += '---|---|'
     print(head)
     print(sep)
@@ -114,6 +123,9 @@ def main():
         if args.relative_tolerance:
             mtol = statistics.median(d['tol'])
             line += ' %.4f (%d) | %.2fx |' % (mtol, d['tol_iters'], mo / mtol)
+        if args.one_thread:
+            mone = statistics.median(d['one'])
+            line += ' %.4f | %.2fx |' % (mone, mo / mone)
         print(line)
     print('\n%d interleaved rounds; medians. Ours: `optimizer_seconds`; g2o: its `solve_s`; GTSAM: its '
           '`optimize_s`.' % args.rounds)

@@ -86,6 +86,23 @@ fn key_index(key: &Bound<'_, PyAny>) -> PyResult<u64> {
     Ok(convert::key(key)?.index())
 }
 
+/// Let the numeric kernels use up to `threads` threads (1 or 2): the batch factorizations of
+/// large problems split their elimination tree over two. The results are the same bit for bit.
+#[pyfunction]
+fn set_threads(threads: usize) -> PyResult<()> {
+    if !(1..=2).contains(&threads) {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!("threads must be 1 or 2, got {threads}")));
+    }
+    isam::sparse::parallel::set_threads(threads);
+    Ok(())
+}
+
+/// The number of threads the numeric kernels use (see `set_threads`).
+#[pyfunction]
+fn threads() -> usize {
+    isam::sparse::parallel::threads()
+}
+
 #[pymodule]
 fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
@@ -115,6 +132,8 @@ fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(key_name, m)?)?;
     m.add_function(wrap_pyfunction!(key_char, m)?)?;
     m.add_function(wrap_pyfunction!(key_index, m)?)?;
+    m.add_function(wrap_pyfunction!(set_threads, m)?)?;
+    m.add_function(wrap_pyfunction!(threads, m)?)?;
     m.add_function(wrap_pyfunction!(solver::optimize, m)?)?;
     m.add_function(wrap_pyfunction!(solver::default_batch_params, m)?)?;
     m.add_function(wrap_pyfunction!(

@@ -251,3 +251,20 @@ def test_run_associate_and_stream_agree(tmp_path):
         isam.run(str(path), associate="xx")
     with pytest.raises(isam.IsamError):
         stream.push("ODOMETRY 0 1 1 0 0 1 0 0 1 0 1")
+
+
+def test_threads_change_speed_not_results(datasets):
+    # sphere2500's factorizations are large enough to split over two threads (module sparse::split)
+    before = isam.threads()
+    try:
+        results = []
+        for n in (1, 2):
+            isam.set_threads(n)
+            assert isam.threads() == n
+            r = isam.run(datasets / "sphere2500.txt", batch=True, max_iterations=3)
+            results.append((r.stats["chi2"], r.stats["iterations"]))
+        assert results[0] == results[1]
+        with pytest.raises(ValueError, match="1 or 2"):
+            isam.set_threads(3)
+    finally:
+        isam.set_threads(before)

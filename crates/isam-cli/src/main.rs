@@ -32,6 +32,11 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Threads for the numeric kernels, 1 or 2 (the batch factorizations of large problems split
+    /// their elimination tree over two; the results are the same bit for bit). Default: 2 on a
+    /// machine with more than one core (or the environment variable ISAM_THREADS)
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=2))]
+    threads: Option<u64>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -279,6 +284,9 @@ pub(crate) fn parse_association(s: &str) -> Result<isam::association::Mode, Stri
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Some(threads) = cli.threads {
+        isam::sparse::parallel::set_threads(threads as usize);
+    }
     let result = match cli.command {
         Command::Run(args) => check_paths(&args, None).and_then(|()| run(args, None)),
         Command::Resume(args) => check_paths(&args.run, Some(&args.checkpoint_file)).and_then(|()| {

@@ -85,7 +85,9 @@ from ._isam import (
     register_custom_factor,
     registered_custom_factors,
     run,
+    set_threads,
     symbol,
+    threads,
 )
 
 #: Whether the Rust crate was built with marginal covariances (``Isam.marginal_covariance``).
@@ -163,6 +165,8 @@ __all__ = [
     "register_custom_factor",
     "registered_custom_factors",
     "run",
+    "set_threads",
     "symbol",
+    "threads",
     "to_gtsam",
 ]

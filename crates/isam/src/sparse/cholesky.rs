@@ -411,19 +411,6 @@ fn eliminate_subtree_dispatch(rows: &mut [BlockRow], split: &TreeSplit, bin: u8,
     eliminate_subtree(rows, split, bin, local)
 }
 
-/// Run `a` and `b`, on two threads when [`super::parallel::threads`] allows (`b` on the second).
-fn both<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
-    if super::parallel::threads() > 1 {
-        std::thread::scope(|scope| {
-            let helper = scope.spawn(b);
-            let mine = a();
-            (mine, helper.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
-        })
-    } else {
-        (a(), b())
-    }
-}
-
 /// The updates the subtree rows `below` (positions `0..start`, all factored) send to the top rows
 /// `start + 2i + parity` (`targets[i]`), each row's in position order.
 #[inline(always)]
@@ -477,7 +464,7 @@ fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit) -> Result<(), Singu
         members.iter().map(|&p| std::mem::take(&mut rows[p])).collect()
     });
     let [first, second] = &mut parts;
-    let (done_first, done_second) = both(|| eliminate_subtree_dispatch(first, split, 1, &local), || eliminate_subtree_dispatch(second, split, 2, &local));
+    let (done_first, done_second) = super::parallel::both(|| eliminate_subtree_dispatch(first, split, 1, &local), || eliminate_subtree_dispatch(second, split, 2, &local));
     for (bin, part) in [1u8, 2].into_iter().zip(parts) {
         for (&p, row) in split.members(bin).iter().zip(part) {
             rows[p] = row;
@@ -504,7 +491,7 @@ fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit) -> Result<(), Singu
             for (i, row) in top.iter_mut().enumerate() {
                 if i % 2 == 0 { even.push(row) } else { odd.push(row) }
             }
-            both(|| updates_to_top_dispatch(below, &mut even, start, 0), || updates_to_top_dispatch(below, &mut odd, start, 1));
+            super::parallel::both(|| updates_to_top_dispatch(below, &mut even, start, 0), || updates_to_top_dispatch(below, &mut odd, start, 1));
             eliminate(top, usize::MAX, |p| Some(p - start), |_| true, |_| 1)?;
         }
         _ => eliminate(rows, stop, Some, |row| split.owner(row.cols[0]) == TOP, first_top)?,

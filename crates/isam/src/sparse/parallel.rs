@@ -2,7 +2,9 @@
 //!
 //! Only the numeric phase of the batch Cholesky (paper II-B, the batch steps of IV-A) uses a
 //! second thread, for the second subtree of its elimination tree (module `split`). Its result does
-//! not depend on the number of threads, bit for bit, so this is a setting of speed only. The
+//! not depend on the number of threads, bit for bit, so this is a setting of speed only. (Running
+//! the COLAMD ordering beside the relinearization of a batch step was measured too, and was not
+//! faster: Victoria Park +2.5%, city trees +7%, Manhattan -1%, interleaved medians of 9.) The
 //! default is 2 when the machine has more than one core, else 1; the environment variable
 //! `ISAM_THREADS` or [`set_threads`] overrides it.
 
@@ -31,4 +33,18 @@ pub fn threads() -> usize {
 /// The results are the same for every setting.
 pub fn set_threads(threads: usize) {
     THREADS.store(threads.clamp(1, 2), Ordering::Relaxed);
+}
+
+/// Run `a` and `b`, on two threads when [`threads`] allows (`b` on the second), and return both
+/// results. A panic in either is passed on.
+pub(crate) fn both<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+    if threads() > 1 {
+        std::thread::scope(|scope| {
+            let helper = scope.spawn(b);
+            let mine = a();
+            (mine, helper.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+        })
+    } else {
+        (a(), b())
+    }
 }
