@@ -89,15 +89,16 @@ fn key_index(key: &Bound<'_, PyAny>) -> PyResult<u64> {
 /// Let the numeric kernels use up to `threads` threads (1 or 2): the batch factorizations of
 /// large problems split their elimination tree over two. The results are the same bit for bit.
 #[pyfunction]
-fn set_threads(threads: usize) -> PyResult<()> {
+fn set_threads(threads: i64) -> PyResult<()> {
     if !(1..=2).contains(&threads) {
         return Err(pyo3::exceptions::PyValueError::new_err(format!("threads must be 1 or 2, got {threads}")));
     }
-    isam::sparse::parallel::set_threads(threads);
+    isam::sparse::parallel::set_threads(threads as usize);
     Ok(())
 }
 
-/// The number of threads the numeric kernels use (see `set_threads`).
+/// The number of threads the numeric kernels use (see `set_threads`; an environment variable
+/// ISAM_THREADS that is not a positive integer is ignored, with a warning at import).
 #[pyfunction]
 fn threads() -> usize {
     isam::sparse::parallel::threads()
@@ -144,5 +145,9 @@ fn _isam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dataset::loads, m)?)?;
     m.add_function(wrap_pyfunction!(dataset::run, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    if let Err(e) = isam::sparse::parallel::threads_from_environment() {
+        let py = m.py();
+        PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyRuntimeWarning>(), &std::ffi::CString::new(format!("{e}; ignored")).unwrap_or_default(), 1)?;
+    }
     Ok(())
 }

@@ -264,7 +264,18 @@ def test_threads_change_speed_not_results(datasets):
             r = isam.run(datasets / "sphere2500.txt", batch=True, max_iterations=3)
             results.append((r.stats["chi2"], r.stats["iterations"]))
         assert results[0] == results[1]
-        with pytest.raises(ValueError, match="1 or 2"):
-            isam.set_threads(3)
+        for bad in (0, 3, -1):
+            with pytest.raises(ValueError, match="1 or 2"):
+                isam.set_threads(bad)
     finally:
         isam.set_threads(before)
+
+
+def test_a_bad_isam_threads_is_named_at_import():
+    import sys
+
+    env = dict(os.environ, ISAM_THREADS="abc")
+    p = subprocess.run([sys.executable, "-W", "always", "-c", "import isam; print(isam.threads())"], env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "ISAM_THREADS must be a positive integer" in p.stderr and "'abc'" in p.stderr
+    assert p.stdout.strip() in ("1", "2")

@@ -34,7 +34,8 @@ struct Cli {
     command: Command,
     /// Threads for the numeric kernels, 1 or 2 (the batch factorizations of large problems split
     /// their elimination tree over two; the results are the same bit for bit). Default: 2 on a
-    /// machine with more than one core (or the environment variable ISAM_THREADS)
+    /// machine with more than one core, or the environment variable ISAM_THREADS (a positive
+    /// integer; above 2 counts as 2)
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=2))]
     threads: Option<u64>,
 }
@@ -284,8 +285,13 @@ pub(crate) fn parse_association(s: &str) -> Result<isam::association::Mode, Stri
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(threads) = cli.threads {
-        isam::sparse::parallel::set_threads(threads as usize);
+    match (cli.threads, isam::sparse::parallel::threads_from_environment()) {
+        (Some(threads), _) => isam::sparse::parallel::set_threads(threads as usize),
+        (None, Err(e)) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+        (None, Ok(_)) => {}
     }
     let result = match cli.command {
         Command::Run(args) => check_paths(&args, None).and_then(|()| run(args, None)),

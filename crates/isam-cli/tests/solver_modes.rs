@@ -65,3 +65,20 @@ fn batch_initializations_and_stop_reasons() {
     let incremental = stats_of(&[&sphere]);
     assert!(seeded["chi2"].as_f64().unwrap() <= incremental["chi2"].as_f64().unwrap() * (1.0 + 1e-9));
 }
+
+#[test]
+fn threads_change_speed_not_results_and_bad_counts_are_named() {
+    // sphere2500's batch factorizations are large enough to split over two threads
+    let sphere = data("sphere2500.txt");
+    let one = stats_of(&["--threads", "1", "--batch", "--max-iterations", "2", &sphere]);
+    let two = stats_of(&["--batch", "--max-iterations", "2", "--threads", "2", &sphere]);
+    assert_eq!(one["chi2"].as_f64().unwrap().to_bits(), two["chi2"].as_f64().unwrap().to_bits());
+    let out = isam(&["--threads", "3", "run", "-q", &sphere]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads"));
+    let out = Command::new(env!("CARGO_BIN_EXE_isam")).env("ISAM_THREADS", "two").args(["run", "-q", &sphere]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("ISAM_THREADS must be a positive integer") && stderr.contains("'two'"), "{stderr}");
+    // --threads wins over a bad environment
+    let out = Command::new(env!("CARGO_BIN_EXE_isam")).env("ISAM_THREADS", "two").args(["--threads", "1", "run", "-q", "--batch", "--max-iterations", "1", &data("sphere400.txt")]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

@@ -108,12 +108,21 @@ impl Symbolic {
             }
             _ => empty_rows(&self.dims, self.patterns.clone()),
         };
-        numeric(rows, factors, damping, self.split.as_ref())
+        let threads = super::parallel::threads();
+        numeric(rows, factors, damping, self.split_for(threads), threads)
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
     pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-        numeric(empty_rows(&self.dims, self.patterns), factors, damping, self.split.as_ref())
+        let threads = super::parallel::threads();
+        let split = self.split_for(threads).cloned();
+        numeric(empty_rows(&self.dims, self.patterns), factors, damping, split.as_ref(), threads)
+    }
+
+    /// The split of the tree when more than one thread may run it (on one thread a single pass
+    /// does the same operations without moving rows).
+    fn split_for(&self, threads: usize) -> Option<&TreeSplit> {
+        self.split.as_ref().filter(|_| threads > 1)
     }
 
     /// Give back an R factored from these patterns that is no longer needed (the previous
@@ -170,13 +179,13 @@ pub(crate) fn placed<'a>(dims: &[usize], system: &'a [(Vec<usize>, LinearizedRow
 }
 
 /// The numeric phase into zeroed rows of R's symbolic patterns.
-fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>) -> Result<SqrtInformation, SingularPivot> {
+fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
     #[cfg(target_arch = "x86_64")]
     if super::simd::has_avx2_fma() {
         // SAFETY: the CPU has the features.
-        return unsafe { numeric_avx2(rows, factors, damping, split) };
+        return unsafe { numeric_avx2(rows, factors, damping, split, threads) };
     }
-    numeric_generic(rows, factors, damping, split)
+    numeric_generic(rows, factors, damping, split, threads)
 }
 
 /// [`numeric`] compiled for AVX2 + FMA (see `simd`).
@@ -185,13 +194,13 @@ fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damp
 /// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>) -> Result<SqrtInformation, SingularPivot> {
-    numeric_generic(rows, factors, damping, split)
+pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
+    numeric_generic(rows, factors, damping, split, threads)
 }
 
 /// The portable build of [`numeric`].
 #[inline(always)]
-pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>) -> Result<SqrtInformation, SingularPivot> {
+pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
     let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
     // Scatter H = AᵀA (upper blocks) and g = Aᵀb.
     let mut b_squared = 0.0;
@@ -235,7 +244,7 @@ pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>
     // Numeric factorization, right-looking: in one pass, or the two subtrees of `split` on two
     // threads and then the top of the tree (the same operations in the same order, `split`).
     match split {
-        Some(split) => eliminate_split(&mut rows, split)?,
+        Some(split) => eliminate_split(&mut rows, split, threads)?,
         None => eliminate(&mut rows, usize::MAX, Some, |_| true, |_| 1)?,
     }
     let mut d_squared = 0.0;
@@ -355,7 +364,7 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
 /// The right-looking elimination of `rows` (ascending positions, `local(p)` the index in `rows` of
 /// position `p`, or `None` when `p` is not among them) with the updates each row sends: for every
 /// row, [`factor_row`] when `factor(row)`, then the updates to its blocks from the first one
-/// [`first_target`] gives, up to the first block that is not among `rows`. Stops before position
+/// `first_target` gives, up to the first block that is not among `rows`. Stops before position
 /// `stop` and at the first singular pivot.
 #[inline(always)]
 fn eliminate(
@@ -447,13 +456,15 @@ fn updates_to_top_dispatch(below: &[BlockRow], targets: &mut [&mut BlockRow], st
 }
 
 /// The numeric phase by a [`TreeSplit`] (module `split`): the two subtrees on two threads (one when
-/// [`super::parallel::threads`] says so), then the top. When the top is the last positions, the
+/// `threads` is 1), then the top. When the top is the last positions, the
 /// subtrees' updates to it come first, on two threads by halves of the top's rows, and the top is
 /// eliminated after; otherwise the top's rows are factored and every row's updates to the top
 /// applied in one pass in position order. Either way each top row receives its updates in position
 /// order, as in a single pass over R, so R is the same bit for bit; a singular pivot is the one a
-/// single pass meets first.
-fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit) -> Result<(), SingularPivot> {
+/// single pass meets first. Inlined into the AVX2 build of [`numeric`] (the top's elimination runs
+/// on this thread).
+#[inline(always)]
+fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit, threads: usize) -> Result<(), SingularPivot> {
     assert_eq!(rows.len(), split.len(), "the split is for another R");
     let mut local = vec![u32::MAX; rows.len()];
     let mut parts: [Vec<BlockRow>; 2] = [1u8, 2].map(|bin| {
@@ -464,7 +475,7 @@ fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit) -> Result<(), Singu
         members.iter().map(|&p| std::mem::take(&mut rows[p])).collect()
     });
     let [first, second] = &mut parts;
-    let (done_first, done_second) = super::parallel::both(|| eliminate_subtree_dispatch(first, split, 1, &local), || eliminate_subtree_dispatch(second, split, 2, &local));
+    let (done_first, done_second) = super::parallel::both(threads, || eliminate_subtree_dispatch(first, split, 1, &local), || eliminate_subtree_dispatch(second, split, 2, &local));
     for (bin, part) in [1u8, 2].into_iter().zip(parts) {
         for (&p, row) in split.members(bin).iter().zip(part) {
             rows[p] = row;
@@ -491,7 +502,7 @@ fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit) -> Result<(), Singu
             for (i, row) in top.iter_mut().enumerate() {
                 if i % 2 == 0 { even.push(row) } else { odd.push(row) }
             }
-            super::parallel::both(|| updates_to_top_dispatch(below, &mut even, start, 0), || updates_to_top_dispatch(below, &mut odd, start, 1));
+            super::parallel::both(threads, || updates_to_top_dispatch(below, &mut even, start, 0), || updates_to_top_dispatch(below, &mut odd, start, 1));
             eliminate(top, usize::MAX, |p| Some(p - start), |_| true, |_| 1)?;
         }
         _ => eliminate(rows, stop, Some, |row| split.owner(row.cols[0]) == TOP, first_top)?,
@@ -667,8 +678,7 @@ mod tests {
     fn factor_by(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)], plan: Option<TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
         let placed = placed(dims, system);
         let patterns = symbolic(dims.len(), placed.iter().map(|f| f.positions));
-        super::super::parallel::set_threads(threads);
-        numeric(empty_rows(dims, patterns), &placed, None, plan.as_ref())
+        numeric(empty_rows(dims, patterns), &placed, None, plan.as_ref(), threads)
     }
 
     fn same_bits(a: &SqrtInformation, b: &SqrtInformation) -> bool {
@@ -696,13 +706,14 @@ mod tests {
 
     #[test]
     fn a_split_factorization_reports_the_singular_pivot_one_pass_meets_first() {
-        for unconstrained in [5, 70, 121] {
+        // one subtree, the other, the top, and both subtrees at once (the earlier failure wins)
+        for unconstrained in [&[5][..], &[70], &[121], &[70, 5], &[7, 64]] {
             let mut rng = Rng::new(9);
-            let (dims, system) = two_chains(60, 4, &mut rng, &[unconstrained]);
+            let (dims, system) = two_chains(60, 4, &mut rng, unconstrained);
             let one_pass = factor_with(&dims, &system, false, 1).unwrap_err();
             for threads in [1, 2] {
                 let by_split = factor_with(&dims, &system, true, threads).unwrap_err();
-                assert_eq!(one_pass, by_split, "variable {unconstrained}, {threads} threads");
+                assert_eq!(one_pass, by_split, "variables {unconstrained:?}, {threads} threads");
             }
         }
     }
@@ -721,10 +732,14 @@ mod tests {
             assert_eq!(factor_by(&dims, &system, Some(TreeSplit::from_owner(owner.clone())), threads).unwrap_err(), one_pass);
         }
         // and without the failures, the same bits as one pass with that top
-        // (59 with a prior of its own, so that the factorization succeeds)
+        // (59 with a prior of its own, so that the factorization succeeds, and a factor to 120, so
+        // that row 120 gets updates from 59 before those from the second chain)
         let (dims, mut system) = two_chains(60, 4, &mut rng, &[59]);
         let d = dims[59];
         system.push((vec![59], LinearizedRows { rows: d, blocks: vec![(0..d * d).map(|i| if i % (d + 1) == 0 { 2.0 } else { 0.0 }).collect()], rhs: vec![1.0; d] }));
+        let rows = d.max(dims[120]);
+        let blocks = [59, 120].map(|p| (0..rows * dims[p]).map(|_| rng.uniform(-1.0, 1.0)).collect()).to_vec();
+        system.push((vec![59, 120], LinearizedRows { rows, blocks, rhs: (0..rows).map(|_| rng.uniform(-1.0, 1.0)).collect() }));
         let one_pass = factor_with(&dims, &system, false, 1).unwrap();
         for threads in [1, 2] {
             let by_split = factor_by(&dims, &system, Some(TreeSplit::from_owner(owner.clone())), threads).unwrap();

@@ -8,7 +8,7 @@
 //! followed by the dense blocks to its right, in ascending position, so that each scalar row of R is
 //! one contiguous slice (the Givens rotations and the back-substitution stream over it). Everything
 //! here is in positions; the solver maps positions to variables. This module holds rows, columns and
-//! numbers only: it imports no other module of the crate.
+//! numbers only: of the crate it imports only the error type (for `parallel`'s setting).
 //!
 //! Inside the crate (private modules):
 //! - `givens`: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B).
@@ -18,6 +18,10 @@
 //! - `changed`: back-substitution of the rows whose inputs changed since the last solve.
 //! - `reconstruct`: dense R, RᵀR and Rᵀd, the test oracle, and R from dense matrices.
 //! - `simd`: the kernels above compiled for AVX2 + FMA as well, chosen at run time.
+//! - `split`: the elimination tree cut into two subtrees and a top, so that the numeric Cholesky
+//!   runs on two threads with the same result bit for bit.
+//!
+//! Public: [`parallel`], how many threads the numeric kernels may use.
 //!
 //! # Public surface
 //! A user reads R through [`SqrtInformation`]'s accessors: sizes, the blocks

@@ -88,9 +88,9 @@ mod tests {
         // Block Cholesky.
         let placed: Vec<PlacedRows<'_>> = factors.iter().map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
         let patterns = symbolic(n, factors.iter().map(|(p, _)| p.as_slice()));
-        let c1 = numeric_generic(empty_rows(&dims, patterns.clone()), &placed, None, None).unwrap();
+        let c1 = numeric_generic(empty_rows(&dims, patterns.clone()), &placed, None, None, 1).unwrap();
         // SAFETY: as above.
-        let c2 = unsafe { numeric_avx2(empty_rows(&dims, patterns), &placed, None, None) }.unwrap();
+        let c2 = unsafe { numeric_avx2(empty_rows(&dims, patterns), &placed, None, None, 1) }.unwrap();
         assert!(same(&c1, &c2), "Cholesky builds differ");
     }
 }

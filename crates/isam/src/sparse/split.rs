@@ -13,8 +13,8 @@
 //! moves to the top, its children join the frontier) while it is heavier than half the frontier;
 //! of all the frontiers met, the one with the shortest estimated span (top + larger bin) is kept,
 //! and its subtrees are dealt into two bins, heaviest first, each into the lighter bin. A row's
-//! work is estimated by its flops: d·w(w+1)/2 for its Schur updates and d²·w for its triangular
-//! solve (d its dimension, w the panel width right of the diagonal).
+//! work is estimated by its flops: d·w(w+1)/2 for its Schur updates, d²·w for its triangular
+//! solve and d³ for its diagonal block (d its dimension, w the panel width right of the diagonal).
 
 use std::collections::BinaryHeap;
 
@@ -157,7 +157,7 @@ impl TreeSplit {
 mod tests {
     use super::*;
 
-    /// Row patterns of a tree given by parents: each row holds its ancestors up to `depth` levels.
+    /// Row patterns of a tree given by parents: each row holds all its ancestors.
     fn patterns_of(parent: &[Option<usize>]) -> Vec<Vec<usize>> {
         (0..parent.len())
             .map(|k| {
