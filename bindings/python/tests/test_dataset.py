@@ -16,7 +16,7 @@ STATS_KEYS = {
     "batch_steps", "givens_rotations", "partial_solves", "max_step_seconds", "read_seconds", "phase_seconds",
     "unknowns", "skipped_records", "repaired_records",
     "incremental_method", "rejected_steps", "rejected_relinearizations", "ill_scaled_solves", "initialization_seconds",
-    "solved_rows", "optimizer_seconds",
+    "solved_rows", "optimizer_seconds", "two_thread_factorizations",
 }
 
 
@@ -263,6 +263,9 @@ def test_threads_change_speed_not_results(datasets):
             assert isam.threads() == n
             r = isam.run(datasets / "sphere2500.txt", batch=True, max_iterations=3)
             results.append((r.stats["chi2"], r.stats["iterations"]))
+            # the factorizations split on two threads (each is above the 2e7-flop threshold), none on one
+            splits = r.stats["two_thread_factorizations"]
+            assert (splits >= r.stats["iterations"]) if n == 2 else (splits == 0), r.stats
         assert results[0] == results[1]
         for bad in (0, 3, -1):
             with pytest.raises(ValueError, match="1 or 2"):

@@ -73,6 +73,14 @@ fn threads_change_speed_not_results_and_bad_counts_are_named() {
     let one = stats_of(&["--threads", "1", "--batch", "--max-iterations", "2", &sphere]);
     let two = stats_of(&["--batch", "--max-iterations", "2", "--threads", "2", &sphere]);
     assert_eq!(one["chi2"].as_f64().unwrap().to_bits(), two["chi2"].as_f64().unwrap().to_bits());
+    // each factorization is above the threshold: the first and one per iteration split
+    assert_eq!(one["two_thread_factorizations"].as_u64(), Some(0));
+    assert!(two["two_thread_factorizations"].as_u64().unwrap() >= two["iterations"].as_u64().unwrap(), "{two}");
+    // an incremental run's batch steps split too once R is large; Manhattan's 2x2/3x3 rows never do
+    let incremental = stats_of(&["--threads", "2", &sphere]);
+    assert!(incremental["two_thread_factorizations"].as_u64().unwrap() > 0, "{incremental}");
+    let manhattan = stats_of(&["--threads", "2", "--batch", &data("manhattanOlson3500.txt")]);
+    assert_eq!(manhattan["two_thread_factorizations"].as_u64(), Some(0));
     let out = isam(&["--threads", "3", "run", "-q", &sphere]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads"));
     let out = Command::new(env!("CARGO_BIN_EXE_isam")).env("ISAM_THREADS", "two").args(["run", "-q", &sphere]).output().unwrap();

@@ -136,6 +136,11 @@ pub struct RunStats {
     /// back-substitution every step would solve every row of R at every step).
     #[serde(default)]
     pub solved_rows: usize,
+    /// Numeric factorizations (batch iterations, or the batch steps of an incremental run) whose
+    /// elimination tree was split over two threads ([`crate::sparse::parallel`]); 0 on one thread
+    /// or when no factorization was large enough to pay.
+    #[serde(default)]
+    pub two_thread_factorizations: usize,
     /// Incremental: how each solve moved the estimate, "gn" (Gauss-Newton) or "dogleg" (RISE).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub incremental_method: Option<Method>,
@@ -408,6 +413,7 @@ pub fn run_batch_from(dataset: &Dataset, params: &BatchParams, init: Option<Init
     stats.initial_chi2 = Some(result.stats.initial_chi2);
     stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.unknowns);
     stats.nnz_r = result.stats.nnz_r;
+    stats.two_thread_factorizations = result.stats.two_thread_factorizations;
     stats.iterations = result.stats.iterations;
     stats.converged = result.stats.converged;
     stats.stop_reason = Some(result.stats.stop_reason);
@@ -568,6 +574,7 @@ pub fn run_incremental_with(
     stats.rejected_relinearizations = counters.rejected_relinearizations;
     stats.ill_scaled_solves = counters.ill_scaled_solves;
     stats.solved_rows = counters.solved_rows;
+    stats.two_thread_factorizations = counters.two_thread_factorizations;
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
     let association = association_run.map(|association_run| {

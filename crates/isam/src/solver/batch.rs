@@ -456,6 +456,7 @@ pub(crate) fn optimize_indexed(
     stats.converged = stats.stop_reason.is_convergence();
     stats.final_chi2 = chi2;
     stats.nnz_r = r.nnz();
+    stats.two_thread_factorizations = symbolic.two_thread_factorizations();
     stats.seconds = start.elapsed().as_secs_f64();
     Ok((x, stats, r, ordering))
 }

@@ -391,6 +391,7 @@ impl Isam {
         let tf = Instant::now();
         let symbolic = Symbolic::new(&self.problem.graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
         let r = factor_system(&self.problem.graph, &ordering, &symbolic, &positions, &lins, &estimate, Factorization::Cholesky)?;
+        self.counters.two_thread_factorizations += symbolic.two_thread_factorizations();
         stats.seconds_factor = tf.elapsed().as_secs_f64();
         let ts = Instant::now();
         let delta = solve(&self.problem.graph, &ordering, &r)?;

@@ -301,4 +301,8 @@ pub struct Counters {
     /// counts every row; see [`super::IsamParams::propagation_threshold`]).
     #[serde(default)]
     pub solved_rows: usize,
+    /// Batch-step factorizations whose elimination tree was split over two threads
+    /// ([`crate::sparse::parallel`]; the result is the same on one).
+    #[serde(default)]
+    pub two_thread_factorizations: usize,
 }

@@ -87,6 +87,10 @@ pub struct BatchStats {
     pub stop_reason: StopReason,
     /// Structural nonzeros of the last R.
     pub nnz_r: usize,
+    /// Factorizations whose elimination tree was split over two threads
+    /// ([`crate::sparse::parallel`]; the result is the same on one).
+    #[serde(default)]
+    pub two_thread_factorizations: usize,
     /// Seconds in total.
     pub seconds: f64,
 }

@@ -85,6 +85,8 @@ pub(crate) struct Symbolic {
     /// The rows of an R of these patterns that is no longer needed ([`Symbolic::recycle`]): the
     /// next factorization zeroes and refills them instead of allocating its own.
     spare: std::cell::RefCell<Option<Vec<BlockRow>>>,
+    /// Factorizations by [`Symbolic::factor`] that ran the split on two threads.
+    two_thread_factorizations: std::cell::Cell<usize>,
 }
 
 impl Symbolic {
@@ -92,7 +94,7 @@ impl Symbolic {
     pub(crate) fn new<'a>(dims: &[usize], patterns: impl Iterator<Item = &'a [usize]>) -> Symbolic {
         let patterns = symbolic(dims.len(), patterns);
         let split = TreeSplit::plan(dims, &patterns);
-        Symbolic { dims: dims.to_vec(), patterns, split, spare: Default::default() }
+        Symbolic { dims: dims.to_vec(), patterns, split, spare: Default::default(), two_thread_factorizations: Default::default() }
     }
 
     /// The numeric phase: R and d of the factors (whose positions must be those given to
@@ -122,7 +124,17 @@ impl Symbolic {
     /// The split of the tree when more than one thread may run it (on one thread a single pass
     /// does the same operations without moving rows).
     fn split_for(&self, threads: usize) -> Option<&TreeSplit> {
-        self.split.as_ref().filter(|_| threads > 1)
+        let split = self.split.as_ref().filter(|_| threads > 1);
+        if split.is_some() {
+            self.two_thread_factorizations.set(self.two_thread_factorizations.get() + 1);
+        }
+        split
+    }
+
+    /// How many of the factorizations of these patterns so far split their elimination tree over
+    /// two threads (0 when the tree is too small to pay, or on one thread).
+    pub(crate) fn two_thread_factorizations(&self) -> usize {
+        self.two_thread_factorizations.get()
     }
 
     /// Give back an R factored from these patterns that is no longer needed (the previous
