@@ -1,6 +1,7 @@
 import json
 import os
 import subprocess
+import sys
 import threading
 import time
 
@@ -275,8 +276,6 @@ def test_threads_change_speed_not_results(datasets):
 
 
 def test_a_bad_isam_threads_is_named_at_import():
-    import sys
-
     env = dict(os.environ, ISAM_THREADS="abc")
     p = subprocess.run([sys.executable, "-W", "always", "-c", "import isam; print(isam.threads())"], env=env, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr

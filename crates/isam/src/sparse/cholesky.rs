@@ -85,7 +85,8 @@ pub(crate) struct Symbolic {
     /// The rows of an R of these patterns that is no longer needed ([`Symbolic::recycle`]): the
     /// next factorization zeroes and refills them instead of allocating its own.
     spare: std::cell::RefCell<Option<Vec<BlockRow>>>,
-    /// Factorizations by [`Symbolic::factor`] that ran the split on two threads.
+    /// Factorizations by [`Symbolic::factor`] that ran the split on two threads. On one thread the
+    /// split is not used: a single pass does the same operations without moving rows.
     two_thread_factorizations: std::cell::Cell<usize>,
 }
 
@@ -111,24 +112,18 @@ impl Symbolic {
             _ => empty_rows(&self.dims, self.patterns.clone()),
         };
         let threads = super::parallel::threads();
-        numeric(rows, factors, damping, self.split_for(threads), threads)
+        let split = self.split.as_ref().filter(|_| threads > 1);
+        if split.is_some() {
+            self.two_thread_factorizations.set(self.two_thread_factorizations.get() + 1);
+        }
+        numeric(rows, factors, damping, split, threads)
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
     pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
         let threads = super::parallel::threads();
-        let split = self.split_for(threads).cloned();
-        numeric(empty_rows(&self.dims, self.patterns), factors, damping, split.as_ref(), threads)
-    }
-
-    /// The split of the tree when more than one thread may run it (on one thread a single pass
-    /// does the same operations without moving rows).
-    fn split_for(&self, threads: usize) -> Option<&TreeSplit> {
-        let split = self.split.as_ref().filter(|_| threads > 1);
-        if split.is_some() {
-            self.two_thread_factorizations.set(self.two_thread_factorizations.get() + 1);
-        }
-        split
+        let Symbolic { dims, patterns, split, .. } = self;
+        numeric(empty_rows(&dims, patterns), factors, damping, split.as_ref().filter(|_| threads > 1), threads)
     }
 
     /// How many of the factorizations of these patterns so far split their elimination tree over
