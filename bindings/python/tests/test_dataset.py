@@ -107,6 +107,10 @@ def test_run_params_and_batch(datasets, small_isam_text):
     b = isam.run(d, batch=True, method="lm", max_iterations=30)
     assert b.mode == "batch" and b.stats["method"] == "lm" and b.solver is None
     assert b.batch_stats is not None and b.batch_stats["iterations"] <= 30
+    # a batch run says where its time went too (no Givens phase), within the optimizer's time
+    phases = b.stats["phase_seconds"]
+    assert phases["givens"] == 0 and min(phases["linearize"], phases["ordering"], phases["factor"], phases["solve"]) > 0
+    assert sum(phases.values()) <= b.stats["optimizer_seconds"]
     assert b.stats["normalized_chi2"] == pytest.approx(1.0375, abs=2e-3)
     assert b.poses().shape == (3500, 3) and len(b.per_step["step"]) == 0
     sq = isam.run(isam.loads(small_isam_text, name="square.txt"))

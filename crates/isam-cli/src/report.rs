@@ -51,7 +51,11 @@ pub fn print_batch(run: &BatchRun) {
         s.chi2,
         s.normalized_chi2
     );
-    println!("nnz(R) {}, {:.3} s (read {:.3} s)", s.nnz_r, s.total_seconds, s.read_seconds);
+    let p = &s.phase_seconds;
+    println!(
+        "nnz(R) {}, {:.3} s (read {:.3} s; linearize {:.3}, ordering {:.3}, factor {:.3}, solve {:.3})",
+        s.nnz_r, s.total_seconds, s.read_seconds, p.linearize, p.ordering, p.factor, p.solve
+    );
     accuracy(s);
 }
 

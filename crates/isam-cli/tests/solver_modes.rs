@@ -81,6 +81,13 @@ fn threads_change_speed_not_results_and_bad_counts_are_named() {
     assert!(incremental["two_thread_factorizations"].as_u64().unwrap() > 0, "{incremental}");
     let manhattan = stats_of(&["--threads", "2", "--batch", &data("manhattanOlson3500.txt")]);
     assert_eq!(manhattan["two_thread_factorizations"].as_u64(), Some(0));
+    // the batch phases are timed (the factorizations most), within the optimizer's time
+    let phases = &two["phase_seconds"];
+    let phase = |name: &str| phases[name].as_f64().unwrap();
+    assert!(phase("factor") > phase("solve") && phase("solve") > 0.0 && phase("linearize") > 0.0 && phase("ordering") > 0.0, "{phases}");
+    assert_eq!(phase("givens"), 0.0);
+    let sum: f64 = ["linearize", "ordering", "factor", "solve"].iter().map(|n| phase(n)).sum();
+    assert!(sum <= two["optimizer_seconds"].as_f64().unwrap(), "{two}");
     let out = isam(&["--threads", "3", "run", "-q", &sphere]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--threads"));
     let out = Command::new(env!("CARGO_BIN_EXE_isam")).env("ISAM_THREADS", "two").args(["run", "-q", &sphere]).output().unwrap();

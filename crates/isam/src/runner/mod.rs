@@ -18,6 +18,7 @@ pub use stream::{RecordStream, StepReport, StreamEnd};
 use crate::association::{self, AssociationParams, AssociationStats};
 use crate::key::Key;
 use crate::solver::{optimize, BatchParams, BatchStats, FactorGraph, Isam, IsamParams, Method, UpdateStats};
+pub use crate::solver::PhaseSeconds;
 use crate::values::Values;
 use std::time::Instant;
 
@@ -190,31 +191,6 @@ pub struct RunStats {
     /// ([`crate::association::agreement`]).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub association_agreement: Option<f64>,
-}
-
-/// Seconds spent in each phase over a run.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PhaseSeconds {
-    /// Linearizing factors.
-    pub linearize: f64,
-    /// Givens updates.
-    pub givens: f64,
-    /// COLAMD ordering.
-    pub ordering: f64,
-    /// Batch factorization.
-    pub factor: f64,
-    /// Back-substitution.
-    pub solve: f64,
-}
-
-impl PhaseSeconds {
-    fn add(&mut self, s: &UpdateStats) {
-        self.linearize += s.seconds_linearize;
-        self.givens += s.seconds_givens;
-        self.ordering += s.seconds_ordering;
-        self.factor += s.seconds_factor;
-        self.solve += s.seconds_solve;
-    }
 }
 
 /// The result of an incremental run.
@@ -414,6 +390,7 @@ pub fn run_batch_from(dataset: &Dataset, params: &BatchParams, init: Option<Init
     stats.normalized_chi2 = normalized(stats.chi2, stats.measurement_rows, stats.unknowns);
     stats.nnz_r = result.stats.nnz_r;
     stats.two_thread_factorizations = result.stats.two_thread_factorizations;
+    stats.phase_seconds = result.stats.phase_seconds.clone();
     stats.iterations = result.stats.iterations;
     stats.converged = result.stats.converged;
     stats.stop_reason = Some(result.stats.stop_reason);

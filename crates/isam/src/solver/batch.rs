@@ -9,7 +9,7 @@
 //! model also predicted little.
 
 use super::params::{BatchParams, Factorization, Method};
-use super::stats::{BatchStats, StopReason};
+use super::stats::{BatchStats, PhaseSeconds, StopReason};
 use super::determined::structurally_determined;
 use super::system::{placed_positions, FactorGraph};
 use crate::error::{Error, Result};
@@ -255,6 +255,14 @@ fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
 }
 
+/// `f()`, its seconds added to `phase`.
+fn timed<T>(phase: &mut f64, f: impl FnOnce() -> T) -> T {
+    let start = Instant::now();
+    let out = f();
+    *phase += start.elapsed().as_secs_f64();
+    out
+}
+
 fn check_chi2(chi2: f64, what: &str) -> Result<f64> {
     if chi2.is_finite() {
         Ok(chi2)
@@ -271,17 +279,18 @@ pub(crate) fn optimize_indexed(
     last: &[usize],
 ) -> Result<(Vec<Variable>, BatchStats, SqrtInformation, Ordering)> {
     let start = Instant::now();
-    let ordering = order(graph, last)?;
+    let mut phases = PhaseSeconds::default();
+    let ordering = timed(&mut phases.ordering, || order(graph, last))?;
     let positions = placed_positions(graph, &ordering.position);
-    let symbolic = Symbolic::new(&graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
-    let (initial, lins) = chi2_and_linearization(graph, &x)?;
+    let symbolic = timed(&mut phases.factor, || Symbolic::new(&graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice())));
+    let (initial, lins) = timed(&mut phases.linearize, || chi2_and_linearization(graph, &x))?;
     let mut chi2 = check_chi2(initial, "at the initial values")?;
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
     let mut lins = match lins {
         Some(lins) => lins,
-        None => linearize_all(graph, &x)?,
+        None => timed(&mut phases.linearize, || linearize_all(graph, &x))?,
     };
-    let mut r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
+    let mut r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization))?;
     // x ⊕ δ of each step, swapped with x when accepted
     let mut candidate: Vec<Variable> = Vec::new();
     // The convergence tests of an accepted step. A damped or trust-region-limited step (`full`
@@ -305,12 +314,12 @@ pub(crate) fn optimize_indexed(
     match params.method {
         Method::GaussNewton => {
             for _ in 0..params.max_iterations {
-                let delta = solve(graph, &ordering, &r)?;
+                let delta = timed(&mut phases.solve, || solve(graph, &ordering, &r))?;
                 // the model's decrease for the Gauss-Newton step, ‖b‖² - ‖b - Aδ‖² = ‖d‖²
                 let predicted: f64 = r.rhs().iter().map(|v| v * v).sum();
                 retract_all(&ordering, &r, &x, &delta, &mut candidate);
                 std::mem::swap(&mut x, &mut candidate);
-                let (new, next) = chi2_and_linearization(graph, &x)?;
+                let (new, next) = timed(&mut phases.linearize, || chi2_and_linearization(graph, &x))?;
                 let new = check_chi2(new, "after a Gauss-Newton step")?;
                 stats.iterations += 1;
                 stats.chi2_history.push(new);
@@ -322,10 +331,10 @@ pub(crate) fn optimize_indexed(
                 }
                 lins = match next {
                     Some(lins) => lins,
-                    None => linearize_all(graph, &x)?,
+                    None => timed(&mut phases.linearize, || linearize_all(graph, &x))?,
                 };
                 symbolic.recycle(std::mem::take(&mut r));
-                r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
+                r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization))?;
             }
         }
         Method::LevenbergMarquardt => {
@@ -350,12 +359,12 @@ pub(crate) fn optimize_indexed(
                 loop {
                     attempts += 1;
                     let damping = Damping { lambda, min_diagonal: LM_MIN_DIAGONAL, max_diagonal: LM_MAX_DIAGONAL };
-                    let step = factor_damped(graph, &ordering, &symbolic, &positions, &lins, damping)
-                        .and_then(|rd| solve(graph, &ordering, &rd).map(|d| (rd, d)));
+                    let step = timed(&mut phases.factor, || factor_damped(graph, &ordering, &symbolic, &positions, &lins, damping))
+                        .and_then(|rd| timed(&mut phases.solve, || solve(graph, &ordering, &rd)).map(|d| (rd, d)));
                     if let Ok((rd, delta)) = step {
                         retract_all(&ordering, &rd, &x, &delta, &mut candidate);
                         symbolic.recycle(rd);
-                        let new = graph.chi2(&candidate)?;
+                        let new = timed(&mut phases.linearize, || graph.chi2(&candidate))?;
                         // (AᵀA + λD)δ = Aᵀb gives the model's decrease 2δᵀg - δᵀAᵀAδ = δᵀ(g + λDδ)
                         let predicted: f64 = delta.iter().zip(&g).zip(&diagonal).map(|((d, g), h)| d * (g + lambda * h * d)).sum();
                         let rho = if predicted > 0.0 && new.is_finite() { (chi2 - new) / predicted } else { -1.0 };
@@ -367,7 +376,7 @@ pub(crate) fn optimize_indexed(
                             chi2 = new;
                             lambda = (lambda * (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-15);
                             nu = params.lambda_factor;
-                            lins = linearize_all(graph, &x)?;
+                            lins = timed(&mut phases.linearize, || linearize_all(graph, &x))?;
                             if let Some(reason) = done {
                                 stats.stop_reason = reason;
                                 break 'outer;
@@ -385,13 +394,13 @@ pub(crate) fn optimize_indexed(
                     }
                 }
             }
-            r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, Factorization::Cholesky)?;
+            r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, Factorization::Cholesky))?;
         }
         Method::DogLeg => {
             let mut radius = params.trust_region_initial;
             let mut attempts = 0usize;
             let mut g = gradient(&lins, &positions, &r);
-            let mut gn = solve(graph, &ordering, &r)?;
+            let mut gn = timed(&mut phases.solve, || solve(graph, &ordering, &r))?;
             while stats.iterations < params.max_iterations {
                 attempts += 1;
                 let g_norm = norm(&g);
@@ -423,7 +432,7 @@ pub(crate) fn optimize_indexed(
                 let b: Vec<f64> = lins.iter().flat_map(|l| l.rhs.iter().copied()).collect();
                 let predicted = 2.0 * b.iter().zip(&ad).map(|(x, y)| x * y).sum::<f64>() - ad.iter().map(|v| v * v).sum::<f64>();
                 retract_all(&ordering, &r, &x, &delta, &mut candidate);
-                let new = graph.chi2(&candidate)?;
+                let new = timed(&mut phases.linearize, || graph.chi2(&candidate))?;
                 let rho = if predicted > 0.0 && new.is_finite() { (chi2 - new) / predicted } else { -1.0 };
                 let step_norm = norm(&delta);
                 if rho > 0.75 {
@@ -437,15 +446,15 @@ pub(crate) fn optimize_indexed(
                     stats.chi2_history.push(new);
                     let done = converged_by(chi2, new, max_abs(&delta), gn_norm <= radius_used, predicted);
                     chi2 = new;
-                    lins = linearize_all(graph, &x)?;
+                    lins = timed(&mut phases.linearize, || linearize_all(graph, &x))?;
                     symbolic.recycle(std::mem::take(&mut r));
-                    r = factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization)?;
+                    r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization))?;
                     if let Some(reason) = done {
                         stats.stop_reason = reason;
                         break;
                     }
                     g = gradient(&lins, &positions, &r);
-                    gn = solve(graph, &ordering, &r)?;
+                    gn = timed(&mut phases.solve, || solve(graph, &ordering, &r))?;
                 } else if radius < 1e-12 || attempts > 10 * params.max_iterations {
                     stats.stop_reason = StopReason::NoDecrease; // the trust region collapsed
                     break;
@@ -457,6 +466,7 @@ pub(crate) fn optimize_indexed(
     stats.final_chi2 = chi2;
     stats.nnz_r = r.nnz();
     stats.two_thread_factorizations = symbolic.two_thread_factorizations();
+    stats.phase_seconds = phases;
     stats.seconds = start.elapsed().as_secs_f64();
     Ok((x, stats, r, ordering))
 }

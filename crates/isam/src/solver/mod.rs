@@ -18,5 +18,5 @@ pub use incremental::Isam;
 pub use removal::FactorId;
 pub use state::Counters;
 pub use params::{BatchParams, Factorization, IsamParams, Method};
-pub use stats::{BatchStats, StopReason, UpdateStats};
+pub use stats::{BatchStats, PhaseSeconds, StopReason, UpdateStats};
 pub use system::FactorGraph;

@@ -93,6 +93,10 @@ pub struct BatchStats {
     pub two_thread_factorizations: usize,
     /// Seconds in total.
     pub seconds: f64,
+    /// Seconds by phase: linearize, ordering, factor, solve (the rest of `seconds` is the steps'
+    /// arithmetic: retraction, gradients).
+    #[serde(default)]
+    pub phase_seconds: PhaseSeconds,
 }
 
 /// What stopped a batch optimization ([`BatchStats::stop_reason`]). The names are those of the run
@@ -133,5 +137,32 @@ impl StopReason {
             StopReason::MaxIterations => "max_iterations",
             StopReason::NoDecrease => "no_decrease",
         }
+    }
+}
+
+/// Seconds spent in each phase over a run: of an incremental run's steps
+/// ([`UpdateStats`]), or of a batch optimization's iterations ([`BatchStats`]; no Givens phase).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PhaseSeconds {
+    /// Linearizing factors (in batch also evaluating chi2 at a candidate step).
+    pub linearize: f64,
+    /// Givens updates.
+    pub givens: f64,
+    /// COLAMD ordering.
+    pub ordering: f64,
+    /// Batch factorization (in batch also the symbolic analysis, once).
+    pub factor: f64,
+    /// Back-substitution.
+    pub solve: f64,
+}
+
+impl PhaseSeconds {
+    /// Add the phases of one step.
+    pub(crate) fn add(&mut self, s: &UpdateStats) {
+        self.linearize += s.seconds_linearize;
+        self.givens += s.seconds_givens;
+        self.ordering += s.seconds_ordering;
+        self.factor += s.seconds_factor;
+        self.solve += s.seconds_solve;
     }
 }
