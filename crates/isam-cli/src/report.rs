@@ -33,10 +33,26 @@ fn stop_sentence(b: &isam::solver::BatchStats) -> String {
         RelativeDecrease => "converged (relative decrease below tolerance)".into(),
         StepSize => "converged (step below tolerance)".into(),
         ZeroGradient => "converged (zero gradient)".into(),
+        MaxIterations if oscillates(&b.chi2_history) => {
+            "NOT converged: iteration limit reached with chi2 still going up and down (the steps overshoot from these initial values: try --method dogleg or --method lm, or --init incremental)".into()
+        }
         MaxIterations => "NOT converged: iteration limit reached (raise --max-iterations)".into(),
         NoDecrease => "NOT converged: stalled, no step lowers chi2 (try --init chordal or another --method)".into(),
     }
 }
+
+/// Whether chi2 rose in any of the last iterations (Gauss-Newton takes every step: an iterate
+/// that keeps overshooting goes up and down instead of settling).
+fn oscillates(history: &[f64]) -> bool {
+    history[history.len().saturating_sub(OSCILLATION_WINDOW + 1)..].windows(2).any(|w| w[1] > w[0])
+}
+
+/// Iterations [`oscillates`] looks back over.
+const OSCILLATION_WINDOW: usize = 5;
+
+/// A batch result whose normalized chi2 is above this is far from what the noise models predict
+/// (about 1): the summary says so, with what to try.
+const POOR_FIT_NORMALIZED_CHI2: f64 = 10.0;
 
 /// Summary of a batch run.
 pub fn print_batch(run: &BatchRun) {
@@ -56,6 +72,12 @@ pub fn print_batch(run: &BatchRun) {
         "nnz(R) {}, {:.3} s (read {:.3} s; linearize {:.3}, ordering {:.3}, factor {:.3}, solve {:.3})",
         s.nnz_r, s.total_seconds, s.read_seconds, p.linearize, p.ordering, p.factor, p.solve
     );
+    if s.normalized_chi2 > POOR_FIT_NORMALIZED_CHI2 {
+        println!(
+            "note: normalized chi2 {:.1} is far above 1, so the result is likely a poor local minimum (or the noise models are too tight); --init incremental starts from iSAM's estimate, which is closer on problems whose dead reckoning drifts",
+            s.normalized_chi2
+        );
+    }
     accuracy(s);
 }
 

@@ -54,7 +54,16 @@ fn batch_initializations_and_stop_reasons() {
     assert!((a - b).abs() < 1e-5 * b, "chordal {a} odometry {b}");
     // the stop reason in the summary
     let out = isam(&["run", "--batch", "--method", "gn", "--max-iterations", "1", &manhattan]);
-    assert!(String::from_utf8_lossy(&out.stdout).contains("NOT converged: iteration limit"), "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("NOT converged: iteration limit reached (raise --max-iterations)"), "{}", String::from_utf8_lossy(&out.stdout));
+    // Victoria Park from dead reckoning: Gauss-Newton overshoots, chi2 goes up and down, and the
+    // summary says what to try instead of more iterations, and that the fit is poor
+    let out = isam(&["run", "--batch", "--max-iterations", "30", &data("victoriaPark.txt")]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("chi2 still going up and down") && stdout.contains("--init incremental"), "{stdout}");
+    assert!(stdout.contains("is far above 1"), "{stdout}");
+    // a good fit gets no such note
+    let out = isam(&["run", "--batch", &manhattan]);
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("far above 1"));
     // an iSAM-text file has no vertices to start from
     let out = isam(&["run", "-q", "--batch", "--init", "file", &manhattan]);
     assert!(!out.status.success());
