@@ -286,6 +286,10 @@ impl f::Factor for PyFactor {
             }
         })
     }
+    fn linearizes_concurrently(&self) -> bool {
+        // the callbacks hold the interpreter lock: two threads would only take turns
+        false
+    }
 }
 
 /// Add `note` to the exception's `__notes__` (`BaseException.add_note` on Python >= 3.11; the

@@ -87,7 +87,9 @@ fn key_index(key: &Bound<'_, PyAny>) -> PyResult<u64> {
 }
 
 /// Let the numeric kernels use up to `threads` threads (1 or 2): the batch factorizations of
-/// large problems split their elimination tree over two. The results are the same bit for bit.
+/// large problems split their elimination tree over two, and the batch linearizations of graphs
+/// of 1000 factors or more (custom Python factors excepted: they hold the interpreter lock) split
+/// the factors. The results are the same bit for bit.
 #[pyfunction]
 fn set_threads(threads: i64) -> PyResult<()> {
     if !(1..=2).contains(&threads) {

@@ -33,7 +33,8 @@ struct Cli {
     #[command(subcommand)]
     command: Command,
     /// Threads for the numeric kernels, 1 or 2 (the batch factorizations of large problems split
-    /// their elimination tree over two; the results are the same bit for bit). Default: 2 on a
+    /// their elimination tree over two, and the batch linearizations of graphs of 1000 factors or
+    /// more split the factors; the results are the same bit for bit). Default: 2 on a
     /// machine with more than one core, or the environment variable ISAM_THREADS (a positive
     /// integer; above 2 counts as 2)
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=2))]

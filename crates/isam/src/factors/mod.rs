@@ -112,6 +112,14 @@ pub trait Factor: AsAny + CloneFactor + Debug + Send + Sync {
     fn inner(&self) -> Option<&dyn Factor> {
         None
     }
+    /// Whether this factor's [`Factor::error`] gains from running on another thread beside other
+    /// factors' (the batch linearizations split a large graph's factors over two threads,
+    /// [`crate::sparse::parallel`]). Default `true`; a factor whose evaluation holds a global lock
+    /// (a Python callback holds the interpreter's) says `false`, and graphs holding it are
+    /// linearized on one thread.
+    fn linearizes_concurrently(&self) -> bool {
+        true
+    }
 }
 
 /// A landmark back-projected from a pose and a measurement ([`Factor::back_projection`]).

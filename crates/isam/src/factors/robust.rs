@@ -169,6 +169,9 @@ impl Factor for Robust {
     fn inner(&self) -> Option<&dyn Factor> {
         Some(self.inner.as_ref())
     }
+    fn linearizes_concurrently(&self) -> bool {
+        self.inner.linearizes_concurrently()
+    }
     fn robust_kernel(&self) -> Option<RobustKernel> {
         Some(self.kernel)
     }

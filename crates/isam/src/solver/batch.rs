@@ -65,11 +65,38 @@ pub(crate) fn order(graph: &FactorGraph, last: &[usize]) -> Result<Ordering> {
     colamd(graph.num_variables(), graph.patterns(), last)
 }
 
-/// Linearize every factor at `x`.
+/// Graphs with at least this many factors are linearized on two threads (when the setting allows
+/// two, [`crate::sparse::parallel`], and every factor [`Factor::linearizes_concurrently`]):
+/// starting the second thread costs about as much as linearizing a few hundred factors.
+///
+/// [`Factor::linearizes_concurrently`]: crate::factors::Factor::linearizes_concurrently
+const MIN_FACTORS_FOR_TWO_THREADS: usize = 1000;
+
+/// Linearize every factor at `x`: the first half of the factors on this thread and the second on
+/// another when the graph is large (each factor's linearization is the same on either thread). An
+/// error is the first factor's that fails, as on one thread.
 pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<Linearization>> {
+    linearize_all_on(graph, x, crate::sparse::parallel::threads())
+}
+
+/// [`linearize_all`] on up to `threads` threads.
+fn linearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize) -> Result<Vec<Linearization>> {
+    let n = graph.num_factors();
+    if threads > 1 && n >= MIN_FACTORS_FOR_TWO_THREADS && (0..n).all(|f| graph.factor(f).linearizes_concurrently()) {
+        let half = n / 2;
+        let (first, second) = crate::sparse::parallel::both(threads, || linearize_range(graph, x, 0..half), || linearize_range(graph, x, half..n));
+        let mut out = first?;
+        out.extend(second?);
+        return Ok(out);
+    }
+    linearize_range(graph, x, 0..n)
+}
+
+/// Linearize the factors `factors` at `x`, in order.
+fn linearize_range(graph: &FactorGraph, x: &[Variable], factors: std::ops::Range<usize>) -> Result<Vec<Linearization>> {
     let mut vars: Vec<&Variable> = Vec::new();
-    let mut out = Vec::with_capacity(graph.num_factors());
-    for f in 0..graph.num_factors() {
+    let mut out = Vec::with_capacity(factors.len());
+    for f in factors {
         vars.clear();
         vars.extend(graph.factor_variables(f).iter().map(|&v| &x[v]));
         out.push(crate::factors::linearize(graph.factor(f), &vars)?);
@@ -469,4 +496,62 @@ pub(crate) fn optimize_indexed(
     stats.phase_seconds = phases;
     stats.seconds = start.elapsed().as_secs_f64();
     Ok((x, stats, r, ordering))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::{BetweenPose2, Prior};
+    use crate::geometry::{Point2, Point3, Pose2};
+    use crate::key::Key;
+    use crate::noise::Gaussian;
+    use crate::testing::Rng;
+    use crate::values::VariableKind;
+
+    /// A chain of `n` poses with a loop closure every 10, and random values.
+    fn chain(n: u64) -> (FactorGraph, Vec<Variable>) {
+        let mut rng = Rng::new(11);
+        let mut g = FactorGraph::new();
+        let noise = Gaussian::isotropic(3, 0.1).unwrap();
+        for i in 0..n {
+            g.add_variable(Key::pose(i), VariableKind::of::<Pose2>()).unwrap();
+        }
+        g.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
+        for i in 1..n {
+            g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 1), Key::pose(i), Pose2::new(1.0, 0.1, 0.05), noise.clone()).unwrap())).unwrap();
+            if i % 10 == 0 {
+                g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 10), Key::pose(i), Pose2::new(9.0, 1.0, 0.5), noise.clone()).unwrap())).unwrap();
+            }
+        }
+        let x = (0..n).map(|_| Variable::new(Pose2::new(rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)))).collect();
+        (g, x)
+    }
+
+    #[test]
+    fn two_threads_linearize_every_factor_as_one_does() {
+        let (g, x) = chain(1500);
+        assert!(g.num_factors() >= MIN_FACTORS_FOR_TWO_THREADS);
+        let one = linearize_all_on(&g, &x, 1).unwrap();
+        let two = linearize_all_on(&g, &x, 2).unwrap();
+        assert_eq!(one.len(), g.num_factors());
+        assert_eq!(one.len(), two.len());
+        for (a, b) in one.iter().zip(&two) {
+            assert_eq!((a.rows, &a.blocks, &a.rhs), (b.rows, &b.blocks, &b.rhs));
+        }
+    }
+
+    #[test]
+    fn the_error_of_a_split_linearization_is_the_first_failing_factors() {
+        let (g, mut x) = chain(1500);
+        // a landmark's value where a pose belongs: the factors on it cannot be linearized
+        x[1200] = Variable::new(Point2::new(0.0, 0.0));
+        let one = linearize_all_on(&g, &x, 1).unwrap_err().to_string();
+        assert_eq!(linearize_all_on(&g, &x, 2).unwrap_err().to_string(), one);
+        // a failure in the first half as well (of another kind, to tell the two apart): that one is
+        // reported, on one thread or two
+        x[100] = Variable::new(Point3::new(0.0, 0.0, 0.0));
+        let first = linearize_all_on(&g, &x, 1).unwrap_err().to_string();
+        assert_ne!(first, one, "{first}");
+        assert_eq!(linearize_all_on(&g, &x, 2).unwrap_err().to_string(), first);
+    }
 }

@@ -1,9 +1,13 @@
 //! How many threads the numeric kernels may use (beyond the paper).
 //!
-//! Only the numeric phase of the batch Cholesky (paper II-B, the batch steps of IV-A) uses a
-//! second thread: for the second subtree of its elimination tree, and for half of the updates the
-//! subtrees send to the top of the tree (module `split`). Its result does not depend on the number
-//! of threads, bit for bit, so this is a setting of speed only. (Running the COLAMD ordering beside
+//! Two kernels use a second thread. The numeric phase of the batch Cholesky (paper II-B, the batch
+//! steps of IV-A): for the second subtree of its elimination tree, and for half of the updates the
+//! subtrees send to the top of the tree (module `split`). And the linearization of every factor
+//! of a large graph in a batch iteration or batch step (the second half of the factors; module
+//! `solver::batch`). Neither result depends on the number of threads, bit for bit, so this is a
+//! setting of speed only. (A back-substitution split over the same subtrees was measured too, and
+//! was slower: it streams R once, at one multiply-add per value read, and two threads only share
+//! the memory bandwidth; `bench/results.md`.) (Running the COLAMD ordering beside
 //! the relinearization of a batch step was measured too, and was not faster: Victoria Park +2.5%,
 //! city trees +7%, Manhattan -1%, interleaved medians of 9.)
 //!
