@@ -191,7 +191,7 @@ pub use crate::sparse::LinearizedRows as Linearization;
 pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Linearization> {
     let rows = factor.dim();
     let mut blocks: Vec<Vec<f64>> = variables.iter().map(|v| vec![0.0; rows * v.dim()]).collect();
-    let mut e = factor.error(variables, Some(&mut blocks))?;
+    let mut e = factor.error(variables, Some(&mut blocks)).map_err(|e| naming_keys(factor, e))?;
     check_error_len(factor, &e)?;
     let noise = factor.noise();
     noise.whiten_in_place(&mut e);
@@ -221,7 +221,7 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
 
 /// The whitened squared error ||S e(x)||² of one factor.
 pub fn chi2(factor: &dyn Factor, variables: &[&Variable]) -> Result<f64> {
-    let mut e = factor.error(variables, None)?;
+    let mut e = factor.error(variables, None).map_err(|e| naming_keys(factor, e))?;
     check_error_len(factor, &e)?;
     factor.noise().whiten_in_place(&mut e);
     Ok(e.iter().map(|x| x * x).sum())
@@ -246,6 +246,19 @@ fn check_error_len(factor: &dyn Factor, e: &[f64]) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// An input error of `factor`'s evaluation with the factor's variables named (a factor's own
+/// messages say which of its variables, by index, is wrong; among thousands of factors of a kind
+/// the reader needs the keys).
+fn naming_keys(factor: &dyn Factor, error: Error) -> Error {
+    match error {
+        Error::InvalidInput(message) => {
+            let keys: Vec<String> = factor.keys().iter().map(|k| k.to_string()).collect();
+            Error::InvalidInput(format!("{message} (the factor on {})", keys.join(", ")))
+        }
+        other => other,
+    }
 }
 
 /// Variable `index` of factor `factor` as a `T`, or an error naming both kinds.

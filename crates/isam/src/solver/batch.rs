@@ -552,6 +552,9 @@ mod tests {
         x[100] = Variable::new(Point3::new(0.0, 0.0, 0.0));
         let first = linearize_all_on(&g, &x, 1).unwrap_err().to_string();
         assert_ne!(first, one, "{first}");
+        // (the message names the factor's variables)
+        assert!(one.contains("must be a Pose2, got a Point2") && one.contains("the factor on x1199, x1200"), "{one}");
+        assert!(first.contains("got a Point3") && first.contains("the factor on x99, x100"), "{first}");
         assert_eq!(linearize_all_on(&g, &x, 2).unwrap_err().to_string(), first);
     }
 }
