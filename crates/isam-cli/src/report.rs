@@ -25,26 +25,30 @@ fn header(s: &RunStats) {
     );
 }
 
-/// What stopped a batch optimizer, as a reader wants it.
-fn stop_sentence(b: &isam::solver::BatchStats) -> String {
+/// What stopped a batch optimizer, as a reader wants it; `from_incremental` when the run started
+/// from iSAM's estimate (`--init incremental`, then not suggested again).
+fn stop_sentence(b: &isam::solver::BatchStats, from_incremental: bool) -> String {
     use isam::solver::StopReason::*;
     match b.stop_reason {
         AbsoluteTolerance => "converged (chi2 below the absolute tolerance)".into(),
         RelativeDecrease => "converged (relative decrease below tolerance)".into(),
         StepSize => "converged (step below tolerance)".into(),
         ZeroGradient => "converged (zero gradient)".into(),
-        MaxIterations if oscillates(&b.chi2_history) => {
-            "NOT converged: iteration limit reached with chi2 still going up and down (the steps overshoot from these initial values: try --method dogleg or --method lm, or --init incremental)".into()
-        }
+        MaxIterations if oscillates(b.initial_chi2, &b.chi2_history) => format!(
+            "NOT converged: iteration limit reached with chi2 still going up and down (the steps overshoot from these initial values: try --method dogleg or --method lm{})",
+            if from_incremental { "" } else { ", or --init incremental" }
+        ),
         MaxIterations => "NOT converged: iteration limit reached (raise --max-iterations)".into(),
         NoDecrease => "NOT converged: stalled, no step lowers chi2 (try --init chordal or another --method)".into(),
     }
 }
 
-/// Whether chi2 rose in any of the last iterations (Gauss-Newton takes every step: an iterate
-/// that keeps overshooting goes up and down instead of settling).
-fn oscillates(history: &[f64]) -> bool {
-    history[history.len().saturating_sub(OSCILLATION_WINDOW + 1)..].windows(2).any(|w| w[1] > w[0])
+/// Whether chi2 rose in any of the last iterations, from `initial` through `history` (only
+/// Gauss-Newton takes a step that raises chi2, while LM and dog leg reject those; an iterate that
+/// keeps overshooting goes up and down instead of settling).
+fn oscillates(initial: f64, history: &[f64]) -> bool {
+    let chi2: Vec<f64> = std::iter::once(initial).chain(history.iter().copied()).collect();
+    chi2[chi2.len().saturating_sub(OSCILLATION_WINDOW + 1)..].windows(2).any(|w| w[1] > w[0])
 }
 
 /// Iterations [`oscillates`] looks back over.
@@ -62,7 +66,7 @@ pub fn print_batch(run: &BatchRun) {
         "batch {}: {} iterations, {}, chi2 {:.6} -> {:.6}, normalized chi2 {:.6}",
         s.method.map_or("isam", |m| m.name()),
         s.iterations,
-        stop_sentence(&run.batch),
+        stop_sentence(&run.batch, s.initialization == Some(isam::runner::Initialization::Incremental)),
         s.initial_chi2.unwrap_or(f64::NAN),
         s.chi2,
         s.normalized_chi2
@@ -73,10 +77,12 @@ pub fn print_batch(run: &BatchRun) {
         s.nnz_r, s.total_seconds, s.read_seconds, p.linearize, p.ordering, p.factor, p.solve
     );
     if s.normalized_chi2 > POOR_FIT_NORMALIZED_CHI2 {
-        println!(
-            "note: normalized chi2 {:.1} is far above 1, so the result is likely a poor local minimum (or the noise models are too tight); --init incremental starts from iSAM's estimate, which is closer on problems whose dead reckoning drifts",
-            s.normalized_chi2
-        );
+        let hint = if s.initialization == Some(isam::runner::Initialization::Incremental) {
+            ""
+        } else {
+            "; --init incremental starts from iSAM's estimate, which is closer on problems whose dead reckoning drifts"
+        };
+        println!("note: normalized chi2 {:.1} is far above 1, so the result is likely a poor local minimum (or the noise models are too tight){hint}", s.normalized_chi2);
     }
     accuracy(s);
 }

@@ -112,11 +112,12 @@ pub trait Factor: AsAny + CloneFactor + Debug + Send + Sync {
     fn inner(&self) -> Option<&dyn Factor> {
         None
     }
-    /// Whether this factor's [`Factor::error`] gains from running on another thread beside other
-    /// factors' (the batch linearizations split a large graph's factors over two threads,
-    /// [`crate::sparse::parallel`]). Default `true`; a factor whose evaluation holds a global lock
-    /// (a Python callback holds the interpreter's) says `false`, and graphs holding it are
-    /// linearized on one thread.
+    /// Whether this factor's [`Factor::error`] may run on another thread beside other factors'
+    /// (the batch linearizations split a large graph's factors over two threads,
+    /// [`crate::sparse::parallel`]). Default `true`. A factor says `false` when its evaluation
+    /// holds a global lock or must run on the caller's thread (thread-local state), and graphs
+    /// holding it are linearized on one thread: a Python callback holds the interpreter's lock,
+    /// and the exception it raises is kept for the calling thread.
     fn linearizes_concurrently(&self) -> bool {
         true
     }
@@ -192,7 +193,7 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
     let rows = factor.dim();
     let mut blocks: Vec<Vec<f64>> = variables.iter().map(|v| vec![0.0; rows * v.dim()]).collect();
     let mut e = factor.error(variables, Some(&mut blocks)).map_err(|e| naming_keys(factor, e))?;
-    check_error_len(factor, &e)?;
+    check_error_len(factor, &e).map_err(|e| naming_keys(factor, e))?;
     let noise = factor.noise();
     noise.whiten_in_place(&mut e);
     for (block, v) in blocks.iter_mut().zip(variables) {
@@ -222,7 +223,7 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
 /// The whitened squared error ||S e(x)||² of one factor.
 pub fn chi2(factor: &dyn Factor, variables: &[&Variable]) -> Result<f64> {
     let mut e = factor.error(variables, None).map_err(|e| naming_keys(factor, e))?;
-    check_error_len(factor, &e)?;
+    check_error_len(factor, &e).map_err(|e| naming_keys(factor, e))?;
     factor.noise().whiten_in_place(&mut e);
     Ok(e.iter().map(|x| x * x).sum())
 }
@@ -254,8 +255,13 @@ fn check_error_len(factor: &dyn Factor, e: &[f64]) -> Result<()> {
 fn naming_keys(factor: &dyn Factor, error: Error) -> Error {
     match error {
         Error::InvalidInput(message) => {
-            let keys: Vec<String> = factor.keys().iter().map(|k| k.to_string()).collect();
-            Error::InvalidInput(format!("{message} (the factor on {})", keys.join(", ")))
+            let keys = factor.keys().iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ");
+            // (a custom factor's messages may name them already)
+            if message.contains(&format!("on {keys}")) {
+                Error::InvalidInput(message)
+            } else {
+                Error::InvalidInput(format!("{message} (the factor on {keys})"))
+            }
         }
         other => other,
     }

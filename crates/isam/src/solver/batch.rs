@@ -82,7 +82,7 @@ pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<L
 /// [`linearize_all`] on up to `threads` threads.
 fn linearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize) -> Result<Vec<Linearization>> {
     let n = graph.num_factors();
-    if threads > 1 && n >= MIN_FACTORS_FOR_TWO_THREADS && (0..n).all(|f| graph.factor(f).linearizes_concurrently()) {
+    if splits_linearization(graph, threads) {
         let half = n / 2;
         let (first, second) = crate::sparse::parallel::both(threads, || linearize_range(graph, x, 0..half), || linearize_range(graph, x, half..n));
         let mut out = first?;
@@ -90,6 +90,12 @@ fn linearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize) -> Resu
         return Ok(out);
     }
     linearize_range(graph, x, 0..n)
+}
+
+/// Whether [`linearize_all`] on up to `threads` threads splits the factors of `graph` over two.
+fn splits_linearization(graph: &FactorGraph, threads: usize) -> bool {
+    let n = graph.num_factors();
+    threads > 1 && n >= MIN_FACTORS_FOR_TWO_THREADS && (0..n).all(|f| graph.factor(f).linearizes_concurrently())
 }
 
 /// Linearize the factors `factors` at `x`, in order.
@@ -501,28 +507,13 @@ pub(crate) fn optimize_indexed(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factors::{BetweenPose2, Prior};
     use crate::geometry::{Point2, Point3, Pose2};
-    use crate::key::Key;
-    use crate::noise::Gaussian;
     use crate::testing::Rng;
-    use crate::values::VariableKind;
 
     /// A chain of `n` poses with a loop closure every 10, and random values.
     fn chain(n: u64) -> (FactorGraph, Vec<Variable>) {
         let mut rng = Rng::new(11);
-        let mut g = FactorGraph::new();
-        let noise = Gaussian::isotropic(3, 0.1).unwrap();
-        for i in 0..n {
-            g.add_variable(Key::pose(i), VariableKind::of::<Pose2>()).unwrap();
-        }
-        g.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
-        for i in 1..n {
-            g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 1), Key::pose(i), Pose2::new(1.0, 0.1, 0.05), noise.clone()).unwrap())).unwrap();
-            if i % 10 == 0 {
-                g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 10), Key::pose(i), Pose2::new(9.0, 1.0, 0.5), noise.clone()).unwrap())).unwrap();
-            }
-        }
+        let g = super::super::system::tests::chain_with_loops(n, 10);
         let x = (0..n).map(|_| Variable::new(Pose2::new(rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)))).collect();
         (g, x)
     }
@@ -530,13 +521,49 @@ mod tests {
     #[test]
     fn two_threads_linearize_every_factor_as_one_does() {
         let (g, x) = chain(1500);
-        assert!(g.num_factors() >= MIN_FACTORS_FOR_TWO_THREADS);
+        assert!(splits_linearization(&g, 2) && !splits_linearization(&g, 1));
         let one = linearize_all_on(&g, &x, 1).unwrap();
         let two = linearize_all_on(&g, &x, 2).unwrap();
         assert_eq!(one.len(), g.num_factors());
         assert_eq!(one.len(), two.len());
         for (a, b) in one.iter().zip(&two) {
             assert_eq!((a.rows, &a.blocks, &a.rhs), (b.rows, &b.blocks, &b.rhs));
+        }
+    }
+
+    /// A between factor that must be evaluated on the caller's thread.
+    #[derive(Clone, Debug)]
+    struct CallerThreadOnly(crate::factors::BetweenPose2);
+
+    impl crate::factors::Factor for CallerThreadOnly {
+        fn keys(&self) -> &[crate::key::Key] {
+            self.0.keys()
+        }
+        fn noise(&self) -> &crate::noise::Gaussian {
+            self.0.noise()
+        }
+        fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
+            self.0.error(variables, jacobians)
+        }
+        fn name(&self) -> &str {
+            "CallerThreadOnly"
+        }
+        fn linearizes_concurrently(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn one_factor_that_must_stay_on_the_callers_thread_keeps_the_graph_on_one() {
+        use crate::factors::{BetweenPose2, Factor, Robust, RobustKernel};
+        use crate::key::Key;
+        let noise = crate::noise::Gaussian::isotropic(3, 0.1).unwrap();
+        let between = || BetweenPose2::new(Key::pose(0), Key::pose(1), Pose2::new(1.0, 0.0, 0.0), noise.clone()).unwrap();
+        for extra in [Box::new(CallerThreadOnly(between())) as Box<dyn Factor>, Box::new(Robust::new(Box::new(CallerThreadOnly(between())), RobustKernel::Huber(1.0)).unwrap())] {
+            let (mut g, _) = chain(1500);
+            assert!(splits_linearization(&g, 2));
+            g.add_factor(extra).unwrap();
+            assert!(!splits_linearization(&g, 2));
         }
     }
 

@@ -94,7 +94,8 @@ pub struct BatchStats {
     /// Seconds in total.
     pub seconds: f64,
     /// Seconds by phase: linearize, ordering, factor, solve (the rest of `seconds` is the steps'
-    /// arithmetic: retraction, gradients).
+    /// arithmetic: placing the factors in the ordering, retraction, gradients, LM's damping
+    /// diagonal, dog leg's products with A).
     #[serde(default)]
     pub phase_seconds: PhaseSeconds,
 }

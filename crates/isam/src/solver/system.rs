@@ -228,13 +228,19 @@ pub(crate) fn placed_positions(graph: &FactorGraph, position: &[usize]) -> Vec<V
 
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::factors::{BetweenPose2, Prior};
     use crate::geometry::Pose2;
     use crate::noise::Gaussian;
 
     fn chain(n: u64) -> FactorGraph {
+        chain_with_loops(n, 0)
+    }
+
+    /// A chain of `n` Pose2 variables: a prior on the first, odometry between neighbours, and a
+    /// loop closure from pose i - `loop_every` to pose i at every multiple of `loop_every` (0: none).
+    pub(crate) fn chain_with_loops(n: u64, loop_every: u64) -> FactorGraph {
         let mut g = FactorGraph::new();
         let noise = Gaussian::isotropic(3, 0.1).unwrap();
         for i in 0..n {
@@ -242,7 +248,11 @@ mod tests {
         }
         g.add_factor(Box::new(Prior::new(Key::pose(0), Pose2::new(0.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
         for i in 1..n {
-            g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 1), Key::pose(i), Pose2::new(1.0, 0.0, 0.0), noise.clone()).unwrap())).unwrap();
+            g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - 1), Key::pose(i), Pose2::new(1.0, 0.1, 0.05), noise.clone()).unwrap())).unwrap();
+            if loop_every > 0 && i % loop_every == 0 {
+                let closure = Pose2::new(9.0, 1.0, 0.5);
+                g.add_factor(Box::new(BetweenPose2::new(Key::pose(i - loop_every), Key::pose(i), closure, noise.clone()).unwrap())).unwrap();
+            }
         }
         g
     }
