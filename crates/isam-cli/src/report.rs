@@ -61,12 +61,13 @@ const POOR_FIT_NORMALIZED_CHI2: f64 = 10.0;
 /// Summary of a batch run.
 pub fn print_batch(run: &BatchRun) {
     let s = &run.stats;
+    let from_incremental = s.initialization == Some(isam::runner::Initialization::Incremental);
     header(s);
     println!(
         "batch {}: {} iterations, {}, chi2 {:.6} -> {:.6}, normalized chi2 {:.6}",
         s.method.map_or("isam", |m| m.name()),
         s.iterations,
-        stop_sentence(&run.batch, s.initialization == Some(isam::runner::Initialization::Incremental)),
+        stop_sentence(&run.batch, from_incremental),
         s.initial_chi2.unwrap_or(f64::NAN),
         s.chi2,
         s.normalized_chi2
@@ -77,7 +78,7 @@ pub fn print_batch(run: &BatchRun) {
         s.nnz_r, s.total_seconds, s.read_seconds, p.linearize, p.ordering, p.factor, p.solve
     );
     if s.normalized_chi2 > POOR_FIT_NORMALIZED_CHI2 {
-        let hint = if s.initialization == Some(isam::runner::Initialization::Incremental) {
+        let hint = if from_incremental {
             ""
         } else {
             "; --init incremental starts from iSAM's estimate, which is closer on problems whose dead reckoning drifts"
