@@ -145,7 +145,7 @@ impl Factor {
     ) -> PyResult<Bound<'py, PyAny>> {
         let vars = self.gather(values)?;
         let refs: Vec<&Variable> = vars.iter().collect();
-        Ok(array1(py, self.inner.as_dyn().error(&refs, None).py()?))
+        Ok(array1(py, isam::factors::evaluate(self.inner.as_dyn(), &refs, None).py()?))
     }
     /// The whitened error S (h(x) - z).
     fn whitened_error<'py>(
@@ -155,7 +155,7 @@ impl Factor {
     ) -> PyResult<Bound<'py, PyAny>> {
         let vars = self.gather(values)?;
         let refs: Vec<&Variable> = vars.iter().collect();
-        let mut e = self.inner.as_dyn().error(&refs, None).py()?;
+        let mut e = isam::factors::evaluate(self.inner.as_dyn(), &refs, None).py()?;
         self.inner.as_dyn().noise().whiten_in_place(&mut e);
         Ok(array1(py, e))
     }
@@ -167,7 +167,7 @@ impl Factor {
         let refs: Vec<&Variable> = vars.iter().collect();
         let rows = self.inner.as_dyn().dim();
         let mut blocks: Vec<Vec<f64>> = refs.iter().map(|v| vec![0.0; rows * v.dim()]).collect();
-        self.inner.as_dyn().error(&refs, Some(&mut blocks)).py()?;
+        isam::factors::evaluate(self.inner.as_dyn(), &refs, Some(&mut blocks)).py()?;
         blocks
             .into_iter()
             .zip(&refs)

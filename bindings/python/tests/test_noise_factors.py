@@ -92,6 +92,14 @@ def test_factors_attributes_and_errors():
     assert "BetweenPose2(x0, x1)" == repr(between)
 
 
+def test_evaluating_a_factor_on_values_of_the_wrong_kind_names_its_variables():
+    between = isam.BetweenFactorPose2(isam.X(0), isam.L(0), isam.Pose2(), N3)
+    values = {isam.X(0): isam.Pose2(), isam.L(0): np.array([3.0, 4.0])}
+    for evaluate in (between.error, between.whitened_error, between.jacobians, between.chi2):
+        with pytest.raises(isam.InvalidInputError, match=r"must be a Pose2, got a Point2 \(the factor on x0, l0\)"):
+            evaluate(values)
+
+
 def test_factor_construction_errors():
     with pytest.raises(isam.InvalidInputError, match="dimension 3"):
         isam.PriorFactor(isam.X(0), isam.Pose2(), N2)

@@ -188,12 +188,20 @@ pub(crate) fn record_keys(kind: &str, keys: &[Key], n: usize) -> Result<()> {
 /// type lives in [`crate::sparse`] (rows and numbers only, so that sparse imports nothing above it).
 pub use crate::sparse::LinearizedRows as Linearization;
 
+/// The error e(x) = h(x) − z of `factor` at `variables` (and its Jacobians into `jacobians`, when
+/// given), checked: an error whose length is not the noise model's dimension is an input error, and
+/// an input error names the factor's variables (see [`Factor::error`]). What the solver evaluates.
+pub fn evaluate(factor: &dyn Factor, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
+    let e = factor.error(variables, jacobians).map_err(|e| naming_keys(factor, e))?;
+    check_error_len(factor, &e).map_err(|e| naming_keys(factor, e))?;
+    Ok(e)
+}
+
 /// Linearize a factor at `variables`: whitened Jacobians and -S e. Non-finite results are an error.
 pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Linearization> {
     let rows = factor.dim();
     let mut blocks: Vec<Vec<f64>> = variables.iter().map(|v| vec![0.0; rows * v.dim()]).collect();
-    let mut e = factor.error(variables, Some(&mut blocks)).map_err(|e| naming_keys(factor, e))?;
-    check_error_len(factor, &e).map_err(|e| naming_keys(factor, e))?;
+    let mut e = evaluate(factor, variables, Some(&mut blocks))?;
     let noise = factor.noise();
     noise.whiten_in_place(&mut e);
     for (block, v) in blocks.iter_mut().zip(variables) {
@@ -212,9 +220,9 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
     rhs.iter_mut().for_each(|x| *x = -*x);
     if rhs.iter().chain(blocks.iter().flatten()).any(|x| !x.is_finite()) {
         return Err(Error::Numerical(format!(
-            "factor {} on {:?} linearizes to non-finite values",
+            "factor {} on {} linearizes to non-finite values",
             factor.name(),
-            factor.keys()
+            factor.keys().iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ")
         )));
     }
     Ok(Linearization { rows, blocks, rhs })
@@ -222,8 +230,7 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
 
 /// The whitened squared error ||S e(x)||² of one factor.
 pub fn chi2(factor: &dyn Factor, variables: &[&Variable]) -> Result<f64> {
-    let mut e = factor.error(variables, None).map_err(|e| naming_keys(factor, e))?;
-    check_error_len(factor, &e).map_err(|e| naming_keys(factor, e))?;
+    let mut e = evaluate(factor, variables, None)?;
     factor.noise().whiten_in_place(&mut e);
     Ok(e.iter().map(|x| x * x).sum())
 }
@@ -335,5 +342,47 @@ pub(crate) mod test_support {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Point2, Pose2};
+
+    /// A between factor whose error has one entry too few.
+    #[derive(Clone, Debug)]
+    struct ShortError(BetweenPose2);
+
+    impl Factor for ShortError {
+        fn keys(&self) -> &[Key] {
+            self.0.keys()
+        }
+        fn noise(&self) -> &Gaussian {
+            self.0.noise()
+        }
+        fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
+            let mut e = self.0.error(variables, jacobians)?;
+            e.pop();
+            Ok(e)
+        }
+        fn name(&self) -> &str {
+            "ShortError"
+        }
+    }
+
+    #[test]
+    fn evaluate_checks_the_error_and_names_the_factors_variables() {
+        let noise = Gaussian::isotropic(3, 0.1).unwrap();
+        let between = BetweenPose2::new(Key::pose(3), Key::pose(4), Pose2::new(1.0, 0.0, 0.0), noise).unwrap();
+        let (a, b) = (Variable::new(Pose2::new(0.0, 0.0, 0.0)), Variable::new(Pose2::new(1.0, 0.5, 0.1)));
+        let e = evaluate(&between, &[&a, &b], None).unwrap();
+        assert_eq!(e, between.error(&[&a, &b], None).unwrap());
+        let point = Variable::new(Point2::new(1.0, 2.0));
+        let wrong = evaluate(&between, &[&a, &point], None).unwrap_err().to_string();
+        assert!(wrong.contains("must be a Pose2, got a Point2") && wrong.ends_with("(the factor on x3, x4)"), "{wrong}");
+        let short = evaluate(&ShortError(between), &[&a, &b], None).unwrap_err().to_string();
+        assert!(short.contains("ShortError returned an error of length 2 but its noise model has dimension 3"), "{short}");
+        assert!(short.ends_with("(the factor on x3, x4)"), "{short}");
     }
 }

@@ -94,7 +94,7 @@ impl Problem {
                 })
                 .collect::<Result<_>>()?;
             // (a numerical failure at the saved point, e.g. a landmark on its pose, is not damage)
-            if let Err(e @ Error::InvalidInput(_)) = factor.error(&vars, None) {
+            if let Err(e @ Error::InvalidInput(_)) = crate::factors::evaluate(factor.as_ref(), &vars, None) {
                 return Err(Error::InvalidInput(format!("factor {i}: {e}")));
             }
             problem.graph.add_factor(factor).map_err(|e| Error::InvalidInput(format!("factor {i}: {e}")))?;
