@@ -88,6 +88,9 @@ pub fn print_batch(run: &BatchRun) {
     accuracy(s);
 }
 
+/// Association agreement with the file's ids below which the summary explains what can cause it.
+const LOW_AGREEMENT: f64 = 0.8;
+
 /// Summary of an incremental run.
 pub fn print_incremental(run: &IncrementalRun) {
     let s = &run.stats;
@@ -106,6 +109,12 @@ pub fn print_incremental(run: &IncrementalRun) {
             "association: {associated} measurements associated, {created} landmarks created, {rejected} rejected; agreement with the file's ids {agreement:.4}; {:.3} s deciding",
             a.seconds.iter().sum::<f64>()
         );
+        if agreement < LOW_AGREEMENT {
+            println!(
+                "note: only {:.0}% of the measurements go to the landmark the file's ids give them: either the noise model is too confident for the loop closures (re-observations fall outside the gate and start duplicate landmarks: try --gate 0.9999, a larger --covariance-scale, or a recalibrated odometry noise), or the landmarks are ambiguous at the uncertainty of the pose (a regular grid of trees); README, \"Real data with the ids hidden\"",
+                100.0 * agreement
+            );
+        }
     }
     let p = &s.phase_seconds;
     println!(

@@ -65,3 +65,35 @@ fn simulate_refuses_arguments_a_scenario_cannot_use() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_low_agreement_with_the_files_ids_is_explained_in_the_summary() {
+    let bin = env!("CARGO_BIN_EXE_isam");
+    let dir = dir("agreement");
+    let out = dir.join("loop.txt");
+    let status = Command::new(bin).args(["simulate", "loop", "-q", "--poses", "120", "--landmarks", "60", "--seed", "2", "--out"]).arg(&out).status().unwrap();
+    assert!(status.success());
+    let summary = |path: &PathBuf| {
+        let run = Command::new(bin).args(["run", "--associate", "ml"]).arg(path).output().unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        String::from_utf8(run.stdout).unwrap()
+    };
+    // the simulator's ids are its truth: association agrees with them, no note
+    let agreeing = summary(&out);
+    assert!(agreeing.contains("agreement with the file's ids") && !agreeing.contains("note:"), "{agreeing}");
+    // the same measurements, each under an id of its own: the decisions cannot agree with them
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut relabelled = String::new();
+    for (n, line) in text.lines().enumerate() {
+        let mut fields: Vec<String> = line.split_whitespace().map(str::to_string).collect();
+        if fields.first().map(String::as_str) == Some("LANDMARK") {
+            fields[2] = (100_000 + n).to_string();
+        }
+        relabelled.push_str(&fields.join(" "));
+        relabelled.push('\n');
+    }
+    let scrambled = dir.join("scrambled.txt");
+    std::fs::write(&scrambled, relabelled).unwrap();
+    let disagreeing = summary(&scrambled);
+    assert!(disagreeing.contains("note: only") && disagreeing.contains("Real data with the ids hidden"), "{disagreeing}");
+}
