@@ -4,12 +4,18 @@
 The bundled file's odometry is too confident in its heading for the file's loop closures (README,
 "Real data with the ids hidden"). This script divides the heading entry r33 of every ODOMETRY
 record's square-root information matrix by each factor given (sigma_theta times the factor, x and
-y unchanged; the bundled file's r12, r13, r23 are 0), writes the recalibrated file to a temporary
-directory, and runs `isam run FILE --associate ml --stats S -q` on it, then the same file with known
-ids. It prints a Markdown table: factor, landmarks, rejected, agreement with the file's ids,
-normalized chi2 with association and with known ids, and both times.
+y unchanged; the bundled file's r12, r13, r23 are 0), optionally adds `--heading-offset` radians to
+every odometry heading (a bias correction), writes the recalibrated file to a temporary directory,
+and runs `isam run FILE --associate ml --stats S -q` on it, then the same file with known ids. It
+prints a Markdown table: factor, heading offset, landmarks, rejected, agreement with the file's
+ids, normalized chi2 with association and with known ids, and both times.
 
-    bench/vp_heading_calibration.py [--factors 1,5,8,9,10,11,12] [--mode ml] [--gate 0.99]
+`--residuals` instead prints the odometry residuals of the known-id solution of the bundled file
+(prediction minus measurement, per component: mean, standard deviation, the model's sigma, and the
+heading's mean over each 1000 steps), which show the heading's bias.
+
+    bench/vp_heading_calibration.py [--factors 1,5,8,9,10,11,12] [--heading-offset 0] [--mode ml] [--gate 0.99]
+    bench/vp_heading_calibration.py --residuals
 
 Build first (`cargo build --release`). Reads only datasets/victoriaPark.txt.
 """
@@ -41,12 +47,12 @@ def odometry(src):
 def recalibrate(src, dst, factor, heading_offset=0.0):
     """Copy `src` to `dst` with r33 of each ODOMETRY record divided by `factor` and
     `heading_offset` added to its heading."""
+    records = dict(odometry(src))
     with open(src) as f, open(dst, 'w') as out:
         for number, line in enumerate(f, 1):
-            t = line.split()
-            if t and t[0] == 'ODOMETRY':
-                if len(t) != 12:
-                    sys.exit('%s:%d: an ODOMETRY record has %d fields, expected 12' % (src, number, len(t)))
+            t = records.get(number)
+            if t is not None:
+                t = list(t)
                 t[5] = repr(float(t[5]) + heading_offset)
                 t[11] = repr(float(t[11]) / factor)
                 line = ' '.join(t) + '\n'
@@ -82,6 +88,7 @@ def residuals():
     print('known-id solution of %s, %d odometry records: prediction minus measurement' % (os.path.basename(DATASET), n))
     print('| component | mean | standard deviation | model sigma |')
     print('|---|---|---|---|')
+    # (every ODOMETRY record of the bundled file has the same square-root information matrix)
     first = next(odometry(DATASET))[1]
     for k, name in enumerate(['x (m)', 'y (m)', 'heading (rad)']):
         values = [r[k] for r in rows]
@@ -116,6 +123,8 @@ def main():
     if not os.path.exists(ISAM_BIN):
         sys.exit('%s is missing: run `cargo build --release` first' % ISAM_BIN)
     if args.residuals:
+        if args.heading_offset != 0.0:
+            sys.exit('--residuals reads the bundled file as it is: drop --heading-offset')
         residuals()
         return
     if not math.isfinite(args.heading_offset):
@@ -126,16 +135,16 @@ def main():
         sys.exit('--factors must be numbers separated by commas, got %r' % args.factors)
     if not factors or any(not f > 0 for f in factors):
         sys.exit('--factors must be positive numbers')
-    print('| heading noise x | landmarks (file: 151) | rejected | agreement | normalized chi2 | known ids: normalized chi2 | seconds | known ids: seconds |')
-    print('|---|---|---|---|---|---|---|---|')
+    print('| heading noise x | heading offset rad | landmarks (file: 151) | rejected | agreement | normalized chi2 | known ids: normalized chi2 | seconds | known ids: seconds |')
+    print('|---|---|---|---|---|---|---|---|---|')
     with tempfile.TemporaryDirectory() as tmp:
         for factor in factors:
             path = os.path.join(tmp, 'victoriaPark_heading%g.txt' % factor)
             recalibrate(DATASET, path, factor, args.heading_offset)
             a = stats(path, ['--associate', args.mode, '--gate', args.gate])
             k = stats(path, [])
-            print('| %g | %d | %d | %.3f | %.3f | %.3f | %.2f | %.2f |' % (
-                factor, a['landmarks'], a['rejected'], a['association_agreement'], a['normalized_chi2'],
+            print('| %g | %g | %d | %d | %.3f | %.3f | %.3f | %.2f | %.2f |' % (
+                factor, args.heading_offset, a['landmarks'], a['rejected'], a['association_agreement'], a['normalized_chi2'],
                 k['normalized_chi2'], a['total_seconds'], k['total_seconds']), flush=True)
 
 
