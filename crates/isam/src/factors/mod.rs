@@ -222,7 +222,7 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
         return Err(Error::Numerical(format!(
             "factor {} on {} linearizes to non-finite values",
             factor.name(),
-            factor.keys().iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ")
+            key_list(factor)
         )));
     }
     Ok(Linearization { rows, blocks, rhs })
@@ -256,13 +256,18 @@ fn check_error_len(factor: &dyn Factor, e: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// `x1, l2`: the factor's keys, for messages.
+fn key_list(factor: &dyn Factor) -> String {
+    factor.keys().iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ")
+}
+
 /// An input error of `factor`'s evaluation with the factor's variables named (a factor's own
 /// messages say which of its variables, by index, is wrong; among thousands of factors of a kind
 /// the reader needs the keys).
 fn naming_keys(factor: &dyn Factor, error: Error) -> Error {
     match error {
         Error::InvalidInput(message) => {
-            let keys = factor.keys().iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", ");
+            let keys = key_list(factor);
             // (a custom factor's messages may name them already)
             if message.contains(&format!("on {keys}")) {
                 Error::InvalidInput(message)
@@ -307,6 +312,37 @@ pub(crate) fn put<const R: usize, const C: usize>(dst: &mut [f64], m: &nalgebra:
 pub(crate) mod test_support {
     use super::*;
 
+    /// A [`BetweenPose2`] altered for tests: its error one entry short (`short_error`), or
+    /// evaluated on the caller's thread only (`concurrent` false).
+    #[derive(Clone, Debug)]
+    pub struct AlteredBetween {
+        pub inner: BetweenPose2,
+        pub short_error: bool,
+        pub concurrent: bool,
+    }
+
+    impl Factor for AlteredBetween {
+        fn keys(&self) -> &[Key] {
+            self.inner.keys()
+        }
+        fn noise(&self) -> &Gaussian {
+            self.inner.noise()
+        }
+        fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
+            let mut e = self.inner.error(variables, jacobians)?;
+            if self.short_error {
+                e.pop();
+            }
+            Ok(e)
+        }
+        fn name(&self) -> &str {
+            "AlteredBetween"
+        }
+        fn linearizes_concurrently(&self) -> bool {
+            self.concurrent
+        }
+    }
+
     /// Check every Jacobian block of a factor against central differences.
     pub fn check_jacobians(factor: &dyn Factor, variables: &[Variable]) {
         let refs: Vec<&Variable> = variables.iter().collect();
@@ -347,29 +383,9 @@ pub(crate) mod test_support {
 
 #[cfg(test)]
 mod tests {
+    use super::test_support::AlteredBetween;
     use super::*;
     use crate::geometry::{Point2, Pose2};
-
-    /// A between factor whose error has one entry too few.
-    #[derive(Clone, Debug)]
-    struct ShortError(BetweenPose2);
-
-    impl Factor for ShortError {
-        fn keys(&self) -> &[Key] {
-            self.0.keys()
-        }
-        fn noise(&self) -> &Gaussian {
-            self.0.noise()
-        }
-        fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-            let mut e = self.0.error(variables, jacobians)?;
-            e.pop();
-            Ok(e)
-        }
-        fn name(&self) -> &str {
-            "ShortError"
-        }
-    }
 
     #[test]
     fn evaluate_checks_the_error_and_names_the_factors_variables() {
@@ -381,8 +397,8 @@ mod tests {
         let point = Variable::new(Point2::new(1.0, 2.0));
         let wrong = evaluate(&between, &[&a, &point], None).unwrap_err().to_string();
         assert!(wrong.contains("must be a Pose2, got a Point2") && wrong.ends_with("(the factor on x3, x4)"), "{wrong}");
-        let short = evaluate(&ShortError(between), &[&a, &b], None).unwrap_err().to_string();
-        assert!(short.contains("ShortError returned an error of length 2 but its noise model has dimension 3"), "{short}");
+        let short = evaluate(&AlteredBetween { inner: between, short_error: true, concurrent: true }, &[&a, &b], None).unwrap_err().to_string();
+        assert!(short.contains("AlteredBetween returned an error of length 2 but its noise model has dimension 3"), "{short}");
         assert!(short.ends_with("(the factor on x3, x4)"), "{short}");
     }
 }

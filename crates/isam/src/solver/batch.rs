@@ -531,35 +531,19 @@ mod tests {
         }
     }
 
-    /// A between factor that must be evaluated on the caller's thread.
-    #[derive(Clone, Debug)]
-    struct CallerThreadOnly(crate::factors::BetweenPose2);
-
-    impl crate::factors::Factor for CallerThreadOnly {
-        fn keys(&self) -> &[crate::key::Key] {
-            self.0.keys()
-        }
-        fn noise(&self) -> &crate::noise::Gaussian {
-            self.0.noise()
-        }
-        fn error(&self, variables: &[&Variable], jacobians: Option<&mut [Vec<f64>]>) -> Result<Vec<f64>> {
-            self.0.error(variables, jacobians)
-        }
-        fn name(&self) -> &str {
-            "CallerThreadOnly"
-        }
-        fn linearizes_concurrently(&self) -> bool {
-            false
-        }
-    }
-
     #[test]
     fn one_factor_that_must_stay_on_the_callers_thread_keeps_the_graph_on_one() {
+        use crate::factors::test_support::AlteredBetween;
         use crate::factors::{BetweenPose2, Factor, Robust, RobustKernel};
         use crate::key::Key;
         let noise = crate::noise::Gaussian::isotropic(3, 0.1).unwrap();
-        let between = || BetweenPose2::new(Key::pose(0), Key::pose(1), Pose2::new(1.0, 0.0, 0.0), noise.clone()).unwrap();
-        for extra in [Box::new(CallerThreadOnly(between())) as Box<dyn Factor>, Box::new(Robust::new(Box::new(CallerThreadOnly(between())), RobustKernel::Huber(1.0)).unwrap())] {
+        // a between factor that must be evaluated on the caller's thread
+        let caller_thread_only = || AlteredBetween {
+            inner: BetweenPose2::new(Key::pose(0), Key::pose(1), Pose2::new(1.0, 0.0, 0.0), noise.clone()).unwrap(),
+            short_error: false,
+            concurrent: false,
+        };
+        for extra in [Box::new(caller_thread_only()) as Box<dyn Factor>, Box::new(Robust::new(Box::new(caller_thread_only()), RobustKernel::Huber(1.0)).unwrap())] {
             let (mut g, _) = chain(1500);
             assert!(splits_linearization(&g, 2));
             g.add_factor(extra).unwrap();
