@@ -29,7 +29,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for _ in 0..10 {
         let t = std::time::Instant::now();
         for _ in 0..reps {
-            s += a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+            // four partial sums, as the solve's kernels keep (a single running sum would time the
+            // latency of one addition per scalar, not the memory)
+            let mut acc = [0.0f64; 4];
+            for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
+                for i in 0..4 {
+                    acc[i] += x[i] * y[i];
+                }
+            }
+            s += acc.iter().sum::<f64>();
         }
         dense = dense.min(t.elapsed().as_secs_f64() / reps as f64);
     }
