@@ -32,12 +32,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             // four partial sums, as the solve's kernels keep (a single running sum would time the
             // latency of one addition per scalar, not the memory)
             let mut acc = [0.0f64; 4];
-            for (x, y) in a.chunks_exact(4).zip(b.chunks_exact(4)) {
-                for i in 0..4 {
-                    acc[i] += x[i] * y[i];
+            let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+            let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+            for (x, y) in ca.zip(cb) {
+                for ((acc, x), y) in acc.iter_mut().zip(x).zip(y) {
+                    *acc += x * y;
                 }
             }
-            s += acc.iter().sum::<f64>();
+            s += acc.iter().sum::<f64>() + tail;
         }
         dense = dense.min(t.elapsed().as_secs_f64() / reps as f64);
     }
