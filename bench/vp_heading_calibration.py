@@ -33,26 +33,33 @@ ISAM_BIN = os.path.join(ROOT, 'target', 'release', 'isam')
 DATASET = os.path.join(ROOT, 'datasets', 'victoriaPark.txt')
 
 
+def odometry_record(src, number, line):
+    """The fields of `line` (line `number` of `src`) if it is an ODOMETRY record, else None; exits
+    on a malformed one."""
+    t = line.split()
+    if not t or t[0] != 'ODOMETRY':
+        return None
+    if len(t) != 12:
+        sys.exit('%s:%d: an ODOMETRY record has %d fields, expected 12' % (src, number, len(t)))
+    return t
+
+
 def odometry(src):
     """The ODOMETRY records of `src`: (line number, fields)."""
     with open(src) as f:
         for number, line in enumerate(f, 1):
-            t = line.split()
-            if t and t[0] == 'ODOMETRY':
-                if len(t) != 12:
-                    sys.exit('%s:%d: an ODOMETRY record has %d fields, expected 12' % (src, number, len(t)))
+            t = odometry_record(src, number, line)
+            if t is not None:
                 yield number, t
 
 
 def recalibrate(src, dst, factor, heading_offset=0.0):
     """Copy `src` to `dst` with r33 of each ODOMETRY record divided by `factor` and
     `heading_offset` added to its heading."""
-    records = dict(odometry(src))
     with open(src) as f, open(dst, 'w') as out:
         for number, line in enumerate(f, 1):
-            t = records.get(number)
+            t = odometry_record(src, number, line)
             if t is not None:
-                t = list(t)
                 t[5] = repr(float(t[5]) + heading_offset)
                 t[11] = repr(float(t[11]) / factor)
                 line = ' '.join(t) + '\n'
@@ -77,7 +84,9 @@ def residuals():
                 if t and t[0] == 'VERTEX_SE2':
                     poses[int(t[1])] = tuple(float(v) for v in t[2:5])
     rows = []
+    first = None
     for number, t in odometry(DATASET):
+        first = first or t
         (ax, ay, at), (bx, by, bt) = poses[int(t[1])], poses[int(t[2])]
         c, s = math.cos(at), math.sin(at)
         dx, dy = bx - ax, by - ay
@@ -88,8 +97,8 @@ def residuals():
     print('known-id solution of %s, %d odometry records: prediction minus measurement' % (os.path.basename(DATASET), n))
     print('| component | mean | standard deviation | model sigma |')
     print('|---|---|---|---|')
-    # (every ODOMETRY record of the bundled file has the same square-root information matrix)
-    first = next(odometry(DATASET))[1]
+    # (every ODOMETRY record of the bundled file has the same square-root information matrix:
+    # the first one's gives the model's sigmas)
     for k, name in enumerate(['x (m)', 'y (m)', 'heading (rad)']):
         values = [r[k] for r in rows]
         mean = sum(values) / n
