@@ -199,12 +199,27 @@ pub fn evaluate(factor: &dyn Factor, variables: &[&Variable], jacobians: Option<
 
 /// Linearize a factor at `variables`: whitened Jacobians and -S e. Non-finite results are an error.
 pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Linearization> {
+    let mut out = Linearization { rows: 0, blocks: Vec::new(), rhs: Vec::new() };
+    linearize_into(factor, variables, &mut out)?;
+    Ok(out)
+}
+
+/// [`linearize`] into `out`, reusing its buffers: relinearizing a factor into its previous
+/// linearization (as every iteration of a batch optimization does) allocates nothing for the
+/// Jacobian blocks and the rhs, whose sizes stay the same. On an error `out`'s values are
+/// meaningless.
+pub fn linearize_into(factor: &dyn Factor, variables: &[&Variable], out: &mut Linearization) -> Result<()> {
     let rows = factor.dim();
-    let mut blocks: Vec<Vec<f64>> = variables.iter().map(|v| vec![0.0; rows * v.dim()]).collect();
-    let mut e = evaluate(factor, variables, Some(&mut blocks))?;
+    out.rows = rows;
+    out.blocks.resize_with(variables.len(), Vec::new);
+    for (block, v) in out.blocks.iter_mut().zip(variables) {
+        block.clear();
+        block.resize(rows * v.dim(), 0.0);
+    }
+    let mut e = evaluate(factor, variables, Some(&mut out.blocks))?;
     let noise = factor.noise();
     noise.whiten_in_place(&mut e);
-    for (block, v) in blocks.iter_mut().zip(variables) {
+    for (block, v) in out.blocks.iter_mut().zip(variables) {
         noise.whiten_rows_in_place(block, v.dim());
     }
     if let Some(kernel) = factor.robust_kernel() {
@@ -213,19 +228,19 @@ pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Lineari
         let sw = kernel.weight(s).sqrt();
         if sw != 1.0 {
             e.iter_mut().for_each(|x| *x *= sw);
-            blocks.iter_mut().flatten().for_each(|x| *x *= sw);
+            out.blocks.iter_mut().flatten().for_each(|x| *x *= sw);
         }
     }
-    let mut rhs = e;
-    rhs.iter_mut().for_each(|x| *x = -*x);
-    if rhs.iter().chain(blocks.iter().flatten()).any(|x| !x.is_finite()) {
+    out.rhs.clear();
+    out.rhs.extend(e.iter().map(|x| -x));
+    if out.rhs.iter().chain(out.blocks.iter().flatten()).any(|x| !x.is_finite()) {
         return Err(Error::Numerical(format!(
             "factor {} on {} linearizes to non-finite values",
             factor.name(),
             key_list(factor)
         )));
     }
-    Ok(Linearization { rows, blocks, rhs })
+    Ok(())
 }
 
 /// The whitened squared error ||S e(x)||² of one factor.

@@ -72,55 +72,64 @@ pub(crate) fn order(graph: &FactorGraph, last: &[usize]) -> Result<Ordering> {
 /// [`Factor::linearizes_concurrently`]: crate::factors::Factor::linearizes_concurrently
 const MIN_FACTORS_FOR_TWO_THREADS: usize = 1000;
 
-/// Linearize every factor at `x`: the first half of the factors on this thread and the second on
-/// another when the graph is large (each factor's linearization is the same on either thread). An
-/// error is the first factor's that fails, as on one thread.
-pub(crate) fn linearize_all(graph: &FactorGraph, x: &[Variable]) -> Result<Vec<Linearization>> {
-    linearize_all_on(graph, x, crate::sparse::parallel::threads())
+/// Linearize every factor at `x` into `lins`, reusing the buffers of the linearizations it holds
+/// (those of the previous iteration or batch step: the same factors, so the same sizes): the
+/// first half of the factors on this thread and the second on another when the graph is large
+/// (each factor's linearization is the same on either thread). An error is the first factor's
+/// that fails, as on one thread; `lins` then holds no meaningful values.
+pub(crate) fn relinearize_all(graph: &FactorGraph, x: &[Variable], lins: &mut Vec<Linearization>) -> Result<()> {
+    relinearize_all_on(graph, x, crate::sparse::parallel::threads(), lins)
 }
 
-/// [`linearize_all`] on up to `threads` threads.
-fn linearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize) -> Result<Vec<Linearization>> {
+/// [`relinearize_all`] on up to `threads` threads.
+fn relinearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize, lins: &mut Vec<Linearization>) -> Result<()> {
     let n = graph.num_factors();
+    lins.truncate(n);
+    lins.resize_with(n, || Linearization { rows: 0, blocks: Vec::new(), rhs: Vec::new() });
     if splits_linearization(graph, threads) {
         let half = n / 2;
-        let (first, second) = crate::sparse::parallel::both(threads, || linearize_range(graph, x, 0..half), || linearize_range(graph, x, half..n));
-        let mut out = first?;
-        out.extend(second?);
-        return Ok(out);
+        let (first, second) = lins.split_at_mut(half);
+        let (first, second) = crate::sparse::parallel::both(threads, || linearize_range(graph, x, 0, first), || linearize_range(graph, x, half, second));
+        return first.and(second);
     }
-    linearize_range(graph, x, 0..n)
+    linearize_range(graph, x, 0, lins)
 }
 
-/// Whether [`linearize_all`] on up to `threads` threads splits the factors of `graph` over two.
+/// The linearizations of every factor at `x`, on up to `threads` threads (the tests' entry).
+#[cfg(test)]
+fn linearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize) -> Result<Vec<Linearization>> {
+    let mut lins = Vec::new();
+    relinearize_all_on(graph, x, threads, &mut lins)?;
+    Ok(lins)
+}
+
+/// Whether [`relinearize_all`] on up to `threads` threads splits the factors of `graph` over two.
 fn splits_linearization(graph: &FactorGraph, threads: usize) -> bool {
     let n = graph.num_factors();
     threads > 1 && n >= MIN_FACTORS_FOR_TWO_THREADS && (0..n).all(|f| graph.factor(f).linearizes_concurrently())
 }
 
-/// Linearize the factors `factors` at `x`, in order.
-fn linearize_range(graph: &FactorGraph, x: &[Variable], factors: std::ops::Range<usize>) -> Result<Vec<Linearization>> {
+/// Linearize the factors `first..first + out.len()` at `x`, in order, into `out`.
+fn linearize_range(graph: &FactorGraph, x: &[Variable], first: usize, out: &mut [Linearization]) -> Result<()> {
     let mut vars: Vec<&Variable> = Vec::new();
-    let mut out = Vec::with_capacity(factors.len());
-    for f in factors {
+    for (f, lin) in (first..).zip(out.iter_mut()) {
         vars.clear();
         vars.extend(graph.factor_variables(f).iter().map(|&v| &x[v]));
-        out.push(crate::factors::linearize(graph.factor(f), &vars)?);
+        crate::factors::linearize_into(graph.factor(f), &vars, lin)?;
     }
-    Ok(out)
+    Ok(())
 }
 
-/// chi2 at `x` and, when it comes with them, the linearizations there: without robust kernels
-/// the whitened rhs of each factor is −S e, so Σ ||b_f||² is chi2 (eq. 3) and one evaluation of
-/// the errors serves both. With a robust kernel (the rhs is reweighted) or a linearization that
-/// fails (non-finite), chi2 is evaluated on its own and the linearizations are `None`.
-fn chi2_and_linearization(graph: &FactorGraph, x: &[Variable]) -> Result<(f64, Option<Vec<Linearization>>)> {
-    if !graph.has_robust_kernel() {
-        if let Ok(lins) = linearize_all(graph, x) {
-            return Ok((chi2_of(&lins), Some(lins)));
-        }
+/// chi2 at `x` and, when it comes with them, the linearizations there (into `lins`, whose buffers
+/// are reused; `true` when they are at `x`): without robust kernels the whitened rhs of each
+/// factor is −S e, so Σ ||b_f||² is chi2 (eq. 3) and one evaluation of the errors serves both.
+/// With a robust kernel (the rhs is reweighted) or a linearization that fails (non-finite), chi2
+/// is evaluated on its own and `lins` are not at `x`.
+fn chi2_and_linearization(graph: &FactorGraph, x: &[Variable], lins: &mut Vec<Linearization>) -> Result<(f64, bool)> {
+    if !graph.has_robust_kernel() && relinearize_all(graph, x, lins).is_ok() {
+        return Ok((chi2_of(lins), true));
     }
-    Ok((graph.chi2(x)?, None))
+    Ok((graph.chi2(x)?, false))
 }
 
 /// Σ ||b_f||² of linearizations without robust kernels: chi2 at their point (b_f = −S e_f).
@@ -316,13 +325,13 @@ pub(crate) fn optimize_indexed(
     let ordering = timed(&mut phases.ordering, || order(graph, last))?;
     let positions = placed_positions(graph, &ordering.position);
     let symbolic = timed(&mut phases.factor, || Symbolic::new(&graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice())));
-    let (initial, lins) = timed(&mut phases.linearize, || chi2_and_linearization(graph, &x))?;
+    let mut lins = Vec::new();
+    let (initial, linearized) = timed(&mut phases.linearize, || chi2_and_linearization(graph, &x, &mut lins))?;
     let mut chi2 = check_chi2(initial, "at the initial values")?;
     let mut stats = BatchStats { initial_chi2: chi2, ..Default::default() };
-    let mut lins = match lins {
-        Some(lins) => lins,
-        None => timed(&mut phases.linearize, || linearize_all(graph, &x))?,
-    };
+    if !linearized {
+        timed(&mut phases.linearize, || relinearize_all(graph, &x, &mut lins))?;
+    }
     let mut r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization))?;
     // x ⊕ δ of each step, swapped with x when accepted
     let mut candidate: Vec<Variable> = Vec::new();
@@ -352,7 +361,7 @@ pub(crate) fn optimize_indexed(
                 let predicted: f64 = r.rhs().iter().map(|v| v * v).sum();
                 retract_all(&ordering, &r, &x, &delta, &mut candidate);
                 std::mem::swap(&mut x, &mut candidate);
-                let (new, next) = timed(&mut phases.linearize, || chi2_and_linearization(graph, &x))?;
+                let (new, linearized) = timed(&mut phases.linearize, || chi2_and_linearization(graph, &x, &mut lins))?;
                 let new = check_chi2(new, "after a Gauss-Newton step")?;
                 stats.iterations += 1;
                 stats.chi2_history.push(new);
@@ -362,10 +371,9 @@ pub(crate) fn optimize_indexed(
                     stats.stop_reason = reason;
                     break;
                 }
-                lins = match next {
-                    Some(lins) => lins,
-                    None => timed(&mut phases.linearize, || linearize_all(graph, &x))?,
-                };
+                if !linearized {
+                    timed(&mut phases.linearize, || relinearize_all(graph, &x, &mut lins))?;
+                }
                 symbolic.recycle(std::mem::take(&mut r));
                 r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization))?;
             }
@@ -409,7 +417,7 @@ pub(crate) fn optimize_indexed(
                             chi2 = new;
                             lambda = (lambda * (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-15);
                             nu = params.lambda_factor;
-                            lins = timed(&mut phases.linearize, || linearize_all(graph, &x))?;
+                            timed(&mut phases.linearize, || relinearize_all(graph, &x, &mut lins))?;
                             if let Some(reason) = done {
                                 stats.stop_reason = reason;
                                 break 'outer;
@@ -479,7 +487,7 @@ pub(crate) fn optimize_indexed(
                     stats.chi2_history.push(new);
                     let done = converged_by(chi2, new, max_abs(&delta), gn_norm <= radius_used, predicted);
                     chi2 = new;
-                    lins = timed(&mut phases.linearize, || linearize_all(graph, &x))?;
+                    timed(&mut phases.linearize, || relinearize_all(graph, &x, &mut lins))?;
                     symbolic.recycle(std::mem::take(&mut r));
                     r = timed(&mut phases.factor, || factor_system(graph, &ordering, &symbolic, &positions, &lins, &x, params.factorization))?;
                     if let Some(reason) = done {
@@ -528,6 +536,31 @@ mod tests {
         assert_eq!(one.len(), two.len());
         for (a, b) in one.iter().zip(&two) {
             assert_eq!((a.rows, &a.blocks, &a.rhs), (b.rows, &b.blocks, &b.rhs));
+        }
+    }
+
+    #[test]
+    fn relinearizing_into_old_buffers_gives_the_bits_of_a_fresh_linearization() {
+        let (g, x) = chain(1500);
+        let mut rng = Rng::new(5);
+        let elsewhere: Vec<Variable> = x.iter().map(|_| Variable::new(Pose2::new(rng.uniform(-5.0, 5.0), rng.uniform(-5.0, 5.0), rng.uniform(-3.0, 3.0)))).collect();
+        let fresh = linearize_all_on(&g, &x, 1).unwrap();
+        for threads in [1, 2] {
+            // buffers of another point, of as many factors, of fewer and of more
+            for len in [g.num_factors(), 10, g.num_factors() + 7] {
+                let mut lins = linearize_all_on(&g, &elsewhere, 1).unwrap();
+                lins.truncate(len);
+                while lins.len() < len {
+                    lins.push(Linearization { rows: 1, blocks: vec![vec![f64::NAN; 2]], rhs: vec![f64::NAN] });
+                }
+                relinearize_all_on(&g, &x, threads, &mut lins).unwrap();
+                assert_eq!(lins.len(), fresh.len());
+                for (a, b) in lins.iter().zip(&fresh) {
+                    let bits = |l: &Linearization| (l.rows, l.blocks.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>(), l.rhs.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+                    assert_eq!(bits(a), bits(b), "{threads} threads, buffers of {len}");
+                    assert_eq!(a.blocks.iter().map(Vec::len).collect::<Vec<_>>(), b.blocks.iter().map(Vec::len).collect::<Vec<_>>());
+                }
+            }
         }
     }
 

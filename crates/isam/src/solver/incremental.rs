@@ -26,7 +26,7 @@
 //! removal takes effect by a batch step at the next update (see [`FactorId`]). The complete solver
 //! state can be saved and restored bit for bit ([`Isam::save`], [`Isam::load`]).
 
-use super::batch::{add_column_norms, chi2_of, factor_system, last_poses, linearize_all, order, retract_all, solve};
+use super::batch::{add_column_norms, chi2_of, factor_system, last_poses, order, relinearize_all, retract_all, solve};
 use super::params::{Factorization, IsamParams, Method};
 use crate::sparse::cholesky::Symbolic;
 use super::stats::UpdateStats;
@@ -34,7 +34,7 @@ use super::state::{Counters, LinearState, PendingChanges, Problem};
 use super::determined::Determination;
 use super::system::placed_positions;
 use crate::error::{Error, Result};
-use crate::factors::Factor;
+use crate::factors::{Factor, Linearization};
 use crate::key::Key;
 use crate::ordering::Ordering;
 use crate::sparse::givens::NewRows;
@@ -57,6 +57,9 @@ pub struct Isam {
     /// Which variables the factors determine by structure, extended lazily when a pivot test needs
     /// it (derived from the graph, never saved; reset when removals renumber the graph).
     pub(super) structure: Determination,
+    /// The last batch step's linearizations, kept for their buffers: the next batch step
+    /// relinearizes into them instead of allocating its own (scratch, never saved).
+    pub(super) batch_linearizations: Vec<Linearization>,
 }
 
 /// One pass for both: whether every entry is finite, and the largest |entry| (for
@@ -90,6 +93,7 @@ impl Isam {
             pending: PendingChanges::default(),
             counters: Counters::default(),
             structure: Determination::default(),
+            batch_linearizations: Vec::new(),
         })
     }
 
@@ -381,8 +385,16 @@ impl Isam {
         // x⁰ ← current estimate.
         let tl = Instant::now();
         let estimate = self.estimate_vec()?;
-        let lins = linearize_all(&self.problem.graph, &estimate)?;
+        let mut lins = std::mem::take(&mut self.batch_linearizations);
+        relinearize_all(&self.problem.graph, &estimate, &mut lins)?;
         stats.seconds_linearize += tl.elapsed().as_secs_f64();
+        let taken = self.batch_step_from(stats, estimate, &lins);
+        self.batch_linearizations = lins;
+        taken
+    }
+
+    /// [`Isam::batch_step_inner`] once the factors are linearized at `estimate` (`lins`).
+    fn batch_step_from(&mut self, stats: &mut UpdateStats, estimate: Vec<Variable>, lins: &[Linearization]) -> Result<bool> {
         let to = Instant::now();
         let last = last_poses(&self.problem.graph, self.params.keep_last_poses);
         let ordering = order(&self.problem.graph, &last)?;
@@ -390,7 +402,7 @@ impl Isam {
         stats.seconds_ordering = to.elapsed().as_secs_f64();
         let tf = Instant::now();
         let symbolic = Symbolic::new(&self.problem.graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
-        let r = factor_system(&self.problem.graph, &ordering, &symbolic, &positions, &lins, &estimate, Factorization::Cholesky)?;
+        let r = factor_system(&self.problem.graph, &ordering, &symbolic, &positions, lins, &estimate, Factorization::Cholesky)?;
         self.counters.two_thread_factorizations += symbolic.two_thread_factorizations();
         stats.seconds_factor = tf.elapsed().as_secs_f64();
         let ts = Instant::now();
@@ -401,7 +413,7 @@ impl Isam {
             // Gauss-Newton from the relinearized point must not end above where it starts.
             // (at the estimate, where the factors were just linearized: without robust kernels
             // their rhs give the cost)
-            let before = if self.problem.graph.has_robust_kernel() { self.problem.graph.robust_cost(&estimate)? } else { chi2_of(&lins) };
+            let before = if self.problem.graph.has_robust_kernel() { self.problem.graph.robust_cost(&estimate)? } else { chi2_of(lins) };
             let mut after = Vec::new();
             retract_all(&ordering, &r, &estimate, &delta, &mut after);
             let after = self.problem.graph.robust_cost(&after).unwrap_or(f64::INFINITY);
@@ -410,7 +422,7 @@ impl Isam {
             }
         }
         let mut column_norms_squared = vec![0.0; r.dim()];
-        for (pos, lin) in positions.iter().zip(&lins) {
+        for (pos, lin) in positions.iter().zip(lins) {
             add_column_norms(&mut column_norms_squared, &r, pos, lin);
         }
         // Commit only once everything succeeded: a failure leaves the previous state intact.
