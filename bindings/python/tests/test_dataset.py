@@ -268,7 +268,7 @@ def test_threads_change_speed_not_results(datasets):
             assert isam.threads() == n
             r = isam.run(datasets / "sphere2500.txt", batch=True, max_iterations=3)
             results.append((r.stats["chi2"], r.stats["iterations"]))
-            # the factorizations split on two threads (each is above the 2e7-flop threshold), none on one
+            # the factorizations split on two threads (each is above the 4e6-flop threshold), none on one
             splits = r.stats["two_thread_factorizations"]
             assert (splits >= r.stats["iterations"]) if n == 2 else (splits == 0), r.stats
         assert results[0] == results[1]

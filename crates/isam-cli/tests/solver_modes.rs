@@ -85,11 +85,14 @@ fn threads_change_speed_not_results_and_bad_counts_are_named() {
     // each factorization is above the threshold: the first and one per iteration split
     assert_eq!(one["two_thread_factorizations"].as_u64(), Some(0));
     assert!(two["two_thread_factorizations"].as_u64().unwrap() >= two["iterations"].as_u64().unwrap(), "{two}");
-    // an incremental run's batch steps split too once R is large; Manhattan's 2x2/3x3 rows never do
+    // an incremental run's batch steps split too once R is large; so do Manhattan's batch
+    // factorizations (above the threshold), but never Victoria Park's (smaller, rows of 2x2/3x2)
     let incremental = stats_of(&["--threads", "2", &sphere]);
     assert!(incremental["two_thread_factorizations"].as_u64().unwrap() > 0, "{incremental}");
     let manhattan = stats_of(&["--threads", "2", "--batch", &data("manhattanOlson3500.txt")]);
-    assert_eq!(manhattan["two_thread_factorizations"].as_u64(), Some(0));
+    assert_eq!(manhattan["two_thread_factorizations"].as_u64(), manhattan["iterations"].as_u64(), "{manhattan}");
+    let victoria = stats_of(&["--threads", "2", "--batch", "--max-iterations", "2", &data("victoriaPark.txt")]);
+    assert_eq!(victoria["two_thread_factorizations"].as_u64(), Some(0));
     // the batch phases are timed (the factorizations most), within the optimizer's time
     let phases = &two["phase_seconds"];
     let phase = |name: &str| phases[name].as_f64().unwrap();

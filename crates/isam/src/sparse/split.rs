@@ -33,8 +33,11 @@ pub(crate) const TOP: u8 = 0;
 /// Below this many estimated flops a factorization stays on one thread. Measured on this
 /// project's datasets (`split` on and off, alternating): sphere2500's numeric phase (about 1.9e8)
 /// runs 1.8x faster on two threads, while Victoria Park's (1.4e6, rows of a few scalars, bound by
-/// memory) ran slower, its rows moving between the cores' caches.
-const MIN_WORK: f64 = 2e7;
+/// memory) ran slower, its rows moving between the cores' caches. Between the two, Manhattan's and
+/// city trees' final systems (2D, above 4e6) split: batch Gauss-Newton 1.12x and 1.07x faster
+/// (median of 8 alternating rounds against a threshold of 2e7, faster in 6 and 7 of them), their
+/// incremental runs unchanged within the noise (factor phase 1.79 s both ways on city trees).
+const MIN_WORK: f64 = 4e6;
 /// A split must promise at least this speedup.
 const MIN_SPEEDUP: f64 = 1.2;
 /// At most this many subtrees are opened while looking for the split.
