@@ -8,7 +8,7 @@ comes from the same minute, and reports the medians over the rounds and the medi
 per-round ratios.
 
     bench/batch_interleaved.py [--rounds 5] [--datasets manhattanOlson3500,cityTrees10000,...]
-                               [--relative-tolerance 1e-5] [--one-thread]
+                               [--relative-tolerance 1e-5] [--one-thread] [--simulated]
 
 - ours: `target/release/isam run FILE --batch --method gn --stats S -q`, its `optimizer_seconds`
   (ordering, linearizations, factorizations and solves; file reading excluded). Build it first
@@ -18,6 +18,8 @@ per-round ratios.
   --mode gn`, its `optimize_s`: optimize(), the Python loop building its graph excluded), both in
   the Python of `GTSAM_PYTHON` (default
   /work/venv-gtsam/bin/python; `pip install gtsam==4.3.0 g2opy` into a venv).
+- `--simulated` adds the 10 000-pose Manhattan world (`isam simulate manhattan --poses 10000
+  --seed 1`, written to a temporary directory), against g2o GN.
 - `--relative-tolerance T` also runs ours at that stopping rule (GTSAM's default is 1e-5, ours
   1e-6) and reports that column too.
 - `--one-thread` also runs ours with `--threads 1` (the default uses two threads for the numeric
@@ -49,6 +51,8 @@ OTHERS = {
     'sphere400': ('gtsam_bench.py', ['--mode', 'gn'], 'GTSAM GN', 'optimize_s'),
     'sphere2500': ('gtsam_bench.py', ['--mode', 'gn'], 'GTSAM GN', 'optimize_s'),
 }
+# not bundled: simulated by `--simulated`
+SIMULATED = {'manhattan10000': ('g2o_bench.py', ['--algo', 'gn'], 'g2o GN', 'solve_s')}
 
 
 def ours(path, extra):
@@ -79,6 +83,7 @@ def main():
     ap.add_argument('--datasets', default=','.join(OTHERS))
     ap.add_argument('--relative-tolerance', metavar='T', help='also run ours at this relative tolerance')
     ap.add_argument('--one-thread', action='store_true', help='also run ours on one thread (--threads 1)')
+    ap.add_argument('--simulated', action='store_true', help='add the simulated 10 000-pose Manhattan world')
     args = ap.parse_args()
     if args.rounds < 1:
         sys.exit('--rounds must be at least 1')
@@ -88,10 +93,19 @@ def main():
     for n in names:
         if n not in OTHERS:
             sys.exit('unknown dataset %r (known: %s)' % (n, ', '.join(OTHERS)))
+    paths = {n: os.path.join(ROOT, 'datasets', n + '.txt') for n in names}
+    tmp = tempfile.TemporaryDirectory()
+    if args.simulated:
+        for n in SIMULATED:
+            paths[n] = os.path.join(tmp.name, n + '.txt')
+            subprocess.run([ISAM_BIN, 'simulate', 'manhattan', '--poses', '10000', '--seed', '1', '--out', paths[n]],
+                           check=True, capture_output=True)
+            names.append(n)
+            OTHERS[n] = SIMULATED[n]
     runs = {n: {'ours': [], 'other': [], 'tol': [], 'one': [], 'iters': None, 'tol_iters': None} for n in names}
     for r in range(args.rounds):
         for n in names:
-            path = os.path.join(ROOT, 'datasets', n + '.txt')
+            path = paths[n]
             script, extra, _, key = OTHERS[n]
             t, it = ours(path, [])
             runs[n]['ours'].append(t)
