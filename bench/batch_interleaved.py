@@ -94,19 +94,20 @@ def main():
         if n not in OTHERS:
             sys.exit('unknown dataset %r (known: %s)' % (n, ', '.join(OTHERS)))
     paths = {n: os.path.join(ROOT, 'datasets', n + '.txt') for n in names}
+    tools = {n: OTHERS[n] for n in names}
     tmp = tempfile.TemporaryDirectory()
     if args.simulated:
-        for n in SIMULATED:
+        for n, tool in SIMULATED.items():
             paths[n] = os.path.join(tmp.name, n + '.txt')
             subprocess.run([ISAM_BIN, 'simulate', 'manhattan', '--poses', '10000', '--seed', '1', '--out', paths[n]],
                            check=True, capture_output=True)
             names.append(n)
-            OTHERS[n] = SIMULATED[n]
+            tools[n] = tool
     runs = {n: {'ours': [], 'other': [], 'tol': [], 'one': [], 'iters': None, 'tol_iters': None} for n in names}
     for r in range(args.rounds):
         for n in names:
             path = paths[n]
-            script, extra, _, key = OTHERS[n]
+            script, extra, _, key = tools[n]
             t, it = ours(path, [])
             runs[n]['ours'].append(t)
             runs[n]['iters'] = it
@@ -133,7 +134,7 @@ def main():
         d = runs[n]
         mo, mt = statistics.median(d['other']), statistics.median(d['ours'])
         per_round = statistics.median(o / t for o, t in zip(d['other'], d['ours']))
-        line = '| %s | %s | %.4f | %.4f (%d) | %.2fx | %.2fx |' % (n, OTHERS[n][2], mo, mt, d['iters'], mo / mt, per_round)
+        line = '| %s | %s | %.4f | %.4f (%d) | %.2fx | %.2fx |' % (n, tools[n][2], mo, mt, d['iters'], mo / mt, per_round)
         if args.relative_tolerance:
             mtol = statistics.median(d['tol'])
             line += ' %.4f (%d) | %.2fx |' % (mtol, d['tol_iters'], mo / mtol)

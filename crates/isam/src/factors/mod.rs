@@ -199,7 +199,7 @@ pub fn evaluate(factor: &dyn Factor, variables: &[&Variable], jacobians: Option<
 
 /// Linearize a factor at `variables`: whitened Jacobians and -S e. Non-finite results are an error.
 pub fn linearize(factor: &dyn Factor, variables: &[&Variable]) -> Result<Linearization> {
-    let mut out = Linearization { rows: 0, blocks: Vec::new(), rhs: Vec::new() };
+    let mut out = Linearization::default();
     linearize_into(factor, variables, &mut out)?;
     Ok(out)
 }

@@ -84,8 +84,7 @@ pub(crate) fn relinearize_all(graph: &FactorGraph, x: &[Variable], lins: &mut Ve
 /// [`relinearize_all`] on up to `threads` threads.
 fn relinearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize, lins: &mut Vec<Linearization>) -> Result<()> {
     let n = graph.num_factors();
-    lins.truncate(n);
-    lins.resize_with(n, || Linearization { rows: 0, blocks: Vec::new(), rhs: Vec::new() });
+    lins.resize_with(n, Linearization::default);
     if splits_linearization(graph, threads) {
         let half = n / 2;
         let (first, second) = lins.split_at_mut(half);

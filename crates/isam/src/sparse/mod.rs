@@ -55,8 +55,9 @@ pub use givens::Workspace;
 pub use solve::SingularPivot;
 
 /// Measurement rows linearized at a point, the input of the factorizations: a factor's whitened
-/// Jacobian blocks and right-hand side (b = -S e). Re-exported as `factors::Linearization`.
-#[derive(Clone, Debug)]
+/// Jacobian blocks and right-hand side (b = -S e). Re-exported as `factors::Linearization`. The
+/// default is empty (no rows), a buffer for [`crate::factors::linearize_into`].
+#[derive(Clone, Debug, Default)]
 pub struct LinearizedRows {
     /// Number of rows.
     pub rows: usize,
