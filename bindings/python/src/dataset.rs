@@ -204,6 +204,7 @@ impl RunResult {
         col!(solved);
         col!(solved_rows as i64);
         col!(givens_rotations as i64);
+        col!(work as i64);
         col!(nnz_r as i64);
         col!(new_variables as i64);
         col!(new_factors as i64);

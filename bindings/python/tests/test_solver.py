@@ -28,7 +28,7 @@ def test_params_mirror_rust():
     assert d == {"solve_every": 1, "reorder_every": 100, "final_batch": True, "keep_last_poses": 1,
                  "full_back_substitution": False, "method": "gn", "trust_region_initial": 1.0,
                  "reject_worse_relinearizations": True, "reorder_fill_factor": 0.0,
-                 "propagation_threshold": 0.0}
+                 "reorder_cost_factor": 0.0, "propagation_threshold": 0.0}
     s = isam.Isam(reorder_every=3, final_batch=False)
     assert s.params == {**d, "reorder_every": 3, "final_batch": False}
     with pytest.raises(TypeError, match="'reorder_evry'"):
@@ -76,7 +76,7 @@ def test_update_stats_and_batch_step():
     s.add_factor(isam.PriorFactor(isam.X(0), isam.Pose2(), PRIOR))
     st = s.update()
     expected = {"step", "batch", "solved", "solved_rows", "rejected_steps", "relinearization_rejected", "givens_rotations",
-                "nnz_r", "new_variables", "new_factors",
+                "work", "nnz_r", "new_variables", "new_factors",
                 "seconds_linearize", "seconds_givens", "seconds_ordering", "seconds_factor", "seconds_solve", "seconds_total"}
     assert set(st) == expected
     assert st["step"] == 0 and st["new_variables"] == 1 and st["new_factors"] == 1 and not st["batch"]

@@ -202,6 +202,11 @@ struct RunArgs {
     /// pays.
     #[arg(long, value_name = "FACTOR")]
     reorder_fill: Option<f64>,
+    /// Incremental: also a batch step whenever the steps' work (entries of R their Givens updates
+    /// and back-substitutions worked on, mean of the latest 20 steps) has grown by this factor over
+    /// that of the first 20 after the last batch step; counted, not timed, so runs repeat exactly.
+    #[arg(long, value_name = "FACTOR")]
+    reorder_cost: Option<f64>,
     /// Incremental: the changed-only back-substitution passes a variable's change on to the rows
     /// that depend on it only when it exceeds T (metres, radians). 0 (the default) is exact: the
     /// same solution as a full back-substitution. T > 0 is approximate between batch steps
@@ -378,8 +383,8 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         // the one parameter a resumed run may change: it affects speed, not the solution
         solver.set_full_back_substitution(true);
     }
-    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some() || args.propagation_threshold.is_some()) {
-        return Err("--solve-every, --reorder-every, --reorder-fill, --propagation-threshold, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
+    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some() || args.reorder_cost.is_some() || args.propagation_threshold.is_some()) {
+        return Err("--solve-every, --reorder-every, --reorder-fill, --reorder-cost, --propagation-threshold, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
     }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
@@ -432,6 +437,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             full_back_substitution: args.full_back_substitution,
             method: args.method.unwrap_or(Method::GaussNewton),
             reorder_fill_factor: args.reorder_fill.unwrap_or(0.0),
+            reorder_cost_factor: args.reorder_cost.unwrap_or(0.0),
             propagation_threshold: args.propagation_threshold.unwrap_or(0.0),
             ..IsamParams::default()
         };

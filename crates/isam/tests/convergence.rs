@@ -204,3 +204,55 @@ fn reordering_when_the_fill_has_grown() {
         assert!(e.to_string().contains("reorder_fill_factor"), "{e}");
     }
 }
+
+/// Reordering when the work has grown (issue 14): with the fixed interval off, a batch step whenever
+/// the mean work of the latest 20 steps (the entries of R each step's Givens updates and
+/// back-substitution worked on, as each step reports it) exceeds the factor times the mean of the
+/// first 20 after the last batch step. The rule, recomputed here from the reported work, says yes
+/// at exactly the steps that were batch steps; the estimate stays within 0.05 % of the fixed
+/// schedule's; the work is a count, so a second run takes the same steps bit for bit.
+#[test]
+fn reordering_when_the_work_has_grown() {
+    const WINDOW: usize = 20;
+    let dataset = read(&support::datasets_dir().join("manhattanOlson3500.txt"));
+    let fixed = run_incremental(&dataset, &IsamParams::default(), |_, _| {}).unwrap();
+    let factor = 2.0;
+    let params = IsamParams { reorder_every: 0, reorder_cost_factor: factor, ..IsamParams::default() };
+    let adaptive = run_incremental(&dataset, &params, |_, _| {}).unwrap();
+    let steps = &adaptive.per_step[..adaptive.per_step.len() - 1]; // the last is the final batch step
+    let (mut reference, mut latest) = (Vec::new(), std::collections::VecDeque::new());
+    let mut batch_steps = Vec::new();
+    for (i, s) in steps.iter().enumerate() {
+        let due = reference.len() == WINDOW && latest.len() == WINDOW && latest.iter().sum::<usize>() as f64 > factor * reference.iter().sum::<usize>() as f64;
+        assert!(!s.relinearization_rejected, "step {i}: no relinearization is rejected on Manhattan");
+        if i > 0 {
+            assert_eq!(s.batch, due, "step {i}: batch step {} but the rule says {due}", s.batch);
+        }
+        if s.batch {
+            batch_steps.push(i);
+            assert_eq!(s.work, 0, "step {i}: a batch step reports no incremental work");
+            reference.clear();
+            latest.clear();
+        } else {
+            assert!(s.work > 0, "step {i}: every incremental step rotates new rows into R");
+            if reference.len() < WINDOW {
+                reference.push(s.work);
+            }
+            if latest.len() == WINDOW {
+                latest.pop_front();
+            }
+            latest.push_back(s.work);
+        }
+    }
+    assert!(batch_steps.len() > 5, "the work triggered batch steps: {batch_steps:?}");
+    assert!(batch_steps.iter().any(|i| i % 100 != 0), "off the fixed schedule: {batch_steps:?}");
+    assert!(batch_steps.len() < 100, "{} batch steps", batch_steps.len());
+    let (a, b) = (adaptive.stats.chi2, fixed.stats.chi2);
+    assert!((a - b).abs() <= 5e-4 * b, "adaptive {a} vs fixed {b}");
+    let again = run_incremental(&dataset, &params, |_, _| {}).unwrap();
+    assert_eq!(again.stats.chi2.to_bits(), adaptive.stats.chi2.to_bits(), "the same batch steps, the same result");
+    for bad in [1.0, 0.5, f64::NAN, f64::INFINITY, -2.0] {
+        let e = Isam::new(IsamParams { reorder_cost_factor: bad, ..IsamParams::default() }).unwrap_err();
+        assert!(e.to_string().contains("reorder_cost_factor"), "{e}");
+    }
+}

@@ -146,3 +146,41 @@ fn checkpoint_keeps_the_changed_rows() {
     resumed.finish().unwrap();
     assert_eq!(whole.chi2().unwrap().to_bits(), resumed.chi2().unwrap().to_bits());
 }
+
+/// A checkpoint saves the steps' work since the last batch step
+/// (`IsamParams::reorder_cost_factor`): resumed between batch steps, the run takes its batch steps
+/// at the same steps and ends at the same bits as one that never stopped.
+#[test]
+fn checkpoint_keeps_the_work_schedule() {
+    let data = dataset_prefix("manhattanOlson3500.txt", 2500);
+    let p = IsamParams { reorder_every: 0, reorder_cost_factor: 1.5, ..IsamParams::default() };
+    let mut whole = Isam::new(p).unwrap();
+    let mut resumed: Option<Isam> = None;
+    let (mut batches_whole, mut batches_resumed) = (Vec::new(), Vec::new());
+    let mut since_batch = 0;
+    for (i, range) in data.steps().into_iter().enumerate() {
+        let stats = feed_dataset(&mut whole, &data, range.clone());
+        since_batch = if stats.batch { 0 } else { since_batch + 1 };
+        if stats.batch {
+            batches_whole.push(i);
+        }
+        match resumed.as_mut() {
+            Some(r) => {
+                if feed_dataset(r, &data, range).batch {
+                    batches_resumed.push(i);
+                }
+            }
+            // with both windows of work part full
+            None if i > 300 && since_batch == 25 => resumed = Some(Isam::from_checkpoint_bytes(&whole.to_checkpoint_bytes().unwrap()).unwrap()),
+            None => {}
+        }
+    }
+    let mut resumed = resumed.expect("no step 25 steps after a batch step");
+    let first_after = batches_whole.iter().position(|&i| i > 300 + 25).expect("batch steps after the checkpoint");
+    assert!(batches_whole.len() - first_after >= 2, "batch steps after the checkpoint: {batches_whole:?}");
+    assert_eq!(batches_resumed, batches_whole[batches_whole.len() - batches_resumed.len()..]);
+    assert!(batches_resumed.len() >= 2, "{batches_resumed:?}");
+    whole.finish().unwrap();
+    resumed.finish().unwrap();
+    assert_eq!(whole.chi2().unwrap().to_bits(), resumed.chi2().unwrap().to_bits());
+}

@@ -270,6 +270,7 @@ class Isam:
         trust_region_initial: float = 1.0,
         reject_worse_relinearizations: bool = True,
         reorder_fill_factor: float = 0.0,
+        reorder_cost_factor: float = 0.0,
         propagation_threshold: float = 0.0,
     ) -> "Isam": ...
     @staticmethod

@@ -17,8 +17,11 @@
 //!    approximate with [`IsamParams::propagation_threshold`]; see `sparse::changed`).
 //!    [`IsamParams::full_back_substitution`] turns both off;
 //! 4. every `reorder_every` steps (and, with [`IsamParams::reorder_fill_factor`], whenever nnz(R)/n
-//!    has grown by that factor since the last one) a batch step instead: x⁰ ← estimate, every factor relinearized, the
-//!    variables reordered by block COLAMD (most recent pose last), R refactored (paper IV-A/B).
+//!    has grown by that factor since the last one; with [`IsamParams::reorder_cost_factor`], whenever
+//!    the steps' work has, module `schedule`) a batch step instead: x⁰ ← estimate, every factor
+//!    relinearized, the variables reordered by block COLAMD (most recent pose last), R refactored
+//!    (paper IV-A/B). A relinearization that is rejected makes the fill and work it met the new
+//!    references, so that the next attempt waits for more growth.
 //!
 //! The estimate is materialized lazily from x⁰ and δ: [`Isam::estimate_of`] costs one retraction.
 //!
@@ -81,6 +84,11 @@ const FINAL_DOGLEG_TOLERANCE: f64 = 1e-6;
 
 /// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
 const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-7;
+/// A relinearization is rejected only when its step raises the cost by more than this fraction:
+/// at convergence the step is zero up to rounding, and the two sums of squares differ in their last
+/// bits (1.7e-14 relative in a 30-pose case found by `finish_matches_batch_gauss_newton`, which a
+/// strict comparison turned into a rejected final batch step).
+const REJECTION_ROUNDING: f64 = 1e-12;
 
 impl Isam {
     /// A solver with the given parameters (validated).
@@ -167,14 +175,18 @@ impl Isam {
         self.apply_removals()?;
         let batch = self.pending.needs_batch
             || (self.params.reorder_every > 0 && self.counters.steps > 0 && self.counters.steps % self.params.reorder_every == 0)
-            || self.fill_has_grown();
+            || self.fill_has_grown()
+            || self.work_has_grown();
         // 1. New variables at the end of the ordering, then relinearize, reorder, refactor; or
         // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution.
         if !(batch && self.batch_step_or_keep(&mut stats)?) {
+            let work_before = self.linear.step_work.current();
             self.extend(&mut stats)?;
             if stats.relinearization_rejected || (self.counters.steps + 1) % self.params.solve_every == 0 {
                 self.solve_timed(&mut stats)?;
             }
+            stats.work = (self.linear.step_work.current() - work_before) as usize;
+            self.linear.step_work.finish_step();
         }
         self.counters.givens_rotations += stats.givens_rotations;
         stats.nnz_r = self.linear.r.nnz();
@@ -201,10 +213,12 @@ impl Isam {
         }
         stats.new_variables = self.problem.graph.num_variables() - self.pending.variables;
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
+        let work_before = self.linear.step_work.current();
         self.extend(&mut stats).map_err(|e| {
             self.linear.forget_partial_solution();
             self.explain_under_constrained(e)
         })?;
+        stats.work = (self.linear.step_work.current() - work_before) as usize;
         self.counters.givens_rotations += stats.givens_rotations;
         stats.nnz_r = self.linear.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
@@ -237,9 +251,12 @@ impl Isam {
             };
             add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
             stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
+            let mut entries = 0;
             for &k in self.linear.workspace.touched() {
                 self.linear.changes.touch(k);
+                entries += self.linear.r.row(k).nnz();
             }
+            self.linear.step_work.add(entries);
             stats.seconds_givens += tg.elapsed().as_secs_f64();
             self.linear.solved = false;
             self.pending.factors = f + 1;
@@ -338,6 +355,13 @@ impl Isam {
         factor > 0.0 && self.linear.fill_reference > 0.0 && dim > 0 && self.linear.r.nnz() as f64 / dim as f64 > factor * self.linear.fill_reference
     }
 
+    /// Whether the steps' work has grown by [`IsamParams::reorder_cost_factor`] since the last batch
+    /// step (the module `schedule`).
+    fn work_has_grown(&self) -> bool {
+        let factor = self.params.reorder_cost_factor;
+        factor > 0.0 && self.linear.step_work.has_grown(factor)
+    }
+
     /// The solve of a step (Gauss-Newton or dog leg, [`IsamParams::method`]), timed into `stats`.
     fn solve_timed(&mut self, stats: &mut UpdateStats) -> Result<()> {
         let ts = Instant::now();
@@ -350,6 +374,7 @@ impl Isam {
                 self.linear.solved = true;
                 self.linear.forget_partial_solution(); // δ is the dog leg's, not R⁻¹d
                 self.check_estimate_finite()?;
+                self.linear.step_work.add(self.linear.r.nnz());
                 self.linear.r.len()
             }
             _ => self.solve_now()?,
@@ -371,8 +396,14 @@ impl Isam {
         if taken {
             self.pending.factors = self.problem.graph.num_factors();
         } else {
-            // (the step goes on as an incremental one, and its statistics say so)
+            // (the step goes on as an incremental one, and its statistics say so; the fill and the
+            // work it met are the new references, so that the next attempt waits for more growth
+            // instead of coming at every step)
             stats.batch = false;
+            self.linear.step_work.restart();
+            if self.linear.r.dim() > 0 {
+                self.linear.fill_reference = self.linear.r.nnz() as f64 / self.linear.r.dim() as f64;
+            }
             stats.relinearization_rejected = true;
             self.counters.rejected_relinearizations += 1;
         }
@@ -417,7 +448,7 @@ impl Isam {
             let mut after = Vec::new();
             retract_all(&ordering, &r, &estimate, &delta, &mut after);
             let after = self.problem.graph.robust_cost(&after).unwrap_or(f64::INFINITY);
-            if !(after <= before) {
+            if !(after <= before * (1.0 + REJECTION_ROUNDING)) {
                 return Ok(false);
             }
         }
@@ -432,6 +463,7 @@ impl Isam {
         self.linear.ordering = ordering;
         self.linear.r = r;
         self.linear.fill_reference = self.linear.r.nnz() as f64 / self.linear.r.dim().max(1) as f64;
+        self.linear.step_work.restart();
         self.pending.needs_batch = false;
         self.counters.batch_steps += 1;
         self.linear.cost = None;
@@ -467,10 +499,12 @@ impl Isam {
         let solved = if self.params.full_back_substitution {
             self.solve_all()?;
             self.linear.changes.settle(len, &self.linear.delta);
+            self.linear.step_work.add(self.linear.r.nnz());
             len
         } else if first > 0 {
             self.solve_suffix(first)?;
             self.linear.changes.settle_suffix(self.linear.r.scalar_offset(first), &self.linear.delta);
+            self.linear.step_work.add(self.linear.r.rows()[first..].iter().map(|row| row.nnz()).sum());
             len - first
         } else {
             self.solve_changed()?
@@ -499,8 +533,9 @@ impl Isam {
             other => other,
         };
         match solved {
-            Ok(ChangedSolve::Solved { rows, largest }) => {
+            Ok(ChangedSolve::Solved { rows, largest, entries }) => {
                 self.linear.solved = true;
+                self.linear.step_work.add(entries);
                 // (the rows not recomputed passed this check when they were; after a failed one
                 // the next solve recomputes every row, whichever caller sees the error)
                 if let Err(e) = self.check_estimate_finite_with(largest) {

@@ -8,6 +8,7 @@ mod dogleg;
 mod incremental;
 mod params;
 mod removal;
+mod schedule;
 mod state;
 mod stats;
 mod system;

@@ -186,7 +186,7 @@ pub struct IsamParams {
     #[serde(default = "default_trust_region")]
     pub trust_region_initial: f64,
     /// A Gauss-Newton batch step (relinearization) whose step from the relinearized point would
-    /// increase the cost keeps the previous linearization point, and the step is an ordinary
+    /// increase the cost (by more than rounding, 1e-12 relative) keeps the previous linearization point, and the step is an ordinary
     /// incremental one (counted as `rejected_relinearizations`). Default true; false takes every
     /// relinearization, as iSAM 1.7 does.
     #[serde(default = "default_true")]
@@ -196,6 +196,13 @@ pub struct IsamParams {
     /// IV-A), whatever `reorder_every` says. 0 (the default) = off: the paper's fixed interval only.
     #[serde(default)]
     pub reorder_fill_factor: f64,
+    /// Also take a batch step when the incremental steps' work has grown by this factor since the
+    /// last batch step: the mean, over the latest 20 steps, of the entries of R each step's Givens
+    /// updates and back-substitution worked on, against the same mean over the first 20 steps after
+    /// the last batch step (the module `schedule`; counted, not timed, so runs repeat bit for bit).
+    /// 0 (the default) = off.
+    #[serde(default)]
+    pub reorder_cost_factor: f64,
     /// The changed-only back-substitution's threshold τ (metres and radians, the units of δ). A
     /// solve recomputes a variable's δ only if a Givens update touched its row of R or a variable
     /// of its row's pattern moved; with τ = 0 (the default) "moved" means changed at all, and the
@@ -231,6 +238,7 @@ impl Default for IsamParams {
             trust_region_initial: default_trust_region(),
             reject_worse_relinearizations: true,
             reorder_fill_factor: 0.0,
+            reorder_cost_factor: 0.0,
             propagation_threshold: 0.0,
         }
     }
@@ -255,11 +263,10 @@ impl IsamParams {
                 message: format!("must be a finite value of at least 0 (0 = exact), got {}", self.propagation_threshold),
             });
         }
-        if !(self.reorder_fill_factor == 0.0 || self.reorder_fill_factor.is_finite() && self.reorder_fill_factor > 1.0) {
-            return Err(Error::InvalidParameter {
-                name: "reorder_fill_factor",
-                message: format!("must be 0 (off) or a finite factor above 1, got {}", self.reorder_fill_factor),
-            });
+        for (name, factor) in [("reorder_fill_factor", self.reorder_fill_factor), ("reorder_cost_factor", self.reorder_cost_factor)] {
+            if !(factor == 0.0 || factor.is_finite() && factor > 1.0) {
+                return Err(Error::InvalidParameter { name, message: format!("must be 0 (off) or a finite factor above 1, got {factor}") });
+            }
         }
         Ok(())
     }

@@ -11,6 +11,7 @@
 //! saved: they are rebuilt, and never change a result.
 
 use super::removal::{FactorId, PendingRemovals};
+use super::schedule::StepWork;
 use super::system::FactorGraph;
 use crate::error::{Error, Result};
 use crate::factors::Linearization;
@@ -142,6 +143,11 @@ pub(crate) struct LinearState {
     /// (0 before the first batch step).
     #[serde(default)]
     pub fill_reference: f64,
+    /// The work of the steps since the last batch step: the reference of
+    /// [`super::IsamParams::reorder_cost_factor`]. Saved, so that a resumed run takes the same
+    /// batch steps as one that never stopped.
+    #[serde(default)]
+    pub step_work: StepWork,
     /// The dog leg's trust-region radius Δ (in the units of δ; see [`super::dogleg`]).
     #[serde(default = "initial_trust_radius")]
     pub trust_radius: f64,
@@ -174,6 +180,7 @@ impl LinearState {
             solved: true,
             solved_positions: 0,
             fill_reference: 0.0,
+            step_work: StepWork::default(),
             trust_radius: initial_trust_radius(),
             cost: None,
             changes: ChangeTracking::new(),
@@ -218,6 +225,9 @@ impl LinearState {
             // (a checkpoint without it, or a damaged one: the next solve recomputes every row)
             self.changes = ChangeTracking::new();
             self.changes.extend(self.r.len(), &self.delta);
+        }
+        if !self.step_work.fits() {
+            return Err(bad("the work of the steps since the last batch step holds more steps than its windows".into()));
         }
         Ok(self)
     }

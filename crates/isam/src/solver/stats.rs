@@ -23,6 +23,11 @@ pub struct UpdateStats {
     pub relinearization_rejected: bool,
     /// Givens rotations applied (0 in batch steps).
     pub givens_rotations: usize,
+    /// Structural nonzeros of R in the block rows this step's Givens updates changed, plus those in
+    /// the rows its back-substitution recomputed (0 in batch steps): the step's work, the measure of
+    /// [`crate::IsamParams::reorder_cost_factor`].
+    #[serde(default)]
+    pub work: usize,
     /// Structural nonzeros of R after the step.
     pub nnz_r: usize,
     /// Variables added since the previous update (counted before this update's removals).
@@ -48,6 +53,7 @@ impl UpdateStats {
     /// variables and factors, and seconds) to this update's statistics.
     pub fn include_part(&mut self, part: &UpdateStats) {
         self.givens_rotations += part.givens_rotations;
+        self.work += part.work;
         self.new_variables += part.new_variables;
         self.new_factors += part.new_factors;
         self.seconds_linearize += part.seconds_linearize;

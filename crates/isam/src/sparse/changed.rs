@@ -65,6 +65,7 @@ impl PartialEq for ChangeTracking {
 #[derive(Clone, Copy, Debug)]
 struct Progress {
     solved: usize,
+    entries: usize,
     largest: f64,
     finite: bool,
 }
@@ -78,6 +79,8 @@ pub(crate) enum ChangedSolve {
         rows: usize,
         /// The largest magnitude of a recomputed entry.
         largest: f64,
+        /// Structural nonzeros of R in the rows recomputed (the solve's work).
+        entries: usize,
     },
     /// A recomputed entry was not finite: θ and the tracking are as they were before.
     NonFinite,
@@ -213,7 +216,7 @@ impl SqrtInformation {
         tracking.moved_rows.clear();
         tracking.journal_rows.clear();
         tracking.journal.clear();
-        let mut progress = Progress { solved: 0, largest: 0.0, finite: true };
+        let mut progress = Progress { solved: 0, entries: 0, largest: 0.0, finite: true };
         // Two searches find the same rows. Push marks the dependants of each row that moved: its
         // cost is that of the rows solved and their columns, best when few rows move. Pull checks
         // each row's pattern against the moved blocks, stopping at the first: its cost is R's
@@ -225,7 +228,7 @@ impl SqrtInformation {
             self.pull_rows(view, tracking, threshold, scale, &mut progress)?;
         }
         tracking.last_solved = progress.solved;
-        Ok(if progress.finite { ChangedSolve::Solved { rows: progress.solved, largest: progress.largest } } else { ChangedSolve::NonFinite })
+        Ok(if progress.finite { ChangedSolve::Solved { rows: progress.solved, largest: progress.largest, entries: progress.entries } } else { ChangedSolve::NonFinite })
     }
 
     /// The push search of [`SqrtInformation::solve_changed_rows_generic`].
@@ -340,6 +343,7 @@ impl SqrtInformation {
         tracking.journal.extend_from_slice(view.slice(base, d));
         self.solve_row(k, view, gathered, scale)?;
         progress.solved += 1;
+        progress.entries += self.row(k).nnz();
         let mut moved = false;
         for (i, &last) in (base..base + d).zip(&tracking.propagated[base..base + d]) {
             let v = view.get(i);
