@@ -38,6 +38,8 @@ MODES = [
     ('exact, reorder at fill x1.5', ['--reorder-fill', '1.5', '--reorder-every', '0']),
     ('threshold 1e-3, reorder at fill x1.5', ['--propagation-threshold', '1e-3', '--reorder-fill', '1.5',
                                               '--reorder-every', '0']),
+    ('threshold 1e-3, reorder at work x3', ['--propagation-threshold', '1e-3', '--reorder-cost', '3',
+                                            '--reorder-every', '0']),
     ('full back-substitution', ['--full-back-substitution']),
 ]
 

@@ -288,8 +288,12 @@ impl Isam {
         stats.new_factors = self.problem.graph.num_factors() - self.pending.factors;
         self.apply_removals()?;
         if !self.batch_step_or_keep(&mut stats)? {
+            // rejected: an incremental step, whose work counts as a step's
+            let work_before = self.linear.step_work.current();
             self.extend(&mut stats)?;
             self.solve_timed(&mut stats)?;
+            stats.work = (self.linear.step_work.current() - work_before) as usize;
+            self.linear.step_work.finish_step();
         }
         stats.nnz_r = self.linear.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();

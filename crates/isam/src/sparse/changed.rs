@@ -458,6 +458,39 @@ mod tests {
         }
     }
 
+    /// The work a solve reports is the nonzeros of R in the rows it recomputed: all of R after
+    /// `touch_all`, and after each step's updates those of the rows it journaled, by push and pull.
+    #[test]
+    fn the_entries_reported_are_those_of_the_rows_recomputed() {
+        for push in [true, false] {
+            let mut rng = Rng::new(7);
+            let dims: Vec<usize> = (0..60).map(|_| 1 + (rng.uniform(0.0, 3.0) as usize).min(2)).collect();
+            let (mut r, mut ws, mut tracking, mut theta) = (SqrtInformation::new(), Workspace::default(), ChangeTracking::new(), Vec::new());
+            let mut partial = 0;
+            for k in 0..dims.len() {
+                r.push_variable(dims[k]);
+                theta.resize(r.dim(), 0.0);
+                tracking.extend(r.len(), &theta);
+                for (positions, rows) in random_rows(&mut rng, &dims, k) {
+                    r.add_linearized_rows(&positions, &rows, &mut ws);
+                    for &t in ws.touched() {
+                        tracking.touch(t);
+                    }
+                }
+                tracking.last_solved = if push { 0 } else { usize::MAX / PULL_FRACTION };
+                r.ensure_dependants();
+                let ChangedSolve::Solved { rows, entries, .. } = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap() else { panic!("non-finite") };
+                let journaled: usize = tracking.journal_rows.iter().map(|&j| r.row(j as usize).nnz()).sum();
+                assert_eq!((rows, entries), (tracking.journal_rows.len(), journaled), "step {k}, push {push}");
+                partial += usize::from(rows < r.len());
+            }
+            assert!(partial > 0, "some solves recomputed only part of R");
+            tracking.touch_all();
+            let ChangedSolve::Solved { rows, entries, .. } = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap() else { panic!("non-finite") };
+            assert_eq!((rows, entries), (r.len(), r.nnz()), "push {push}");
+        }
+    }
+
     #[test]
     fn push_and_pull_solve_the_same_rows_to_the_same_bits() {
         for threshold in [0.0, 1e-3] {
