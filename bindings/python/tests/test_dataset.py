@@ -198,6 +198,25 @@ def test_full_back_substitution_gives_the_same_solution(datasets):
     assert default.stats["solved_rows"] == rows.sum() and full.stats["solved_rows"] == full_rows.sum()
 
 
+def test_reordering_when_the_work_has_grown(datasets):
+    d = isam.load(datasets / "manhattanOlson3500.txt")
+    fixed = isam.run(d)
+    by_work = isam.run(d, reorder_every=0, reorder_cost_factor=3.0)
+    work, batch = by_work.per_step["work"], by_work.per_step["batch"]
+    # every incremental step works on R, a batch step reports none
+    assert (work[~batch] > 0).all() and (work[batch] == 0).all()
+    steps = np.flatnonzero(batch[:-1])  # the last is the final batch step
+    assert 5 < len(steps) < 100 and (steps % 100 != 0).any()
+    # each batch step after the first: the latest 20 steps' work above 3x the first 20 after the last
+    for previous, step in zip(steps, steps[1:]):
+        assert step - previous > 20
+        assert work[step - 20:step].sum() > 3.0 * work[previous + 1:previous + 21].sum()
+    assert by_work.stats["chi2"] == pytest.approx(fixed.stats["chi2"], rel=5e-4)
+    with pytest.raises(isam.InvalidParameterError) as e:
+        isam.Isam(reorder_cost_factor=1.0)
+    assert e.value.name == "reorder_cost_factor"
+
+
 def test_propagation_threshold_solves_fewer_rows_close_to_the_exact_solution(datasets):
     d = isam.load(datasets / "manhattanOlson3500.txt")
     exact = isam.run(d, final_batch=False)

@@ -406,6 +406,20 @@ mod tests {
         out
     }
 
+    /// Step `k` of [`random_rows`]' system: block `k` added to R, θ and the tracking, then its
+    /// factors' rows, the rows they touch recorded.
+    fn grow(rng: &mut Rng, dims: &[usize], k: usize, r: &mut SqrtInformation, ws: &mut Workspace, tracking: &mut ChangeTracking, theta: &mut Vec<f64>) {
+        r.push_variable(dims[k]);
+        theta.resize(r.dim(), 0.0);
+        tracking.extend(r.len(), theta);
+        for (positions, rows) in random_rows(rng, dims, k) {
+            r.add_linearized_rows(&positions, &rows, ws);
+            for &t in ws.touched() {
+                tracking.touch(t);
+            }
+        }
+    }
+
     /// Grow R step by step; after each step solve by changed rows only and compare with a full
     /// back-substitution. Returns the largest difference and the rows the changed-only solves did.
     fn run(threshold: f64, seed: u64) -> (f64, usize, usize) {
@@ -424,15 +438,7 @@ mod tests {
         let mut theta = Vec::new();
         let (mut worst, mut solved, mut full) = (0.0f64, 0, 0);
         for k in 0..n {
-            r.push_variable(dims[k]);
-            theta.resize(r.dim(), 0.0);
-            tracking.extend(r.len(), &theta);
-            for (positions, rows) in random_rows(&mut rng, &dims, k) {
-                r.add_linearized_rows(&positions, &rows, &mut ws);
-                for &k in ws.touched() {
-                    tracking.touch(k);
-                }
-            }
+            grow(&mut rng, &dims, k, &mut r, &mut ws, &mut tracking, &mut theta);
             match push {
                 Some(true) => tracking.last_solved = 0,
                 Some(false) => tracking.last_solved = usize::MAX / PULL_FRACTION,
@@ -468,15 +474,7 @@ mod tests {
             let (mut r, mut ws, mut tracking, mut theta) = (SqrtInformation::new(), Workspace::default(), ChangeTracking::new(), Vec::new());
             let mut partial = 0;
             for k in 0..dims.len() {
-                r.push_variable(dims[k]);
-                theta.resize(r.dim(), 0.0);
-                tracking.extend(r.len(), &theta);
-                for (positions, rows) in random_rows(&mut rng, &dims, k) {
-                    r.add_linearized_rows(&positions, &rows, &mut ws);
-                    for &t in ws.touched() {
-                        tracking.touch(t);
-                    }
-                }
+                grow(&mut rng, &dims, k, &mut r, &mut ws, &mut tracking, &mut theta);
                 tracking.last_solved = if push { 0 } else { usize::MAX / PULL_FRACTION };
                 r.ensure_dependants();
                 let ChangedSolve::Solved { rows, entries, .. } = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap() else { panic!("non-finite") };
