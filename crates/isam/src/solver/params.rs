@@ -186,9 +186,9 @@ pub struct IsamParams {
     #[serde(default = "default_trust_region")]
     pub trust_region_initial: f64,
     /// A Gauss-Newton batch step (relinearization) whose step from the relinearized point would
-    /// increase the cost (by more than rounding, 1e-12 relative) keeps the previous linearization point, and the step is an ordinary
-    /// incremental one (counted as `rejected_relinearizations`). Default true; false takes every
-    /// relinearization, as iSAM 1.7 does.
+    /// increase the cost (by more than rounding, 1e-12 relative) keeps the previous linearization
+    /// point, and the step is an ordinary incremental one (counted as `rejected_relinearizations`).
+    /// Default true; false takes every relinearization, as iSAM 1.7 does.
     #[serde(default = "default_true")]
     pub reject_worse_relinearizations: bool,
     /// Also take a batch step when the average number of entries per column of R, nnz(R)/n, has
