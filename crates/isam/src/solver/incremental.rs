@@ -404,10 +404,7 @@ impl Isam {
             // work it met are the new references, so that the next attempt waits for more growth
             // instead of coming at every step)
             stats.batch = false;
-            self.linear.step_work.restart();
-            if self.linear.r.dim() > 0 {
-                self.linear.fill_reference = self.linear.r.nnz() as f64 / self.linear.r.dim() as f64;
-            }
+            self.linear.restart_schedule();
             stats.relinearization_rejected = true;
             self.counters.rejected_relinearizations += 1;
         }
@@ -466,8 +463,7 @@ impl Isam {
         self.pending.linearizations.clear();
         self.linear.ordering = ordering;
         self.linear.r = r;
-        self.linear.fill_reference = self.linear.r.nnz() as f64 / self.linear.r.dim().max(1) as f64;
-        self.linear.step_work.restart();
+        self.linear.restart_schedule();
         self.pending.needs_batch = false;
         self.counters.batch_steps += 1;
         self.linear.cost = None;

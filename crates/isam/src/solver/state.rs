@@ -232,6 +232,14 @@ impl LinearState {
         Ok(self)
     }
 
+    /// The references of the reordering rules start again from here: the current nnz(R)/n for
+    /// [`super::IsamParams::reorder_fill_factor`], the next steps' work for
+    /// [`super::IsamParams::reorder_cost_factor`]. After a batch step, and after a rejected one.
+    pub fn restart_schedule(&mut self) {
+        self.fill_reference = self.r.nnz() as f64 / self.r.dim().max(1) as f64;
+        self.step_work.restart();
+    }
+
     /// What the last solve left is no longer known to hold (a failed step, a removal, a step that
     /// is not δ = R⁻¹d): the next solve back-substitutes every row.
     pub fn forget_partial_solution(&mut self) {
