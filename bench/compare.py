@@ -76,8 +76,8 @@ THREE_D = {'sphere400', 'sphere2500'}
 SIMULATED = ('manhattan10000', 'gn', ['simulate', 'manhattan', '--poses', '10000', '--seed', '1'])
 
 # The fast incremental configurations, beside the defaults: the changed-only back-substitution
-# with a threshold (approximate between batch steps), and with reordering when fill-in has grown
-# instead of every 100 steps.
+# with a threshold (approximate between batch steps), and with reordering when fill-in, or the
+# steps' work, has grown instead of every 100 steps.
 # 1e-3 is GTSAM ISAM2's default wildfireThreshold.
 FAST_THRESHOLD = '1e-6'
 WILDFIRE_THRESHOLD = '1e-3'
@@ -88,6 +88,9 @@ FAST_MODES = [
      ['--propagation-threshold', FAST_THRESHOLD, '--reorder-fill', '1.5', '--reorder-every', '0']),
     ('incremental, threshold %s (ISAM2\'s default), reorder at fill x1.5' % WILDFIRE_THRESHOLD,
      ['--propagation-threshold', WILDFIRE_THRESHOLD, '--reorder-fill', '1.5', '--reorder-every', '0']),
+    ('incremental, reorder at work x3', ['--reorder-cost', '3', '--reorder-every', '0']),
+    ('incremental, threshold %s (ISAM2\'s default), reorder at work x3' % WILDFIRE_THRESHOLD,
+     ['--propagation-threshold', WILDFIRE_THRESHOLD, '--reorder-cost', '3', '--reorder-every', '0']),
 ]
 
 
@@ -329,7 +332,10 @@ def main():
         'back-substitution). "threshold T" is `--propagation-threshold T`: a change below T is not passed on, so '
         'the estimate between batch steps is approximate (the final batch step solves fully; compare the chi2 '
         'columns); "reorder at fill x1.5" is `--reorder-fill 1.5 --reorder-every 0`, a batch step when nnz(R)/n '
-        'has grown by 1.5 since the last one instead of every 100 steps. manhattan10000 is `isam simulate %s` '
+        'has grown by 1.5 since the last one instead of every 100 steps; "reorder at work x3" is `--reorder-cost 3 '
+        '--reorder-every 0`, a batch step when the mean work of the latest 20 steps (nonzeros of R the Givens '
+        'updates and the back-substitution touched) exceeds 3 times that of the first 20 after the last batch '
+        'step. manhattan10000 is `isam simulate %s` '
         '(not bundled; written to a temporary directory). Peak RSS = max "Maximum resident set size" of '
         '`/usr/bin/time -v` over the runs (whole process).' % (reps, ' '.join(SIMULATED[2][1:])),
         ('iSAM 1.7 incremental figures were run in this script (`--isam17 %s`, median of %d, its "Accumulated '

@@ -3,14 +3,14 @@
 //! say nothing until then).
 //!
 //! ```text
-//! cargo run --release -p isam --example scale -- FILE [--every N] [--threshold T] [--reorder-fill F] [--reorder-every N]
+//! cargo run --release -p isam --example scale -- FILE [--every N] [--threshold T] [--reorder-fill F] [--reorder-cost F] [--reorder-every N]
 //! ```
 //!
 //! Every N steps (default 1000) one CSV line on stdout, flushed: steps done, seconds so far, mean
 //! and largest milliseconds per step over the last N steps, nnz(R), and the process's peak
-//! resident memory in MB (VmHWM of /proc/self/status, Linux). `--threshold` and `--reorder-fill`
-//! set `IsamParams::propagation_threshold` and `reorder_fill_factor`, `--reorder-every` the batch
-//! interval (default 100, the paper's). A simulated world to run it on:
+//! resident memory in MB (VmHWM of /proc/self/status, Linux). `--threshold`, `--reorder-fill` and
+//! `--reorder-cost` set `IsamParams::propagation_threshold`, `reorder_fill_factor` and
+//! `reorder_cost_factor`, `--reorder-every` the batch interval (default 100, the paper's). A simulated world to run it on:
 //! `isam simulate manhattan --poses 100000 --seed 1 --out m100k.txt`.
 use std::io::Write;
 
@@ -33,12 +33,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--every" => every = value("--every")?.parse()?,
             "--threshold" => params.propagation_threshold = value("--threshold")?.parse()?,
             "--reorder-fill" => params.reorder_fill_factor = value("--reorder-fill")?.parse()?,
+            "--reorder-cost" => params.reorder_cost_factor = value("--reorder-cost")?.parse()?,
             "--reorder-every" => params.reorder_every = value("--reorder-every")?.parse()?,
             _ if path.is_none() && !a.starts_with("--") => path = Some(a),
             _ => return Err(format!("unknown argument {a}").into()),
         }
     }
-    let path = path.ok_or("usage: scale FILE [--every N] [--threshold T] [--reorder-fill F] [--reorder-every N]")?;
+    let path = path.ok_or("usage: scale FILE [--every N] [--threshold T] [--reorder-fill F] [--reorder-cost F] [--reorder-every N]")?;
     params.validate()?;
     let dataset = isam::io::read(std::path::Path::new(&path), None)?;
     let start = std::time::Instant::now();
