@@ -29,13 +29,12 @@
 //! removal takes effect by a batch step at the next update (see [`FactorId`]). The complete solver
 //! state can be saved and restored bit for bit ([`Isam::save`], [`Isam::load`]).
 
-use super::batch::{add_column_norms, chi2_of, factor_system, last_poses, order, relinearize_all, retract_all, solve};
-use super::params::{Factorization, IsamParams, Method};
-use crate::sparse::cholesky::Symbolic;
+use super::batch::add_column_norms;
+use super::batch_step::{self, BatchStep};
+use super::params::{IsamParams, Method};
 use super::stats::UpdateStats;
 use super::state::{Counters, LinearState, PendingChanges, Problem};
 use super::determined::Determination;
-use super::system::placed_positions;
 use crate::error::{Error, Result};
 use crate::factors::{Factor, Linearization};
 use crate::key::Key;
@@ -84,11 +83,15 @@ const FINAL_DOGLEG_TOLERANCE: f64 = 1e-6;
 
 /// A pivot |r_ii| at most this fraction of its column's norm ‖A_i‖ marks an under-constrained system.
 const RELATIVE_PIVOT_TOLERANCE: f64 = 1e-7;
-/// A relinearization is rejected only when its step raises the cost by more than this fraction:
-/// at convergence the step is zero up to rounding, and the two sums of squares differ in their last
-/// bits (1.7e-14 relative in a 30-pose case found by `finish_matches_batch_gauss_newton`, which a
-/// strict comparison turned into a rejected final batch step).
-const REJECTION_ROUNDING: f64 = 1e-12;
+
+/// The phases of a batch step computed on this thread, into the step's statistics.
+fn add_batch_seconds(stats: &mut UpdateStats, step: &BatchStep) {
+    let [linearize, ordering, factor, solve] = step.seconds;
+    stats.seconds_linearize += linearize;
+    stats.seconds_ordering += ordering;
+    stats.seconds_factor += factor;
+    stats.seconds_solve += solve;
+}
 
 impl Isam {
     /// A solver with the given parameters (validated).
@@ -415,48 +418,29 @@ impl Isam {
         stats.batch = true;
         self.check_gauge()?;
         // x⁰ ← current estimate.
-        let tl = Instant::now();
         let estimate = self.estimate_vec()?;
         let mut lins = std::mem::take(&mut self.batch_linearizations);
-        relinearize_all(&self.problem.graph, &estimate, &mut lins)?;
-        stats.seconds_linearize += tl.elapsed().as_secs_f64();
-        let taken = self.batch_step_from(stats, estimate, &lins);
+        let step = batch_step::compute(&self.problem.graph, estimate, self.params.keep_last_poses, self.batch_guard(), crate::sparse::parallel::threads(), &mut lins);
         self.batch_linearizations = lins;
-        taken
+        let step = step?;
+        add_batch_seconds(stats, &step);
+        self.counters.two_thread_factorizations += step.two_thread_factorizations;
+        if !step.accepted {
+            return Ok(false);
+        }
+        self.commit_batch_step(stats, step)?;
+        Ok(true)
     }
 
-    /// [`Isam::batch_step_inner`] once the factors are linearized at `estimate` (`lins`).
-    fn batch_step_from(&mut self, stats: &mut UpdateStats, estimate: Vec<Variable>, lins: &[Linearization]) -> Result<bool> {
-        let to = Instant::now();
-        let last = last_poses(&self.problem.graph, self.params.keep_last_poses);
-        let ordering = order(&self.problem.graph, &last)?;
-        let positions = placed_positions(&self.problem.graph, &ordering.position);
-        stats.seconds_ordering = to.elapsed().as_secs_f64();
-        let tf = Instant::now();
-        let symbolic = Symbolic::new(&self.problem.graph.dims_by_position(&ordering.order), positions.iter().map(|p| p.as_slice()));
-        let r = factor_system(&self.problem.graph, &ordering, &symbolic, &positions, lins, &estimate, Factorization::Cholesky)?;
-        self.counters.two_thread_factorizations += symbolic.two_thread_factorizations();
-        stats.seconds_factor = tf.elapsed().as_secs_f64();
-        let ts = Instant::now();
-        let delta = solve(&self.problem.graph, &ordering, &r)?;
-        stats.seconds_solve = ts.elapsed().as_secs_f64();
-        let dogleg = self.params.method == Method::DogLeg;
-        if !dogleg && !self.pending.needs_batch && self.params.reject_worse_relinearizations {
-            // Gauss-Newton from the relinearized point must not end above where it starts.
-            // (at the estimate, where the factors were just linearized: without robust kernels
-            // their rhs give the cost)
-            let before = if self.problem.graph.has_robust_kernel() { self.problem.graph.robust_cost(&estimate)? } else { chi2_of(lins) };
-            let mut after = Vec::new();
-            retract_all(&ordering, &r, &estimate, &delta, &mut after);
-            let after = self.problem.graph.robust_cost(&after).unwrap_or(f64::INFINITY);
-            if !(after <= before * (1.0 + REJECTION_ROUNDING)) {
-                return Ok(false);
-            }
-        }
-        let mut column_norms_squared = vec![0.0; r.dim()];
-        for (pos, lin) in positions.iter().zip(lins) {
-            add_column_norms(&mut column_norms_squared, &r, pos, lin);
-        }
+    /// Whether a batch step now is guarded ([`IsamParams::reject_worse_relinearizations`]): a
+    /// Gauss-Newton one that need not relinearize (no removals queued).
+    fn batch_guard(&self) -> bool {
+        self.params.method != Method::DogLeg && !self.pending.needs_batch && self.params.reject_worse_relinearizations
+    }
+
+    /// Make an accepted batch step the solver's state: x⁰, the ordering, R and d, δ.
+    fn commit_batch_step(&mut self, stats: &mut UpdateStats, step: BatchStep) -> Result<()> {
+        let BatchStep { estimate, ordering, r, delta, column_norms_squared, .. } = step;
         // Commit only once everything succeeded: a failure leaves the previous state intact.
         self.linear.column_norms_squared = column_norms_squared;
         self.problem.linpoint = estimate;
@@ -467,7 +451,7 @@ impl Isam {
         self.pending.needs_batch = false;
         self.counters.batch_steps += 1;
         self.linear.cost = None;
-        if dogleg {
+        if self.params.method == Method::DogLeg {
             // δ_c = 0 at the new x⁰ (the estimate is unchanged), then a dog-leg step from there
             self.linear.delta = vec![0.0; delta.len()];
             self.linear.trust_radius = self.linear.trust_radius.max(self.params.trust_region_initial);
@@ -484,8 +468,7 @@ impl Isam {
         stats.solved_rows = self.linear.r.len();
         self.counters.solved_rows += stats.solved_rows;
         stats.solved = true;
-        self.check_estimate_finite()?;
-        Ok(true)
+        self.check_estimate_finite()
     }
 
     /// Back-substitution of the rows not solved yet; returns the number of block rows solved:

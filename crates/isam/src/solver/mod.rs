@@ -2,6 +2,7 @@
 //! III-IV), with their parameters and statistics.
 
 mod batch;
+mod batch_step;
 mod checkpoint;
 mod determined;
 mod dogleg;
