@@ -136,7 +136,7 @@ mod tests {
     fn a_batch_step_is_the_gauss_newton_step_of_the_relinearized_system() {
         let (graph, estimate) = problem();
         let mut lins = Vec::new();
-        let step = compute(&graph, estimate.clone(), 1, true, 1, &mut lins).unwrap();
+        let step = compute(&graph, estimate, 1, true, 1, &mut lins).unwrap();
         assert!(step.accepted, "a Gauss-Newton step from far off lowers the cost");
         assert_eq!(step.ordering.order.last(), Some(&29), "the most recent pose is last");
         // the oracle: the normal equations of the same linearization, by dense LU
