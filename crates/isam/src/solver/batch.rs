@@ -82,7 +82,7 @@ pub(crate) fn relinearize_all(graph: &FactorGraph, x: &[Variable], lins: &mut Ve
 }
 
 /// [`relinearize_all`] on up to `threads` threads.
-pub(crate) fn relinearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize, lins: &mut Vec<Linearization>) -> Result<()> {
+fn relinearize_all_on(graph: &FactorGraph, x: &[Variable], threads: usize, lins: &mut Vec<Linearization>) -> Result<()> {
     let n = graph.num_factors();
     lins.resize_with(n, Linearization::default);
     if splits_linearization(graph, threads) {

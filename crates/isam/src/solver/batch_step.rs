@@ -8,7 +8,7 @@
 //! relinearized point must not end above where it starts, F(x⁰ ⊕ δ) ≤ F(x⁰) (up to rounding), else
 //! the step is not accepted and nothing of it is committed.
 
-use super::batch::{add_column_norms, chi2_of, factor_system, last_poses, order, relinearize_all_on, retract_all, solve};
+use super::batch::{add_column_norms, chi2_of, factor_system, last_poses, order, relinearize_all, retract_all, solve};
 use super::params::Factorization;
 use super::system::{placed_positions, FactorGraph};
 use crate::error::Result;
@@ -47,15 +47,14 @@ pub(super) struct BatchStep {
 }
 
 /// The batch step of `graph` at `estimate` (module docs), with the guard when `guard` is set;
-/// `keep_last_poses` poses stay last in the ordering; `threads` bounds the threads of the
-/// relinearization. `lins` lends its buffers (the previous batch step's linearizations) and holds
+/// `keep_last_poses` poses stay last in the ordering. `lins` lends its buffers (the previous batch step's linearizations) and holds
 /// the new ones afterwards.
 ///
 /// # Errors
 /// A factor that cannot be linearized, or an under-constrained system (a vanishing pivot).
-pub(super) fn compute(graph: &FactorGraph, estimate: Vec<Variable>, keep_last_poses: usize, guard: bool, threads: usize, lins: &mut Vec<Linearization>) -> Result<BatchStep> {
+pub(super) fn compute(graph: &FactorGraph, estimate: Vec<Variable>, keep_last_poses: usize, guard: bool, lins: &mut Vec<Linearization>) -> Result<BatchStep> {
     let tl = Instant::now();
-    relinearize_all_on(graph, &estimate, threads, lins)?;
+    relinearize_all(graph, &estimate, lins)?;
     let linearize = tl.elapsed().as_secs_f64();
     let to = Instant::now();
     let last = last_poses(graph, keep_last_poses);
@@ -136,7 +135,7 @@ mod tests {
     fn a_batch_step_is_the_gauss_newton_step_of_the_relinearized_system() {
         let (graph, estimate) = problem();
         let mut lins = Vec::new();
-        let step = compute(&graph, estimate, 1, true, 1, &mut lins).unwrap();
+        let step = compute(&graph, estimate, 1, true, &mut lins).unwrap();
         assert!(step.accepted, "a Gauss-Newton step from far off lowers the cost");
         assert_eq!(step.ordering.order.last(), Some(&29), "the most recent pose is last");
         // the oracle: the normal equations of the same linearization, by dense LU
@@ -160,17 +159,17 @@ mod tests {
         let mut x = estimate;
         let mut lins = Vec::new();
         for _ in 0..10 {
-            let step = compute(&graph, x, 1, true, 1, &mut lins).unwrap();
+            let step = compute(&graph, x, 1, true, &mut lins).unwrap();
             let mut next = Vec::new();
             retract_all(&step.ordering, &step.r, &step.estimate, &step.delta, &mut next);
             x = next;
         }
-        assert!(compute(&graph, x.clone(), 1, true, 1, &mut lins).unwrap().accepted);
+        assert!(compute(&graph, x.clone(), 1, true, &mut lins).unwrap().accepted);
         // a wrapped heading far off makes the linearization lie: Gauss-Newton overshoots
         x[15] = Variable::from(Pose2::new(15.0, 1.5, 3.0));
         x[16] = Variable::from(Pose2::new(16.0, 1.6, -3.0));
-        let guarded = compute(&graph, x.clone(), 1, true, 1, &mut lins).unwrap();
-        let unguarded = compute(&graph, x.clone(), 1, false, 1, &mut lins).unwrap();
+        let guarded = compute(&graph, x.clone(), 1, true, &mut lins).unwrap();
+        let unguarded = compute(&graph, x.clone(), 1, false, &mut lins).unwrap();
         assert!(unguarded.accepted, "without the guard every step is taken");
         let before = graph.robust_cost(&x).unwrap();
         let mut after = Vec::new();

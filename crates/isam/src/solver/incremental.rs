@@ -183,13 +183,8 @@ impl Isam {
         // 1. New variables at the end of the ordering, then relinearize, reorder, refactor; or
         // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution.
         if !(batch && self.batch_step_or_keep(&mut stats)?) {
-            let work_before = self.linear.step_work.current();
-            self.extend(&mut stats)?;
-            if stats.relinearization_rejected || (self.counters.steps + 1) % self.params.solve_every == 0 {
-                self.solve_timed(&mut stats)?;
-            }
-            stats.work = (self.linear.step_work.current() - work_before) as usize;
-            self.linear.step_work.finish_step();
+            let solve = stats.relinearization_rejected || (self.counters.steps + 1) % self.params.solve_every == 0;
+            self.incremental_step(&mut stats, solve)?;
         }
         self.counters.givens_rotations += stats.givens_rotations;
         stats.nnz_r = self.linear.r.nnz();
@@ -226,6 +221,19 @@ impl Isam {
         stats.nnz_r = self.linear.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
         Ok(stats)
+    }
+
+    /// An incremental step: [`Isam::extend`], then the solve if `solve`, its work counted for
+    /// [`IsamParams::reorder_cost_factor`] (into `stats.work` and the step windows).
+    fn incremental_step(&mut self, stats: &mut UpdateStats, solve: bool) -> Result<()> {
+        let work_before = self.linear.step_work.current();
+        self.extend(stats)?;
+        if solve {
+            self.solve_timed(stats)?;
+        }
+        stats.work = (self.linear.step_work.current() - work_before) as usize;
+        self.linear.step_work.finish_step();
+        Ok(())
     }
 
     /// The incremental part of a step: the new variables at the end of the ordering (paper III-B),
@@ -292,11 +300,7 @@ impl Isam {
         self.apply_removals()?;
         if !self.batch_step_or_keep(&mut stats)? {
             // rejected: an incremental step, whose work counts as a step's
-            let work_before = self.linear.step_work.current();
-            self.extend(&mut stats)?;
-            self.solve_timed(&mut stats)?;
-            stats.work = (self.linear.step_work.current() - work_before) as usize;
-            self.linear.step_work.finish_step();
+            self.incremental_step(&mut stats, true)?;
         }
         stats.nnz_r = self.linear.r.nnz();
         stats.seconds_total = t0.elapsed().as_secs_f64();
@@ -420,7 +424,7 @@ impl Isam {
         // x⁰ ← current estimate.
         let estimate = self.estimate_vec()?;
         let mut lins = std::mem::take(&mut self.batch_linearizations);
-        let step = batch_step::compute(&self.problem.graph, estimate, self.params.keep_last_poses, self.batch_guard(), crate::sparse::parallel::threads(), &mut lins);
+        let step = batch_step::compute(&self.problem.graph, estimate, self.params.keep_last_poses, self.batch_guard(), &mut lins);
         self.batch_linearizations = lins;
         let step = step?;
         add_batch_seconds(stats, &step);
