@@ -39,6 +39,10 @@ pub struct ChangeTracking {
     /// During one solve (pull): per scalar, the block moved in this solve.
     #[serde(skip)]
     moved: Vec<bool>,
+    /// During one solve (pull): per block row, it moved in this solve (what `moved` says of its
+    /// scalars, for the tests through the rows' pattern heads).
+    #[serde(skip)]
+    moved_block: Vec<bool>,
     /// During one solve (pull): per block row, a block on the path to the root of the elimination
     /// tree moved. A row's pattern lies on that path (the blocks right of its diagonal are its
     /// ancestors), so an untouched row without it is skipped without reading its pattern.
@@ -288,9 +292,12 @@ impl SqrtInformation {
     #[inline(always)]
     unsafe fn pull_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
         let mut moved = std::mem::take(&mut tracking.moved);
+        let mut moved_block = std::mem::take(&mut tracking.moved_block);
         let mut ancestor_moved = std::mem::take(&mut tracking.ancestor_moved);
         moved.clear();
         moved.resize(self.dim(), false);
+        moved_block.clear();
+        moved_block.resize(self.len(), false);
         ancestor_moved.clear();
         ancestor_moved.resize(self.len(), false);
         let mut gathered = Vec::new();
@@ -298,16 +305,16 @@ impl SqrtInformation {
         for k in (0..self.len()).rev() {
             // the parent in the elimination tree: the first block right of the diagonal
             if let Some(parent) = self.parent(k) {
-                ancestor_moved[k] = ancestor_moved[parent] || moved[self.scalar_offset(parent)];
+                ancestor_moved[k] = ancestor_moved[parent] || moved_block[parent];
             }
-            if !tracking.touched[k] && !(ancestor_moved[k] && self.pattern_moved(k, &moved)) {
+            if !tracking.touched[k] && !(ancestor_moved[k] && self.pattern_moved(k, &moved, &moved_block)) {
                 continue;
             }
             // Ask for the next row while this one is solved if it will likely be solved too:
             // touched, or its parent is this row or has moved or has a moved ancestor.
             if k > 0 {
                 let next = k - 1;
-                let likely = tracking.touched[next] || self.parent(next).is_some_and(|p| p == k || ancestor_moved[p] || moved[self.scalar_offset(p)]);
+                let likely = tracking.touched[next] || self.parent(next).is_some_and(|p| p == k || ancestor_moved[p] || moved_block[p]);
                 if likely {
                     self.prefetch_row(next);
                 }
@@ -316,6 +323,7 @@ impl SqrtInformation {
                 Ok(true) => {
                     let (base, d) = (self.scalar_offset(k), self.block_dim(k));
                     moved[base..base + d].iter_mut().for_each(|m| *m = true);
+                    moved_block[k] = true;
                 }
                 Ok(false) => {}
                 Err(pivot) => {
@@ -325,6 +333,7 @@ impl SqrtInformation {
             }
         }
         tracking.moved = moved;
+        tracking.moved_block = moved_block;
         tracking.ancestor_moved = ancestor_moved;
         outcome
     }
@@ -359,10 +368,20 @@ impl SqrtInformation {
         Ok(moved)
     }
 
-    /// Whether a block of row `k`'s pattern right of the diagonal moved (`moved` per scalar; every
-    /// scalar of a moved block is set, so the first of each block stands for it).
+    /// Whether a block of row `k`'s pattern right of the diagonal moved (`moved_block` per block
+    /// row, `moved` per scalar: every scalar of a moved block is set, so the first of each block
+    /// stands for it). A pattern that fits the row's [`PatternHead`] is tested there, without
+    /// reading the row's own allocations.
+    ///
+    /// [`PatternHead`]: super::PatternHead
     #[inline(always)]
-    fn pattern_moved(&self, k: usize, moved: &[bool]) -> bool {
+    fn pattern_moved(&self, k: usize, moved: &[bool], moved_block: &[bool]) -> bool {
+        if let Some(head) = self.pattern_head(k) {
+            let blocks = head[0] as usize;
+            if blocks <= super::HEAD_BLOCKS {
+                return head[1..=blocks].iter().any(|&p| moved_block[p as usize]);
+            }
+        }
         match self.theta_index(k) {
             Some(index) => index.iter().any(|&i| moved[i as usize]),
             None => self.row(k).cols.iter().skip(1).any(|&p| moved[self.scalar_offset(p)]),
@@ -548,6 +567,39 @@ mod tests {
             assert!(approximate < exact, "seed {seed}: {approximate} rows against {exact}");
             assert!(worst < 0.1, "seed {seed}: {worst}");
         }
+    }
+
+    /// The pull search's pattern test through the rows' pattern heads answers as the test through
+    /// their θ index and as the rows' own patterns, for rows that fit a head and rows that do not,
+    /// over random sets of moved blocks.
+    #[test]
+    fn the_pattern_test_through_the_heads_matches_the_rows() {
+        let mut rng = Rng::new(11);
+        let n = 150;
+        let dims: Vec<usize> = (0..n).map(|_| 1 + (rng.uniform(0.0, 3.0) as usize).min(2)).collect();
+        let (mut r, mut ws, mut tracking, mut theta) = (SqrtInformation::new(), Workspace::default(), ChangeTracking::new(), Vec::new());
+        for k in 0..n {
+            grow(&mut rng, &dims, k, &mut r, &mut ws, &mut tracking, &mut theta);
+        }
+        let (mut fit, mut wide) = (0, 0);
+        for trial in 0..20 {
+            let moved_block: Vec<bool> = (0..r.len()).map(|_| rng.uniform(0.0, 1.0) < 0.02 + 0.01 * trial as f64).collect();
+            let moved: Vec<bool> = (0..r.len()).flat_map(|j| std::iter::repeat_n(moved_block[j], r.block_dim(j))).collect();
+            for k in 0..r.len() {
+                let row = r.row(k);
+                let truth = row.cols[1..].iter().any(|&p| moved_block[p]);
+                assert_eq!(r.pattern_moved(k, &moved, &moved_block), truth, "row {k}, trial {trial}");
+                let head = r.pattern_head(k).expect("kept by the updates");
+                assert_eq!(head[0] as usize, row.cols.len() - 1, "row {k}: the head's block count");
+                if row.cols.len() - 1 <= crate::sparse::HEAD_BLOCKS {
+                    fit += 1;
+                    assert!(head[1..row.cols.len()].iter().zip(&row.cols[1..]).all(|(&h, &p)| h as usize == p), "row {k}: the head's positions");
+                } else {
+                    wide += 1;
+                }
+            }
+        }
+        assert!(fit > 0 && wide > 0, "rows of both kinds ({fit} fit a head, {wide} do not)");
     }
 
     #[test]

@@ -347,7 +347,7 @@ mod tests {
     /// Fill-in of both kinds: each step appends a variable tied to the previous one (its block
     /// lands right of every block of the rows it meets: the in-place widening) and sometimes ties
     /// it or an old variable to another old one (blocks land between others: re-laid by spans).
-    /// After every factor the θ index and parents kept by the update equal those rebuilt from the
+    /// After every factor the θ index, parents and pattern heads kept by the update equal those rebuilt from the
     /// rows, and RᵀR, Rᵀd equal the dense AᵀA, Aᵀb of every row added so far.
     #[test]
     fn both_kinds_of_fill_keep_r_and_its_index_exact() {
@@ -389,6 +389,7 @@ mod tests {
                     for j in 0..r.len() {
                         assert_eq!(r.theta_index(j), rebuilt.theta_index(j), "seed {seed}, step {k}: θ index of row {j}");
                         assert_eq!(r.parent(j), rebuilt.parent(j), "seed {seed}, step {k}: parent of row {j}");
+                        assert_eq!(r.pattern_head(j), rebuilt.pattern_head(j), "seed {seed}, step {k}: pattern head of row {j}");
                     }
                     // the dense oracle
                     let n = r.dim();

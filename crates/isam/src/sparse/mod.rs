@@ -154,6 +154,36 @@ fn parent_of(row: &BlockRow) -> u32 {
     row.cols.get(1).map_or(NO_PARENT, |&p| p as u32)
 }
 
+/// The off-diagonal blocks a [`PatternHead`] holds.
+pub(crate) const HEAD_BLOCKS: usize = 7;
+
+/// The start of a block row's pattern: the number of its blocks right of the diagonal, then the
+/// positions of the first [`HEAD_BLOCKS`] of them (the rest of the array unused). The pull search
+/// of the changed-only back-substitution tests a row whose pattern fits here without reading the
+/// row itself.
+pub(crate) type PatternHead = [u32; HEAD_BLOCKS + 1];
+
+/// Row `row`'s [`PatternHead`].
+fn head_of(row: &BlockRow) -> PatternHead {
+    let mut head = [0u32; HEAD_BLOCKS + 1];
+    let off_diagonal = row.cols.len().saturating_sub(1);
+    head[0] = off_diagonal as u32;
+    for (h, &p) in head[1..].iter_mut().zip(row.cols.iter().skip(1)) {
+        *h = p as u32;
+    }
+    head
+}
+
+/// The parent a [`PatternHead`] names ([`NO_PARENT`] for a root).
+#[inline(always)]
+fn head_parent(head: &PatternHead) -> u32 {
+    if head[0] == 0 {
+        NO_PARENT
+    } else {
+        head[1]
+    }
+}
+
 /// Cache lines prefetched per scalar row by [`SqrtInformation::prefetch_row`].
 const PREFETCH_LINES: usize = 2;
 
@@ -177,11 +207,12 @@ pub struct SqrtInformation {
     /// found without reading any other row.
     #[serde(skip)]
     dependants: Vec<Vec<u32>>,
-    /// Derived from `rows`, kept with `theta_index`: per block row, its parent in the elimination
-    /// tree (the first block right of its diagonal), [`NO_PARENT`] for a root. One contiguous array,
-    /// so that walking the tree does not touch the rows' own allocations.
+    /// Derived from `rows`, kept with `theta_index`: per block row, the start of its pattern
+    /// ([`PatternHead`]), whose first block is the row's parent in the elimination tree. One
+    /// contiguous array, so that walking the tree and testing a short row's pattern do not touch the
+    /// rows' own allocations.
     #[serde(skip)]
-    parents: Vec<u32>,
+    heads: Vec<PatternHead>,
     /// Derived from `rows`: the sum of their [`BlockRow::nnz`], kept current by every change of a
     /// pattern (so that the per-step statistics do not cost O(n)); `None` after deserialization.
     #[serde(skip)]
@@ -198,7 +229,7 @@ impl PartialEq for SqrtInformation {
 impl SqrtInformation {
     /// An empty factor.
     pub(crate) fn new() -> SqrtInformation {
-        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), parents: Vec::new(), nnz: Some(0) }
+        SqrtInformation { rows: Vec::new(), scalar_offsets: vec![0], residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), heads: Vec::new(), nnz: Some(0) }
     }
     /// Empty rows for variables of the given dimensions, in position order.
     pub(crate) fn with_dims(dims: &[usize]) -> SqrtInformation {
@@ -232,9 +263,9 @@ impl SqrtInformation {
             scalar_offsets.push(last + row.dim());
         }
         let nnz = rows.iter().map(|r| r.nnz()).sum();
-        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), parents: Vec::new(), nnz: Some(nnz) };
+        let mut r = SqrtInformation { rows, scalar_offsets, residual_squared: 0.0, theta_index: Vec::new(), dependants: Vec::new(), heads: Vec::new(), nnz: Some(nnz) };
         r.theta_index = (0..r.rows.len()).map(|k| r.compute_theta_index(k)).collect();
-        r.parents = r.rows.iter().map(parent_of).collect();
+        r.heads = r.rows.iter().map(head_of).collect();
         r
     }
     /// The block rows, giving up R (the inverse of [`SqrtInformation::from_rows`]).
@@ -252,7 +283,7 @@ impl SqrtInformation {
         self.scalar_offsets.push(last + dim);
         if self.theta_index.len() + 1 == self.rows.len() {
             self.theta_index.push(Vec::new());
-            self.parents.push(NO_PARENT);
+            self.heads.push(head_of(&self.rows[position]));
         }
         if self.dependants.len() + 1 == self.rows.len() {
             self.dependants.push(Vec::new());
@@ -271,7 +302,7 @@ impl SqrtInformation {
     pub(crate) fn refresh_theta_index(&mut self, k: usize) {
         if self.theta_index.len() == self.rows.len() {
             fill_theta_index(&self.rows[k], &self.scalar_offsets, &mut self.theta_index[k]);
-            self.parents[k] = parent_of(&self.rows[k]);
+            self.heads[k] = head_of(&self.rows[k]);
         }
     }
 
@@ -281,7 +312,7 @@ impl SqrtInformation {
     pub(crate) fn extend_theta_index(&mut self, k: usize, first_new: usize) {
         if self.theta_index.len() == self.rows.len() {
             extend_theta_index_from(&self.rows[k], first_new, &self.scalar_offsets, &mut self.theta_index[k]);
-            self.parents[k] = parent_of(&self.rows[k]);
+            self.heads[k] = head_of(&self.rows[k]);
         }
     }
 
@@ -289,7 +320,7 @@ impl SqrtInformation {
     /// it has one.
     #[inline]
     pub(crate) fn parent(&self, k: usize) -> Option<usize> {
-        let parent = if self.parents.len() == self.rows.len() { self.parents[k] } else { parent_of(&self.rows[k]) };
+        let parent = if self.heads.len() == self.rows.len() { head_parent(&self.heads[k]) } else { parent_of(&self.rows[k]) };
         (parent != NO_PARENT).then_some(parent as usize)
     }
 
@@ -327,6 +358,16 @@ impl SqrtInformation {
     pub(crate) fn dependants(&self, j: usize) -> Option<&[u32]> {
         if self.has_dependants() {
             Some(&self.dependants[j])
+        } else {
+            None
+        }
+    }
+
+    /// The start of row `k`'s pattern, when it is current (with the θ index).
+    #[inline(always)]
+    pub(crate) fn pattern_head(&self, k: usize) -> Option<&PatternHead> {
+        if self.heads.len() == self.rows.len() {
+            Some(&self.heads[k])
         } else {
             None
         }
