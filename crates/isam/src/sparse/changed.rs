@@ -18,7 +18,7 @@
 //! the block itself but not passed on, so each θ_J a row was solved with is within τ of the current
 //! one, and the solution is approximate.
 
-use super::solve::{SingularPivot, ThetaView};
+use super::solve::{copy_small, SingularPivot, ThetaView};
 use super::SqrtInformation;
 
 /// Which block rows of [R | d] changed since the last solve, and the solution values the rows
@@ -181,7 +181,7 @@ impl SqrtInformation {
             Ok(ChangedSolve::Solved { .. }) => {
                 for &k in &tracking.moved_rows {
                     let (base, d) = (self.scalar_offset(k as usize), self.block_dim(k as usize));
-                    tracking.propagated[base..base + d].copy_from_slice(&theta[base..base + d]);
+                    copy_small(&mut tracking.propagated[base..base + d], &theta[base..base + d]);
                 }
                 tracking.touched.iter_mut().for_each(|t| *t = false);
             }
@@ -349,7 +349,8 @@ impl SqrtInformation {
     unsafe fn solve_tracked(&self, k: usize, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, gathered: &mut Vec<f64>, progress: &mut Progress) -> Result<bool, SingularPivot> {
         let (base, d) = (self.scalar_offset(k), self.block_dim(k));
         tracking.journal_rows.push(k as u32);
-        tracking.journal.extend_from_slice(view.slice(base, d));
+        // (element by element: a block is a few scalars, and a memcpy call costs more)
+        tracking.journal.extend(view.slice(base, d).iter().copied());
         self.solve_row(k, view, gathered, scale)?;
         progress.solved += 1;
         progress.entries += self.row(k).nnz();

@@ -248,10 +248,16 @@ impl SqrtInformation {
                         }
                     }
                 }
-                row.cols.clear();
-                row.cols.extend_from_slice(&ws.union_cols);
-                row.offsets.clear();
-                row.offsets.extend_from_slice(&ws.union_offsets);
+                if appended_from.is_some() {
+                    // the old blocks keep their positions and offsets: only the new ones are added
+                    row.cols.extend_from_slice(&ws.union_cols[old_len..]);
+                    row.offsets.extend_from_slice(&ws.union_offsets[old_len + 1..]);
+                } else {
+                    row.cols.clear();
+                    row.cols.extend_from_slice(&ws.union_cols);
+                    row.offsets.clear();
+                    row.offsets.extend_from_slice(&ws.union_offsets);
+                }
                 grown = uw - w;
             }
             // Pending rows on the union pattern: in place when the patterns agree, else re-laid.
