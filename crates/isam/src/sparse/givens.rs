@@ -426,6 +426,33 @@ mod tests {
         }
     }
 
+    /// The union of two random ascending patterns, each block with its dimension, against a
+    /// sorted set: every position once, ascending, the offsets growing by the blocks' dimensions.
+    #[test]
+    fn merged_patterns_are_the_union_with_its_offsets() {
+        let mut rng = Rng::new(3);
+        let dim_of = |p: usize| 1 + p % 3;
+        let (mut cols, mut offsets) = (Vec::new(), Vec::new());
+        for _ in 0..300 {
+            let pattern = |rng: &mut Rng| -> (Vec<usize>, Vec<usize>) {
+                let n = (rng.uniform(0.0, 12.0)) as usize;
+                let set: std::collections::BTreeSet<usize> = (0..n).map(|_| rng.uniform(0.0, 30.0) as usize).collect();
+                let cols: Vec<usize> = set.into_iter().collect();
+                let mut offsets = vec![0];
+                for &p in &cols {
+                    offsets.push(offsets.last().unwrap() + dim_of(p));
+                }
+                (cols, offsets)
+            };
+            let ((a, ao), (b, bo)) = (pattern(&mut rng), pattern(&mut rng));
+            merge_patterns(&a, &ao, &b, &bo, &mut cols, &mut offsets);
+            let union: Vec<usize> = a.iter().chain(&b).copied().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+            assert_eq!(cols, union, "{a:?} and {b:?}");
+            assert_eq!(offsets.len(), cols.len() + 1);
+            assert!(cols.iter().enumerate().all(|(k, &p)| offsets[k + 1] - offsets[k] == dim_of(p)), "{a:?} and {b:?}: offsets {offsets:?}");
+        }
+    }
+
     #[test]
     fn rotation_zeroes_beta_and_is_orthonormal() {
         for &(a, b) in &[(1.0, 2.0), (-3.0, 0.5), (0.0, 1.0), (2.0, 0.0), (1e-300, 1e300), (-1.0, -1.0)] {
