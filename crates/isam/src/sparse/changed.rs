@@ -524,6 +524,13 @@ mod tests {
         }
     }
 
+    /// θ equals `expected` up to the rounding of the updates (reflections, whose arithmetic is not
+    /// exact even on a chain of ones).
+    fn assert_close(theta: &[f64], expected: &[f64]) {
+        assert_eq!(theta.len(), expected.len());
+        assert!(theta.iter().zip(expected).all(|(a, b)| (a - b).abs() <= 1e-12 * (1.0 + b.abs())), "{theta:?} against {expected:?}");
+    }
+
     /// Link `k` of a chain of scalars: x0 = 1 (k = 0), else x_k − x_(k−1) = 1, every pivot 1; the
     /// rows it touches are recorded.
     fn add_chain_link(k: usize, r: &mut SqrtInformation, ws: &mut Workspace, tracking: &mut ChangeTracking, theta: &mut Vec<f64>) {
@@ -557,7 +564,7 @@ mod tests {
         assert_eq!(tracking, tracking_before);
         // and then it solves
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
-        assert_eq!(theta, vec![1.0, 2.0, 3.0]);
+        assert_close(&theta, &[1.0, 2.0, 3.0]);
     }
 
     #[test]
@@ -613,7 +620,7 @@ mod tests {
             add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
             rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None));
         }
-        assert_eq!(theta, vec![1.0, 2.0, 3.0, 4.0]);
+        assert_close(&theta, &[1.0, 2.0, 3.0, 4.0]);
         // nothing touched: nothing solved
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 0);
         // a prior on the last position moves it, and every row above depends on it

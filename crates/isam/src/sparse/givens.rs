@@ -6,6 +6,14 @@
 //! ([`rotation`]); d gets the same rotations. The new rows acquire the sparsity pattern of every
 //! block row of R they meet (fill-in, paper IV-A). When they are exhausted, what is left in their
 //! right-hand side is the residual e of eq. 8.
+//!
+//! Beyond the paper, the m rotations that zero one column of the new rows (one per new row with a
+//! nonzero there) are done at once by the Householder reflection that maps the same column onto
+//! R's diagonal ([`reflect_column`]): an orthogonal transformation like their product, so [R | d]
+//! comes out the same up to rounding and the signs of its rows, at about half the multiplications
+//! (sphere400's update phase 21% faster, Manhattan's 13%, `bench/results.md`). Entries too large
+//! or too small to square take the paper's rotations. The count of rotations reported (Fig. 4) is
+//! the count of entries zeroed, as the paper's rotations would zero them.
 
 use super::solve::copy_small;
 use super::{BlockRow, LinearizedRows, SqrtInformation};
@@ -26,6 +34,142 @@ pub(crate) fn rotation(alpha: f64, beta: f64) -> (f64, f64) {
         let tau = beta / alpha;
         let c = 1.0 / (1.0 + tau * tau).sqrt();
         (c, -tau * c)
+    }
+}
+
+/// Magnitudes whose squares (and sums of a few dozen squares) are normal doubles: the range in
+/// which [`reflect_column`] may square the entries.
+const SQUARE_SAFE: std::ops::RangeInclusive<f64> = 1e-140..=1e140;
+
+/// The largest number of pending rows one reflection takes with a kernel of fixed size; more take
+/// the loop of any size.
+const FIXED_REFLECTIONS: usize = 6;
+
+/// Zero one column of the pending rows against R's diagonal entry at once (beyond the paper: a
+/// block of new rows eliminated against a panel). `head` is R's scalar row from the pivot column
+/// on, `head_rhs` its entry of d; the pending rows `active` (rows of `pending` with stride
+/// `stride`, nonzero at column `at`, with their entries of `pending_rhs`) are taken from column
+/// `at` on, over `head.len()` columns. The pivot column x = [α; β_1 … β_m] is reflected onto
+/// [η; 0 … 0] by the Householder reflection H = I − τ v vᵀ, v = [1; β/(α − η)], τ = (η − α)/η,
+/// η = −sign(α) ‖x‖ (the sign that keeps α − η from cancelling), and H is applied to the rest of
+/// the columns and to d. H is orthogonal, as the paper's m Givens rotations of this column
+/// (eq. 10) are, and [R | d] stays the same up to rounding and the sign of the row (QR is unique
+/// up to the signs of R's rows): RᵀR and Rᵀd are those the rotations would give. Per entry of
+/// the other columns it costs 2m + 1 multiplications (m rotations: 4m), and each pending entry is
+/// read and written once instead of R's entry m times.
+///
+/// Returns `false`, and changes nothing, when an entry of the pivot column is outside
+/// [`SQUARE_SAFE`] or not finite: the caller then rotates by the paper's rule, which never squares
+/// an entry.
+#[inline(always)]
+fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pending_rhs: &mut [f64], active: &[usize], stride: usize, at: usize) -> bool {
+    let len = head.len();
+    let alpha = head[0];
+    let mut safe = alpha == 0.0 || SQUARE_SAFE.contains(&alpha.abs());
+    let mut squares = alpha * alpha;
+    for &i in active {
+        assert!(i * stride + at + len <= pending.len() && i < pending_rhs.len(), "pending row {i} out of range");
+        let beta = pending[i * stride + at];
+        safe &= SQUARE_SAFE.contains(&beta.abs());
+        squares += beta * beta;
+    }
+    if !safe {
+        return false;
+    }
+    let norm = squares.sqrt();
+    let eta = if alpha >= 0.0 { -norm } else { norm };
+    let tau = (eta - alpha) / eta;
+    let scale = 1.0 / (alpha - eta);
+    head[0] = eta;
+    let base = pending.as_mut_ptr();
+    // SAFETY: every active row's entries at..at + len lie inside `pending` (asserted above), and
+    // the rows are distinct (`active` ascends), so the pointers do not overlap `head` (another
+    // slice) or each other.
+    unsafe {
+        match active.len() {
+            1 => reflect_fixed::<1>(head, base, active, stride, at, scale, tau),
+            2 => reflect_fixed::<2>(head, base, active, stride, at, scale, tau),
+            3 => reflect_fixed::<3>(head, base, active, stride, at, scale, tau),
+            4 => reflect_fixed::<4>(head, base, active, stride, at, scale, tau),
+            5 => reflect_fixed::<5>(head, base, active, stride, at, scale, tau),
+            FIXED_REFLECTIONS => reflect_fixed::<FIXED_REFLECTIONS>(head, base, active, stride, at, scale, tau),
+            _ => reflect_any(head, base, active, stride, at, scale, tau),
+        }
+    }
+    // d's entries, as one more column
+    let mut w = *head_rhs;
+    for &i in active {
+        w += pending[i * stride + at] * scale * pending_rhs[i];
+    }
+    let tw = tau * w;
+    *head_rhs -= tw;
+    for &i in active {
+        pending_rhs[i] -= pending[i * stride + at] * scale * tw;
+        pending[i * stride + at] = 0.0;
+    }
+    true
+}
+
+/// The columns 1.. of [`reflect_column`] for `M` pending rows, four columns at a time: each
+/// entry of R's row and of the pending rows is loaded and stored once.
+///
+/// # Safety
+/// As in [`reflect_column`]: `active` has `M` distinct rows whose entries `at..at + head.len()`
+/// lie in the allocation `base` points into. The pivot column (`at`) is read, not written.
+#[inline(always)]
+unsafe fn reflect_fixed<const M: usize>(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, scale: f64, tau: f64) {
+    let len = head.len();
+    let rows: [*mut f64; M] = std::array::from_fn(|m| base.add(active[m] * stride + at));
+    let v: [f64; M] = std::array::from_fn(|m| *rows[m] * scale);
+    let tv: [f64; M] = std::array::from_fn(|m| tau * v[m]);
+    let h = head.as_mut_ptr();
+    let mut j = 1;
+    while j + 4 <= len {
+        let mut w = [*h.add(j), *h.add(j + 1), *h.add(j + 2), *h.add(j + 3)];
+        for m in 0..M {
+            for (l, w) in w.iter_mut().enumerate() {
+                *w += v[m] * *rows[m].add(j + l);
+            }
+        }
+        for (l, w) in w.iter().enumerate() {
+            *h.add(j + l) -= tau * w;
+        }
+        for m in 0..M {
+            for (l, w) in w.iter().enumerate() {
+                *rows[m].add(j + l) -= tv[m] * w;
+            }
+        }
+        j += 4;
+    }
+    while j < len {
+        let mut w = *h.add(j);
+        for m in 0..M {
+            w += v[m] * *rows[m].add(j);
+        }
+        *h.add(j) -= tau * w;
+        for m in 0..M {
+            *rows[m].add(j) -= tv[m] * w;
+        }
+        j += 1;
+    }
+}
+
+/// [`reflect_fixed`] for any number of pending rows, a column at a time.
+///
+/// # Safety
+/// As [`reflect_fixed`].
+unsafe fn reflect_any(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, scale: f64, tau: f64) {
+    for j in 1..head.len() {
+        let mut w = head[j];
+        for &i in active {
+            let row = base.add(i * stride + at);
+            w += *row * scale * *row.add(j);
+        }
+        head[j] -= tau * w;
+        for &i in active {
+            let row = base.add(i * stride + at);
+            *row.add(j) -= tau * (*row * scale) * w;
+        }
     }
 }
 
@@ -72,6 +216,8 @@ pub struct Workspace {
     touched: Vec<usize>,
     /// The blocks a row's pattern gains in the current fill-in.
     added: Vec<usize>,
+    /// The pending rows with a nonzero in the column being eliminated.
+    active: Vec<usize>,
 }
 
 impl Workspace {
@@ -138,13 +284,14 @@ fn copy_spans(src: &[f64], dst: &mut [f64], spans: &[(usize, usize, usize)]) {
 }
 
 impl SqrtInformation {
-    /// Eliminate new measurement rows into R and d by Givens rotations; returns the number of
-    /// rotations applied (paper Fig. 4 counts these). Positions must exist (see
-    /// [`SqrtInformation::push_variable`]).
+    /// Eliminate new measurement rows into R and d by Givens rotations (module docs: a column's
+    /// rotations done as one reflection); returns the number of rotations (paper Fig. 4 counts
+    /// these: the entries zeroed). Positions must exist (see [`SqrtInformation::push_variable`]).
     ///
     /// For each block row K met (the smallest position left in the pending rows), R's row takes the
     /// union of its pattern and the pending pattern (fill-in), the pending rows are laid out on that
-    /// pattern, and the rotations run in place on R's panel and the pending rows.
+    /// pattern, and the columns of K's diagonal block are zeroed in place on R's panel and the
+    /// pending rows.
     pub(crate) fn add_rows(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
@@ -273,20 +420,29 @@ impl SqrtInformation {
                 stride = uw;
                 column_offset = 0;
             }
-            // Givens rotations zero the pending rows in the diagonal block's columns.
+            // The pending rows are zeroed in the diagonal block's columns, column by column: by
+            // one reflection per column ([`reflect_column`]) when the entries can be squared,
+            // else by the paper's Givens rotations, one pending row after another.
             for c in 0..dk {
-                for i in 0..r {
-                    let beta = ws.pending[i * stride + column_offset + c];
-                    if beta == 0.0 {
-                        continue;
-                    }
+                let at = column_offset + c;
+                ws.active.clear();
+                ws.active.extend((0..r).filter(|&i| ws.pending[i * stride + at] != 0.0));
+                if ws.active.is_empty() {
+                    continue;
+                }
+                rotations += ws.active.len();
+                let (head, head_rhs) = (&mut row.values[c * uw + c..(c + 1) * uw], &mut row.rhs[c]);
+                if reflect_column(head, head_rhs, &mut ws.pending, &mut ws.pending_rhs, &ws.active, stride, at) {
+                    continue;
+                }
+                for &i in &ws.active {
+                    let beta = ws.pending[i * stride + at];
                     let alpha = row.values[c * uw + c];
                     let (cs, sn) = rotation(alpha, beta);
-                    let pending_row = &mut ws.pending[i * stride + column_offset + c..i * stride + column_offset + uw];
+                    let pending_row = &mut ws.pending[i * stride + at..i * stride + column_offset + uw];
                     rotate(&mut row.values[c * uw + c..(c + 1) * uw], pending_row, cs, sn);
                     pending_row[0] = 0.0;
                     rotate(&mut row.rhs[c..=c], &mut ws.pending_rhs[i..=i], cs, sn);
-                    rotations += 1;
                 }
             }
             if grown > 0 {
@@ -451,6 +607,97 @@ mod tests {
             assert_eq!(offsets.len(), cols.len() + 1);
             assert!(cols.iter().enumerate().all(|(k, &p)| offsets[k + 1] - offsets[k] == dim_of(p)), "{a:?} and {b:?}: offsets {offsets:?}");
         }
+    }
+
+    /// One column eliminated by [`reflect_column`] against the paper's rotations, one pending row
+    /// after another: R's new row (with its entry of d) is the same up to its sign (it is
+    /// ±xᵀ[R; P]/‖x‖ for either orthogonal transformation), the pivot column of the pending rows is
+    /// zero, and the Gram matrix of [R | d; P | p] is kept. For 1 to 9 pending rows (the kernels of
+    /// fixed size and the loop), some with a zero pivot entry; entries beyond the range that may be
+    /// squared are refused.
+    #[test]
+    fn a_reflection_eliminates_a_column_as_the_rotations_do() {
+        let mut rng = Rng::new(5);
+        for trial in 0..200 {
+            let (m, len) = (1 + trial % 9, 1 + (rng.uniform(0.0, 14.0) as usize));
+            let (stride, at) = (len + 3, 2);
+            let mut head: Vec<f64> = (0..len).map(|_| rng.uniform(-2.0, 2.0)).collect();
+            if trial % 7 == 0 {
+                head[0] = 0.0; // a new variable's empty row
+            }
+            let mut head_rhs = rng.uniform(-1.0, 1.0);
+            let mut pending: Vec<f64> = (0..m * stride).map(|_| rng.uniform(-2.0, 2.0)).collect();
+            let mut pending_rhs: Vec<f64> = (0..m).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            if m > 2 {
+                pending[stride + at] = 0.0;
+            }
+            let active: Vec<usize> = (0..m).filter(|&i| pending[i * stride + at] != 0.0).collect();
+            // the paper's rotations, on copies
+            let (mut g_head, mut g_rhs, mut g_pending, mut g_prhs) = (head.clone(), [head_rhs], pending.clone(), pending_rhs.clone());
+            for &i in &active {
+                let (c, s) = rotation(g_head[0], g_pending[i * stride + at]);
+                rotate(&mut g_head, &mut g_pending[i * stride + at..i * stride + at + len], c, s);
+                rotate(&mut g_rhs, &mut g_prhs[i..=i], c, s);
+            }
+            let gram = |h: &[f64], hr: f64, p: &[f64], pr: &[f64]| -> DMatrix<f64> {
+                let mut x = DMatrix::zeros(1 + active.len(), len + 1);
+                for j in 0..len {
+                    x[(0, j)] = h[j];
+                }
+                x[(0, len)] = hr;
+                for (a, &i) in active.iter().enumerate() {
+                    for j in 0..len {
+                        x[(1 + a, j)] = p[i * stride + at + j];
+                    }
+                    x[(1 + a, len)] = pr[i];
+                }
+                x.transpose() * x
+            };
+            let before = gram(&head, head_rhs, &pending, &pending_rhs);
+            assert!(reflect_column(&mut head, &mut head_rhs, &mut pending, &mut pending_rhs, &active, stride, at));
+            let sign = if head[0] * g_head[0] < 0.0 { -1.0 } else { 1.0 };
+            for j in 0..len {
+                assert!((head[j] - sign * g_head[j]).abs() < 1e-12, "trial {trial}: R's row at {j}: {} against {}", head[j], sign * g_head[j]);
+            }
+            assert!((head_rhs - sign * g_rhs[0]).abs() < 1e-12, "trial {trial}: d");
+            assert!(active.iter().all(|&i| pending[i * stride + at] == 0.0), "trial {trial}: the pivot column is zeroed");
+            let gap = (gram(&head, head_rhs, &pending, &pending_rhs) - before).abs().max();
+            assert!(gap < 1e-12, "trial {trial}: Gram matrix off by {gap}");
+        }
+        // entries too large to square: refused, nothing changed
+        let (mut head, mut rhs, mut pending, mut prhs) = (vec![1e200, 1.0], 0.0, vec![3e199, 1.0], vec![0.0]);
+        assert!(!reflect_column(&mut head, &mut rhs, &mut pending, &mut prhs, &[0], 2, 0));
+        assert_eq!((head, pending), (vec![1e200, 1.0], vec![3e199, 1.0]));
+    }
+
+    /// Rows of entries near 1e200 (beyond what a reflection may square) are eliminated by the
+    /// paper's rotations: R stays exact (RᵀR against AᵀA, relative).
+    #[test]
+    fn huge_entries_take_the_rotations() {
+        let mut r = SqrtInformation::new();
+        let mut ws = Workspace::default();
+        r.push_variable(2);
+        r.push_variable(2);
+        let big = 1e200;
+        let rows = [
+            (vec![0], LinearizedRows { rows: 2, blocks: vec![vec![big, 0.5 * big, 0.0, big]], rhs: vec![big, 0.0] }),
+            (vec![0, 1], LinearizedRows { rows: 2, blocks: vec![vec![big, 0.0, 0.0, big], vec![-big, 0.0, 0.0, -big]], rhs: vec![0.0, big] }),
+            (vec![1], LinearizedRows { rows: 2, blocks: vec![vec![2.0 * big, 0.0, 0.0, big]], rhs: vec![big, big] }),
+        ];
+        let mut a = DMatrix::zeros(6, 4);
+        for (f, (positions, lin)) in rows.iter().enumerate() {
+            r.add_linearized_rows(positions, lin, &mut ws);
+            for (&p, block) in positions.iter().zip(&lin.blocks) {
+                for i in 0..2 {
+                    for c in 0..2 {
+                        a[(2 * f + i, 2 * p + c)] = block[i * 2 + c] / big;
+                    }
+                }
+            }
+        }
+        let dense = r.to_dense() / big;
+        let gap = (dense.transpose() * &dense - a.transpose() * &a).abs().max();
+        assert!(gap < 1e-12 && dense.iter().all(|v| v.is_finite()), "RᵀR against AᵀA (scaled by 1e-200): {gap}");
     }
 
     #[test]
