@@ -11,7 +11,8 @@
 //! numbers only: of the crate it imports only the error type (for `parallel`'s setting).
 //!
 //! Inside the crate (private modules):
-//! - `givens`: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B).
+//! - `givens`: new measurement rows eliminated by Givens rotations (eqs. 10-11, paper III-B), the
+//!   rotations of one column done at once as the Householder reflection of that column.
 //! - `cholesky`: batch factorization of AᵀA = RᵀR by block Cholesky (paper II-B, IV-A), the default.
 //! - `qr`: batch factorization by Givens QR of A into an empty R (selectable, slower).
 //! - `solve`: back-substitution Rθ = d.

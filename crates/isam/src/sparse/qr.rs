@@ -1,5 +1,6 @@
 //! Batch factorization by QR of A with Givens rotations (paper II-C, eqs. 7-9): every factor's rows
-//! are eliminated into an empty R in the new ordering, rows sorted by their first position so that
+//! are eliminated into an empty R in the new ordering by the incremental update of `givens` (whose
+//! rotations of one column are done as one reflection), rows sorted by their first position so that
 //! each row meets as little fill as possible. The alternative to [`super::cholesky`]; it never forms
 //! AᵀA (no squared condition number) but costs more on the bundled datasets (see the crate docs).
 
