@@ -64,6 +64,7 @@ const FIXED_REFLECTIONS: usize = 6;
 #[inline(always)]
 fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pending_rhs: &mut [f64], active: &[usize], stride: usize, at: usize) -> bool {
     let len = head.len();
+    assert!(at + len <= stride, "a pending row of {len} entries from column {at} does not fit the stride {stride}");
     let alpha = head[0];
     let mut safe = alpha == 0.0 || SQUARE_SAFE.contains(&alpha.abs());
     let mut squares = alpha * alpha;
@@ -82,9 +83,9 @@ fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pen
     let scale = 1.0 / (alpha - eta);
     head[0] = eta;
     let base = pending.as_mut_ptr();
-    // SAFETY: every active row's entries at..at + len lie inside `pending` (asserted above), and
-    // the rows are distinct (`active` ascends), so the pointers do not overlap `head` (another
-    // slice) or each other.
+    // SAFETY: every active row's entries at..at + len lie inside `pending` (asserted above); the
+    // rows are distinct (`active` ascends) and at + len ≤ stride (asserted), so their ranges do
+    // not overlap each other, nor `head` (another slice).
     unsafe {
         match active.len() {
             1 => reflect_fixed::<1>(head, base, active, stride, at, scale, tau),
