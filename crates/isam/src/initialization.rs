@@ -7,7 +7,7 @@
 //! 1. **Rotations by chordal relaxation.** Each relative measurement z_ab = (R_ab, t_ab) between
 //!    poses a and b asks R_b = R_a R_ab. Relaxing each R to an unconstrained matrix makes this
 //!    linear: in 2D with r = (cos θ, sin θ), r_b - Rot(θ_ab) r_a = 0; in 3D, for each row k of the
-//!    matrices, R_b[k,:]ᵀ - R_abᵀ R_a[k,:]ᵀ = 0 (9 unknowns per pose). The rows are weighted by the
+//!    matrices, R_b\[k,:\]ᵀ - R_abᵀ R_a\[k,:\]ᵀ = 0 (9 unknowns per pose). The rows are weighted by the
 //!    square root of the measurement's rotational information (its mean diagonal in 3D), the
 //!    anchors (priors, or the first pose of each connected part) by a large weight, and the sparse
 //!    least-squares problem is solved once (block Cholesky in block-COLAMD order). Each solution

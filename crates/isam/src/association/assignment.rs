@@ -1,5 +1,5 @@
 //! Minimum-cost assignment (linear sum assignment) of rows to columns, for data association
-//! (paper V-A: each frame's measurements to landmarks, after Jonker and Volgenant [16]).
+//! (paper V-A: each frame's measurements to landmarks, after Jonker and Volgenant \[16\]).
 //!
 //! Given an `n x m` cost matrix with n ≤ m, find distinct columns c(0), …, c(n−1) minimizing
 //! Σ_i cost(i, c(i)). Entries may be `f64::INFINITY` (forbidden: outside the gate). This is the

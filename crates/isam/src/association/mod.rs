@@ -34,7 +34,7 @@
 //! measurement counted as rejected: this is how spurious measurements are refused.
 //!
 //! Optionally ([`AssociationParams::joint_compatibility`], on by default) the frame's matches are
-//! then tested jointly, after Neira and Tardós [19], and the match that breaks the joint χ² test
+//! then tested jointly, after Neira and Tardós \[19\], and the match that breaks the joint χ² test
 //! most is dropped until it holds.
 //!
 //! A frame is processed as the paper prescribes: the new pose and its odometry enter R first
@@ -140,7 +140,7 @@ pub struct AssociationParams {
     /// Factor on the projected state uncertainty J Σ Jᵀ in Ξ (eq. 12), for a dataset whose noise
     /// model is too confident for its loop closures; 1 (the default) is the paper's Ξ.
     pub covariance_scale: f64,
-    /// Test the frame's matches jointly (joint compatibility, after Neira and Tardós [19]): the
+    /// Test the frame's matches jointly (joint compatibility, after Neira and Tardós \[19\]): the
     /// stacked innovations of all matched measurements against their joint covariance, with the
     /// correlations through the shared pose. While the joint χ² test fails, the match whose
     /// removal lowers the joint distance most is dropped (that measurement is rejected). Catches a

@@ -1,4 +1,4 @@
-//! Conservative covariance of a newly observed landmark (paper V-C, eq. 18, after Eustice [9]):
+//! Conservative covariance of a newly observed landmark (paper V-C, eq. 18, after Eustice \[9\]):
 //!
 //! ```text
 //! Σ̃_jj = J̄ diag(Σ_ii, Γ) J̄ᵀ
@@ -15,7 +15,7 @@
 //! - PosePoint2: l = t + R z, ∂l/∂pose = [R, R·perp(z)] with perp(z) = (−z_y, z_x), ∂l/∂z = R;
 //! - RangeBearing2: z = (r cos b, r sin b) then as above, ∂l/∂(b, r) = R [[−r sin b, cos b],
 //!   [r cos b, sin b]] (noise order bearing, range);
-//! - PosePoint3: l = t + R z, ∂l/∂pose = [R, −R [z]×] (order v, w), ∂l/∂z = R.
+//! - PosePoint3: l = t + R z, ∂l/∂pose = \[R, −R \[z\]×\] (order v, w), ∂l/∂z = R.
 //!
 //! Bearing-only measurements have no back-projection (the landmark is not determined by one
 //! bearing) and are refused.

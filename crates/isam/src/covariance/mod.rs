@@ -13,7 +13,7 @@
 //!
 //! Three ways of obtaining entries of Σ, as in the paper:
 //!
-//! - **Last block column** ([`column`], eqs. 14-17): with B the unit columns of one variable's
+//! - **Last block column** ([`column`](mod@column), eqs. 14-17): with B the unit columns of one variable's
 //!   block (eq. 14), RᵀR X = B (eq. 15) is solved by RᵀY = B, RX = Y (eq. 16). Because R is upper
 //!   triangular, Y is zero above the variable's position, and when the variable is last
 //!   Y = [0, …, 0, R_ii⁻¹]ᵀ (eq. 17). X is the block column Σ_{·,i}: the pose uncertainty Σ_ii

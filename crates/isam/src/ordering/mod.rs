@@ -1,7 +1,7 @@
 //! Variable orderings for the factorization (paper IV-A): block COLAMD over the variables.
 //!
 //! The pattern handed to COLAMD is the block pattern of A: one row per factor, one column per
-//! variable, so the ordering works on blocks of variables as the paper prescribes ([4]). faer's COLAMD
+//! variable, so the ordering works on blocks of variables as the paper prescribes (\[4\]). faer's COLAMD
 //! does the work. Like iSAM 1.7's constrained COLAMD, the most recent pose can be kept last: the next
 //! odometry row then only touches the bottom of R, and the last block column of the covariance
 //! (paper V-B, eqs. 14-17) belongs to it.

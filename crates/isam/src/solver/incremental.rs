@@ -48,7 +48,7 @@ use std::time::Instant;
 pub use super::removal::FactorId;
 
 /// The incremental solver: the problem, its linear system, the pending changes and the counters
-/// ([`super::state`]), each owning its invariants.
+/// (the solver's `state` module), each owning its invariants.
 #[derive(Debug)]
 pub struct Isam {
     pub(super) params: IsamParams,

@@ -312,7 +312,7 @@ pub struct Counters {
     #[serde(default)]
     pub rejected_relinearizations: usize,
     /// Solves that met pivots negligible against their columns of A at variables the factors
-    /// determine by structure, and went on ([`super::determined`]).
+    /// determine by structure, and went on (the solver's `determined` module).
     #[serde(default)]
     pub ill_scaled_solves: usize,
     /// Block rows of R back-substituted, by incremental solves and batch steps (a full solve
