@@ -58,11 +58,14 @@ const FIXED_REFLECTIONS: usize = 6;
 /// the other columns it costs 2m + 1 multiplications (m rotations: 4m), and each pending entry is
 /// read and written once instead of R's entry m times.
 ///
+/// `v` is a buffer for v's entries after the first (one per active row).
+///
 /// Returns `false`, and changes nothing, when an entry of the pivot column is outside
 /// [`SQUARE_SAFE`] or not finite: the caller then rotates by the paper's rule, which never squares
 /// an entry.
 #[inline(always)]
-fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pending_rhs: &mut [f64], active: &[usize], stride: usize, at: usize) -> bool {
+#[allow(clippy::too_many_arguments)]
+fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pending_rhs: &mut [f64], active: &[usize], stride: usize, at: usize, v: &mut Vec<f64>) -> bool {
     let len = head.len();
     assert!(at + len <= stride, "a pending row of {len} entries from column {at} does not fit the stride {stride}");
     let alpha = head[0];
@@ -82,30 +85,32 @@ fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pen
     let tau = (eta - alpha) / eta;
     let scale = 1.0 / (alpha - eta);
     head[0] = eta;
+    v.clear();
+    v.extend(active.iter().map(|&i| pending[i * stride + at] * scale));
     let base = pending.as_mut_ptr();
     // SAFETY: every active row's entries at..at + len lie inside `pending` (asserted above); the
     // rows are distinct (`active` ascends) and at + len ≤ stride (asserted), so their ranges do
     // not overlap each other, nor `head` (another slice).
     unsafe {
         match active.len() {
-            1 => reflect_fixed::<1>(head, base, active, stride, at, scale, tau),
-            2 => reflect_fixed::<2>(head, base, active, stride, at, scale, tau),
-            3 => reflect_fixed::<3>(head, base, active, stride, at, scale, tau),
-            4 => reflect_fixed::<4>(head, base, active, stride, at, scale, tau),
-            5 => reflect_fixed::<5>(head, base, active, stride, at, scale, tau),
-            FIXED_REFLECTIONS => reflect_fixed::<FIXED_REFLECTIONS>(head, base, active, stride, at, scale, tau),
-            _ => reflect_any(head, base, active, stride, at, scale, tau),
+            1 => reflect_fixed::<1>(head, base, active, stride, at, v, tau),
+            2 => reflect_fixed::<2>(head, base, active, stride, at, v, tau),
+            3 => reflect_fixed::<3>(head, base, active, stride, at, v, tau),
+            4 => reflect_fixed::<4>(head, base, active, stride, at, v, tau),
+            5 => reflect_fixed::<5>(head, base, active, stride, at, v, tau),
+            FIXED_REFLECTIONS => reflect_fixed::<FIXED_REFLECTIONS>(head, base, active, stride, at, v, tau),
+            _ => reflect_any(head, base, active, stride, at, v, tau),
         }
     }
     // d's entries, as one more column
     let mut w = *head_rhs;
-    for &i in active {
-        w += pending[i * stride + at] * scale * pending_rhs[i];
+    for (&i, &vi) in active.iter().zip(v.iter()) {
+        w += vi * pending_rhs[i];
     }
     let tw = tau * w;
     *head_rhs -= tw;
-    for &i in active {
-        pending_rhs[i] -= pending[i * stride + at] * scale * tw;
+    for (&i, &vi) in active.iter().zip(v.iter()) {
+        pending_rhs[i] -= vi * tw;
         pending[i * stride + at] = 0.0;
     }
     true
@@ -116,12 +121,13 @@ fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pen
 ///
 /// # Safety
 /// As in [`reflect_column`]: `active` has `M` distinct rows whose entries `at..at + head.len()`
-/// lie in the allocation `base` points into. The pivot column (`at`) is read, not written.
+/// lie in the allocation `base` points into, and `v` an entry per row. The pivot column (`at`) is
+/// not read or written.
 #[inline(always)]
-unsafe fn reflect_fixed<const M: usize>(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, scale: f64, tau: f64) {
+unsafe fn reflect_fixed<const M: usize>(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, v: &[f64], tau: f64) {
     let len = head.len();
     let rows: [*mut f64; M] = std::array::from_fn(|m| base.add(active[m] * stride + at));
-    let v: [f64; M] = std::array::from_fn(|m| *rows[m] * scale);
+    let v: [f64; M] = std::array::from_fn(|m| v[m]);
     let tv: [f64; M] = std::array::from_fn(|m| tau * v[m]);
     let h = head.as_mut_ptr();
     let mut j = 1;
@@ -159,17 +165,15 @@ unsafe fn reflect_fixed<const M: usize>(head: &mut [f64], base: *mut f64, active
 ///
 /// # Safety
 /// As [`reflect_fixed`].
-unsafe fn reflect_any(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, scale: f64, tau: f64) {
+unsafe fn reflect_any(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, v: &[f64], tau: f64) {
     for j in 1..head.len() {
         let mut w = head[j];
-        for &i in active {
-            let row = base.add(i * stride + at);
-            w += *row * scale * *row.add(j);
+        for (&i, &vi) in active.iter().zip(v) {
+            w += vi * *base.add(i * stride + at + j);
         }
         head[j] -= tau * w;
-        for &i in active {
-            let row = base.add(i * stride + at);
-            *row.add(j) -= tau * (*row * scale) * w;
+        for (&i, &vi) in active.iter().zip(v) {
+            *base.add(i * stride + at + j) -= tau * vi * w;
         }
     }
 }
@@ -219,6 +223,8 @@ pub struct Workspace {
     added: Vec<usize>,
     /// The pending rows with a nonzero in the column being eliminated.
     active: Vec<usize>,
+    /// The reflection of that column ([`reflect_column`]): v's entry per active row.
+    reflector: Vec<f64>,
 }
 
 impl Workspace {
@@ -433,7 +439,7 @@ impl SqrtInformation {
                 }
                 rotations += ws.active.len();
                 let (head, head_rhs) = (&mut row.values[c * uw + c..(c + 1) * uw], &mut row.rhs[c]);
-                if reflect_column(head, head_rhs, &mut ws.pending, &mut ws.pending_rhs, &ws.active, stride, at) {
+                if reflect_column(head, head_rhs, &mut ws.pending, &mut ws.pending_rhs, &ws.active, stride, at, &mut ws.reflector) {
                     continue;
                 }
                 for &i in &ws.active {
@@ -655,7 +661,7 @@ mod tests {
                 x.transpose() * x
             };
             let before = gram(&head, head_rhs, &pending, &pending_rhs);
-            assert!(reflect_column(&mut head, &mut head_rhs, &mut pending, &mut pending_rhs, &active, stride, at));
+            assert!(reflect_column(&mut head, &mut head_rhs, &mut pending, &mut pending_rhs, &active, stride, at, &mut Vec::new()));
             let sign = if head[0] * g_head[0] < 0.0 { -1.0 } else { 1.0 };
             for j in 0..len {
                 assert!((head[j] - sign * g_head[j]).abs() < 1e-12, "trial {trial}: R's row at {j}: {} against {}", head[j], sign * g_head[j]);
@@ -667,7 +673,7 @@ mod tests {
         }
         // entries too large to square: refused, nothing changed
         let (mut head, mut rhs, mut pending, mut prhs) = (vec![1e200, 1.0], 0.0, vec![3e199, 1.0], vec![0.0]);
-        assert!(!reflect_column(&mut head, &mut rhs, &mut pending, &mut prhs, &[0], 2, 0));
+        assert!(!reflect_column(&mut head, &mut rhs, &mut pending, &mut prhs, &[0], 2, 0, &mut Vec::new()));
         assert_eq!((head, pending), (vec![1e200, 1.0], vec![3e199, 1.0]));
     }
 
