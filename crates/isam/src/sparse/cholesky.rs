@@ -374,6 +374,12 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
 /// `first_target` gives, up to the first block that is not among `rows`. Stops before position
 /// `stop` and at the first singular pivot.
 #[inline(always)]
+/// The numeric factorization of assembled rows (H and g scattered into the rows of their symbolic
+/// patterns, positions local to `rows`), in one pass on this thread.
+pub(super) fn eliminate_all(rows: &mut [BlockRow]) -> Result<(), SingularPivot> {
+    eliminate(rows, usize::MAX, Some, |_| true, |_| 1)
+}
+
 fn eliminate(
     rows: &mut [BlockRow],
     stop: usize,
@@ -525,7 +531,7 @@ fn eliminate_split(rows: &mut [BlockRow], split: &TreeSplit, threads: usize) -> 
 /// add it once; the others go scalar row by scalar row.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn scatter_product(values: &mut [f64], w: usize, off: usize, ja: &[f64], da: usize, jb: &[f64], db: usize, m: usize) {
+pub(super) fn scatter_product(values: &mut [f64], w: usize, off: usize, ja: &[f64], da: usize, jb: &[f64], db: usize, m: usize) {
     #[inline(always)]
     fn fixed<const DA: usize, const DB: usize>(values: &mut [f64], w: usize, off: usize, ja: &[f64], jb: &[f64], m: usize) {
         let (ja, jb) = (&ja[..m * DA], &jb[..m * DB]);

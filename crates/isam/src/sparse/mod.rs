@@ -18,6 +18,8 @@
 //! - `solve`: back-substitution Rθ = d.
 //! - `changed`: back-substitution of the rows whose inputs changed since the last solve.
 //! - `reconstruct`: dense R, RᵀR and Rᵀd, the test oracle, and R from dense matrices.
+//! - `reorder`: the bottom of R reordered and refactored in place, without relinearizing (its
+//!   Schur complement from the factors and the top rows).
 //! - `simd`: the kernels above compiled for AVX2 + FMA as well, chosen at run time.
 //! - `split`: the elimination tree cut into two subtrees and a top, so that the numeric Cholesky
 //!   runs on two threads with the same result bit for bit.
@@ -46,6 +48,7 @@ pub(crate) mod givens;
 mod product;
 pub(crate) mod qr;
 mod reconstruct;
+mod reorder;
 mod simd;
 mod split;
 pub mod parallel;
