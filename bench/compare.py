@@ -91,6 +91,9 @@ FAST_MODES = [
     ('incremental, reorder at work x3', ['--reorder-cost', '3', '--reorder-every', '0']),
     ('incremental, threshold %s (ISAM2\'s default), reorder at work x3' % WILDFIRE_THRESHOLD,
      ['--propagation-threshold', WILDFIRE_THRESHOLD, '--reorder-cost', '3', '--reorder-every', '0']),
+    ('incremental, threshold %s (ISAM2\'s default), reorder at fill x1.5, 3 partial' % WILDFIRE_THRESHOLD,
+     ['--propagation-threshold', WILDFIRE_THRESHOLD, '--reorder-fill', '1.5', '--reorder-every', '0',
+      '--partial-reorders', '3']),
 ]
 
 
@@ -335,7 +338,9 @@ def main():
         'has grown by 1.5 since the last one instead of every 100 steps; "reorder at work x3" is `--reorder-cost 3 '
         '--reorder-every 0`, a batch step when the mean work of the latest 20 steps (nonzeros of R the Givens '
         'updates and the back-substitution touched) exceeds 3 times that of the first 20 after the last batch '
-        'step. manhattan10000 is `isam simulate %s` '
+        'step; "3 partial" is `--partial-reorders 3`: of every four reorderings the schedule asks for, three are '
+        'partial (R reordered from the lowest row touched since the last one, without relinearizing) and one is a '
+        'full batch step. manhattan10000 is `isam simulate %s` '
         '(not bundled; written to a temporary directory). Peak RSS = max "Maximum resident set size" of '
         '`/usr/bin/time -v` over the runs (whole process).' % (reps, ' '.join(SIMULATED[2][1:])),
         ('iSAM 1.7 incremental figures were run in this script (`--isam17 %s`, median of %d, its "Accumulated '

@@ -40,6 +40,8 @@ MODES = [
                                               '--reorder-every', '0']),
     ('threshold 1e-3, reorder at work x3', ['--propagation-threshold', '1e-3', '--reorder-cost', '3',
                                             '--reorder-every', '0']),
+    ('threshold 1e-3, reorder at fill x1.5, 3 partial', ['--propagation-threshold', '1e-3', '--reorder-fill', '1.5',
+                                                         '--reorder-every', '0', '--partial-reorders', '3']),
     ('full back-substitution', ['--full-back-substitution']),
 ]
 

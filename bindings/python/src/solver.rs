@@ -214,7 +214,7 @@ impl Isam {
 impl Isam {
     #[new]
     #[pyo3(signature = (**params))]
-    #[pyo3(text_signature = "(*, solve_every=1, reorder_every=100, final_batch=True, keep_last_poses=1, full_back_substitution=False, method='gn', trust_region_initial=1.0, reject_worse_relinearizations=True, reorder_fill_factor=0.0, reorder_cost_factor=0.0, propagation_threshold=0.0)")]
+    #[pyo3(text_signature = "(*, solve_every=1, reorder_every=100, final_batch=True, keep_last_poses=1, full_back_substitution=False, method='gn', trust_region_initial=1.0, reject_worse_relinearizations=True, reorder_fill_factor=0.0, reorder_cost_factor=0.0, propagation_threshold=0.0, partial_reorders=0)")]
     fn new(params: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let p: IsamParams = from_kwargs(params, "Isam")?;
         Ok(Isam::wrap(isam::Isam::new(p).py()?))

@@ -229,6 +229,18 @@ def test_propagation_threshold_solves_fewer_rows_close_to_the_exact_solution(dat
     assert e.value.name == "propagation_threshold"
 
 
+def test_partial_reorders_replace_batch_steps_with_the_same_result(datasets):
+    d = isam.load(datasets / "manhattanOlson3500.txt")
+    schedule = dict(reorder_every=0, reorder_fill_factor=1.5)
+    full = isam.run(d, **schedule)
+    partial = isam.run(d, partial_reorders=3, **schedule)
+    assert partial.stats["partial_reorders"] > 0 and full.stats["partial_reorders"] == 0
+    assert partial.stats["batch_steps"] < full.stats["batch_steps"]
+    assert abs(partial.stats["normalized_chi2"] - full.stats["normalized_chi2"]) <= 5e-4 * full.stats["normalized_chi2"]
+    with pytest.raises(TypeError, match="non-negative int"):
+        isam.Isam(partial_reorders=-1)
+
+
 def _loop_text():
     # a small loop: 40 poses on a circle with 12 landmarks seen from each pose, noise-free
     import math

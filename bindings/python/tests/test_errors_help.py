@@ -254,7 +254,7 @@ def test_constructors_show_their_parameters():
     expected = {
         "Isam": ["solve_every", "reorder_every", "final_batch", "keep_last_poses", "full_back_substitution", "method",
                  "trust_region_initial", "reject_worse_relinearizations", "reorder_fill_factor",
-                 "reorder_cost_factor", "propagation_threshold"],
+                 "reorder_cost_factor", "propagation_threshold", "partial_reorders"],
         "Pose2": ["x", "y", "theta"],
         "Pose3": ["rotation", "translation"],
         "PriorFactor": ["key", "value", "noise"],

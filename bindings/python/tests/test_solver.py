@@ -28,7 +28,7 @@ def test_params_mirror_rust():
     assert d == {"solve_every": 1, "reorder_every": 100, "final_batch": True, "keep_last_poses": 1,
                  "full_back_substitution": False, "method": "gn", "trust_region_initial": 1.0,
                  "reject_worse_relinearizations": True, "reorder_fill_factor": 0.0,
-                 "reorder_cost_factor": 0.0, "propagation_threshold": 0.0}
+                 "reorder_cost_factor": 0.0, "propagation_threshold": 0.0, "partial_reorders": 0}
     s = isam.Isam(reorder_every=3, final_batch=False)
     assert s.params == {**d, "reorder_every": 3, "final_batch": False}
     with pytest.raises(TypeError, match="'reorder_evry'"):

@@ -213,6 +213,12 @@ struct RunArgs {
     /// (iSAM2's "wildfire"); the final batch step solves fully.
     #[arg(long, value_name = "T")]
     propagation_threshold: Option<f64>,
+    /// Incremental: after each batch step, this many of the batch steps the schedule asks for are
+    /// partial reordering steps instead: the last quarter of R's positions reordered and
+    /// refactored at the same linearization point (the fill-in gathers there), without
+    /// relinearizing; the same system and solution. 0 (the default) = full batch steps only
+    #[arg(long, value_name = "N")]
+    partial_reorders: Option<usize>,
     /// Incremental: skip the final batch step.
     #[arg(long)]
     no_final_batch: bool,
@@ -383,8 +389,8 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
         // the one parameter a resumed run may change: it affects speed, not the solution
         solver.set_full_back_substitution(true);
     }
-    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some() || args.reorder_cost.is_some() || args.propagation_threshold.is_some()) {
-        return Err("--solve-every, --reorder-every, --reorder-fill, --reorder-cost, --propagation-threshold, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
+    if resume.is_some() && (args.solve_every.is_some() || args.reorder_every.is_some() || args.no_final_batch || args.method.is_some() || args.reorder_fill.is_some() || args.reorder_cost.is_some() || args.propagation_threshold.is_some() || args.partial_reorders.is_some()) {
+        return Err("--solve-every, --reorder-every, --reorder-fill, --reorder-cost, --propagation-threshold, --partial-reorders, --no-final-batch and --method are the checkpoint's own parameters: a resumed run keeps them (drop the flags)".into());
     }
     if args.batch && (resume.is_some() || args.checkpoint_every > 0 || args.robust.is_some()) {
         return Err("--batch cannot be combined with resume, --checkpoint-every or --robust (incremental runs only)".into());
@@ -439,6 +445,7 @@ fn run(args: RunArgs, resume: Option<isam::Isam>) -> Result<(), String> {
             reorder_fill_factor: args.reorder_fill.unwrap_or(0.0),
             reorder_cost_factor: args.reorder_cost.unwrap_or(0.0),
             propagation_threshold: args.propagation_threshold.unwrap_or(0.0),
+            partial_reorders: args.partial_reorders.unwrap_or(0),
             ..IsamParams::default()
         };
         params.validate().map_err(|e| e.to_string())?;

@@ -99,6 +99,9 @@ pub fn print_incremental(run: &IncrementalRun) {
         "iSAM: {} steps, {} batch steps, {} Givens rotations, {} solves of only the new variables, chi2 {:.6}, normalized chi2 {:.6}",
         s.steps, s.batch_steps, s.givens_rotations, s.partial_solves, s.chi2, s.normalized_chi2
     );
+    if s.partial_reorders > 0 {
+        println!("{} partial reordering steps (the bottom of R reordered without relinearizing; not among the batch steps)", s.partial_reorders);
+    }
     if let Some(robust) = s.robust_chi2 {
         println!("robust cost {robust:.6} (chi2 above is the plain sum of squares)");
     }

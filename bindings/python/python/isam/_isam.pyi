@@ -272,6 +272,7 @@ class Isam:
         reorder_fill_factor: float = 0.0,
         reorder_cost_factor: float = 0.0,
         propagation_threshold: float = 0.0,
+        partial_reorders: int = 0,
     ) -> "Isam": ...
     @staticmethod
     def default_params() -> dict[str, Any]: ...

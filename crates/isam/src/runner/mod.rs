@@ -142,6 +142,10 @@ pub struct RunStats {
     /// or when no factorization was large enough to pay.
     #[serde(default)]
     pub two_thread_factorizations: usize,
+    /// Incremental: partial reordering steps, the bottom of R reordered without relinearizing
+    /// ([`IsamParams::partial_reorders`]; not counted in `batch_steps`).
+    #[serde(default)]
+    pub partial_reorders: usize,
     /// Incremental: how each solve moved the estimate, "gn" (Gauss-Newton) or "dogleg" (RISE).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub incremental_method: Option<Method>,
@@ -552,6 +556,7 @@ pub fn run_incremental_with(
     stats.ill_scaled_solves = counters.ill_scaled_solves;
     stats.solved_rows = counters.solved_rows;
     stats.two_thread_factorizations = counters.two_thread_factorizations;
+    stats.partial_reorders = counters.partial_reorders;
     stats.max_step_seconds = max_step;
     stats.phase_seconds = phases;
     let association = association_run.map(|association_run| {

@@ -136,6 +136,6 @@ impl Isam {
         s.pending.validate(&s.problem)?;
         let dims: Vec<usize> = (0..s.pending.variables).map(|v| s.problem.graph.kind(v).dim()).collect();
         let linear = s.linear.validated(&dims)?;
-        Ok(Isam { params: s.params, problem: s.problem, linear, pending: s.pending, counters: s.counters, structure: Default::default(), batch_linearizations: Vec::new() })
+        Ok(Isam { params: s.params, problem: s.problem, linear, pending: s.pending, counters: s.counters, structure: Default::default(), linearized_factors: 0, batch_linearizations: Vec::new() })
     }
 }

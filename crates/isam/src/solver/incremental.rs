@@ -62,6 +62,10 @@ pub struct Isam {
     /// The last batch step's linearizations, kept for their buffers: the next batch step
     /// relinearizes into them instead of allocating its own (scratch, never saved).
     pub(super) batch_linearizations: Vec<Linearization>,
+    /// How many of the first factors have their linearization at x⁰ in `batch_linearizations`
+    /// (those of the last batch step and of the Givens updates since; scratch, never saved: the
+    /// rest are computed again when a partial reordering step needs them, the same numbers).
+    pub(super) linearized_factors: usize,
 }
 
 /// One pass for both: whether every entry is finite, and the largest |entry| (for
@@ -105,6 +109,7 @@ impl Isam {
             counters: Counters::default(),
             structure: Determination::default(),
             batch_linearizations: Vec::new(),
+            linearized_factors: 0,
         })
     }
 
@@ -181,8 +186,10 @@ impl Isam {
             || self.fill_has_grown()
             || self.work_has_grown();
         // 1. New variables at the end of the ordering, then relinearize, reorder, refactor; or
-        // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution.
-        if !(batch && self.batch_step_or_keep(&mut stats)?) {
+        // 1-2. new variables and the Givens updates of the new factors, 3. back-substitution (after
+        // a partial reordering step, module `partial_reorder`, when that is what is due).
+        let partial = batch && self.partial_reorder_due() && self.partial_reorder(&mut stats)?;
+        if !(batch && !partial && self.batch_step_or_keep(&mut stats)?) {
             let solve = stats.relinearization_rejected || (self.counters.steps + 1) % self.params.solve_every == 0;
             self.incremental_step(&mut stats, solve)?;
         }
@@ -262,8 +269,15 @@ impl Isam {
             };
             add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
             stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
+            if self.linearized_factors == f && self.batch_linearizations.len() >= f {
+                // kept for the partial reordering steps (at x⁰, as the rows just added)
+                self.batch_linearizations.truncate(f);
+                self.batch_linearizations.push(lin);
+                self.linearized_factors = f + 1;
+            }
             let mut entries = 0;
             for &k in self.linear.workspace.touched() {
+                self.linear.lowest_touched = self.linear.lowest_touched.min(k);
                 self.linear.changes.touch(k);
                 entries += self.linear.r.row(k).nnz();
             }
@@ -423,6 +437,8 @@ impl Isam {
         self.check_gauge()?;
         // x⁰ ← current estimate.
         let estimate = self.estimate_vec()?;
+        // (the buffers are relinearized at the new estimate: at x⁰ again only if it is taken)
+        self.linearized_factors = 0;
         let mut lins = std::mem::take(&mut self.batch_linearizations);
         let step = batch_step::compute(&self.problem.graph, estimate, self.params.keep_last_poses, self.batch_guard(), &mut lins);
         self.batch_linearizations = lins;
@@ -433,6 +449,7 @@ impl Isam {
             return Ok(false);
         }
         self.commit_batch_step(stats, step)?;
+        self.linearized_factors = self.batch_linearizations.len().min(self.problem.graph.num_factors());
         Ok(true)
     }
 
@@ -452,6 +469,8 @@ impl Isam {
         self.linear.ordering = ordering;
         self.linear.r = r;
         self.linear.restart_schedule();
+        self.linear.partials_since_batch = 0;
+        self.linear.lowest_touched = self.linear.r.len();
         self.pending.needs_batch = false;
         self.counters.batch_steps += 1;
         self.linear.cost = None;

@@ -8,6 +8,7 @@ mod determined;
 mod dogleg;
 mod incremental;
 mod params;
+mod partial_reorder;
 mod removal;
 mod schedule;
 mod state;

@@ -212,6 +212,14 @@ pub struct IsamParams {
     /// paper VIII). Batch steps solve fully either way.
     #[serde(default)]
     pub propagation_threshold: f64,
+    /// After each batch step, this many of the batch steps the schedule asks for are partial
+    /// reordering steps instead (the solver's `partial_reorder` module): the last quarter of R's
+    /// positions reordered by block COLAMD and refactored from their Schur complement, at the same
+    /// linearization point, so that the fill-in the Givens updates gathered there goes at a
+    /// fraction of a batch step's cost. The system and its solution stay the same up to rounding;
+    /// only the full batch steps relinearize. 0 (the default) = every one is a full batch step.
+    #[serde(default)]
+    pub partial_reorders: usize,
 }
 
 fn default_true() -> bool {
@@ -240,6 +248,7 @@ impl Default for IsamParams {
             reorder_fill_factor: 0.0,
             reorder_cost_factor: 0.0,
             propagation_threshold: 0.0,
+            partial_reorders: 0,
         }
     }
 }

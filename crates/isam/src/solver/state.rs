@@ -148,6 +148,14 @@ pub(crate) struct LinearState {
     /// batch steps as one that never stopped.
     #[serde(default)]
     pub step_work: StepWork,
+    /// Partial reordering steps since the last batch step ([`super::IsamParams::partial_reorders`]).
+    #[serde(default)]
+    pub partials_since_batch: usize,
+    /// The lowest block row a Givens update touched since the last batch step or partial
+    /// reordering step (R's length then, when none; 0, everything, in a checkpoint without it):
+    /// where a partial reordering step starts (the solver's `partial_reorder` module).
+    #[serde(default)]
+    pub lowest_touched: usize,
     /// The dog leg's trust-region radius Δ (in the units of δ; see [`super::dogleg`]).
     #[serde(default = "initial_trust_radius")]
     pub trust_radius: f64,
@@ -181,6 +189,8 @@ impl LinearState {
             solved_positions: 0,
             fill_reference: 0.0,
             step_work: StepWork::default(),
+            partials_since_batch: 0,
+            lowest_touched: 0,
             trust_radius: initial_trust_radius(),
             cost: None,
             changes: ChangeTracking::new(),
@@ -218,6 +228,7 @@ impl LinearState {
         if self.delta.iter().chain(&self.column_norms_squared).any(|v| !v.is_finite()) || !residual.is_finite() {
             return Err(bad("δ, the column norms or the residual have a non-finite entry".into()));
         }
+        self.lowest_touched = self.lowest_touched.min(self.r.len());
         if self.solved_positions > self.r.len() {
             return Err(bad(format!("{} solved positions, but R has {} block rows", self.solved_positions, self.r.len())));
         }
@@ -323,4 +334,8 @@ pub struct Counters {
     /// ([`crate::sparse::parallel`]; the result is the same on one).
     #[serde(default)]
     pub two_thread_factorizations: usize,
+    /// Partial reordering steps: the bottom of R reordered without relinearizing
+    /// ([`super::IsamParams::partial_reorders`]).
+    #[serde(default)]
+    pub partial_reorders: usize,
 }

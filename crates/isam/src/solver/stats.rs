@@ -46,6 +46,9 @@ pub struct UpdateStats {
     pub seconds_solve: f64,
     /// Total seconds of the update.
     pub seconds_total: f64,
+    /// Whether the step began with a partial reordering step of the bottom of R
+    /// ([`crate::IsamParams::partial_reorders`]; its seconds are in the ordering and factor phases).
+    pub partial_reorder: bool,
 }
 
 impl UpdateStats {

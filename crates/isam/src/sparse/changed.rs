@@ -133,6 +133,21 @@ impl ChangeTracking {
         self.propagated[first_scalar..].copy_from_slice(&theta[first_scalar..]);
     }
 
+    /// The bottom of R was reordered ([`SqrtInformation::reorder_bottom`]): the values passed on
+    /// move with their blocks, and the bottom's rows are touched (their θ is recomputed against
+    /// the new rows). `moved[i]` is the (scalar offset, dimension) before the reordering of the
+    /// block now at the `i`-th bottom position, whose scalars start at `first_scalar`, from block
+    /// row `first_row` on.
+    pub fn reorder_bottom(&mut self, first_row: usize, first_scalar: usize, moved: &[(usize, usize)]) {
+        let old = self.propagated[first_scalar..].to_vec();
+        let mut at = first_scalar;
+        for &(offset, dim) in moved {
+            self.propagated[at..at + dim].copy_from_slice(&old[offset - first_scalar..offset - first_scalar + dim]);
+            at += dim;
+        }
+        self.touched[first_row..].iter_mut().for_each(|t| *t = true);
+    }
+
     /// Whether the state fits an R of `rows` block rows and dimension `dim` (and every value passed
     /// on is finite: the check of a loaded checkpoint).
     pub fn fits(&self, rows: usize, dim: usize) -> bool {

@@ -374,10 +374,42 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
 /// `first_target` gives, up to the first block that is not among `rows`. Stops before position
 /// `stop` and at the first singular pivot.
 #[inline(always)]
-/// The numeric factorization of assembled rows (H and g scattered into the rows of their symbolic
-/// patterns, positions local to `rows`), in one pass on this thread.
-pub(super) fn eliminate_all(rows: &mut [BlockRow]) -> Result<(), SingularPivot> {
-    eliminate(rows, usize::MAX, Some, |_| true, |_| 1)
+/// The numeric factorization of rows assembled by the caller (H and g scattered into zeroed rows
+/// of their symbolic patterns, positions local to `rows`): on two threads when the tree split
+/// pays (`split`), with the AVX2 + FMA build when the CPU has it.
+pub(super) fn eliminate_assembled(rows: &mut [BlockRow]) -> Result<(), SingularPivot> {
+    let threads = super::parallel::threads();
+    let split = if threads > 1 {
+        let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
+        let patterns: Vec<Vec<usize>> = rows.iter().map(|r| r.cols.clone()).collect();
+        TreeSplit::plan(&dims, &patterns)
+    } else {
+        None
+    };
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::has_avx2_fma() {
+        // SAFETY: the CPU has the features.
+        return unsafe { eliminate_assembled_avx2(rows, split.as_ref(), threads) };
+    }
+    eliminate_assembled_generic(rows, split.as_ref(), threads)
+}
+
+/// [`eliminate_assembled`] compiled for AVX2 + FMA.
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn eliminate_assembled_avx2(rows: &mut [BlockRow], split: Option<&TreeSplit>, threads: usize) -> Result<(), SingularPivot> {
+    eliminate_assembled_generic(rows, split, threads)
+}
+
+#[inline(always)]
+fn eliminate_assembled_generic(rows: &mut [BlockRow], split: Option<&TreeSplit>, threads: usize) -> Result<(), SingularPivot> {
+    match split {
+        Some(split) => eliminate_split(rows, split, threads),
+        None => eliminate(rows, usize::MAX, Some, |_| true, |_| 1),
+    }
 }
 
 fn eliminate(

@@ -21,7 +21,7 @@
 //! describes the same least-squares problem in the new column order, so its solution is the same
 //! up to rounding, and so is the residual ‖e‖² of eq. 8.
 
-use super::cholesky::{eliminate_all, empty_rows, scatter_product, symbolic, PlacedRows};
+use super::cholesky::{eliminate_assembled, empty_rows, scatter_product, symbolic, PlacedRows};
 use super::solve::SingularPivot;
 use super::{BlockRow, SqrtInformation};
 
@@ -40,6 +40,26 @@ impl SqrtInformation {
     /// If `order` is not a permutation of `first..len()`, or a factor's positions or blocks do not
     /// fit R.
     pub(crate) fn reorder_bottom(&mut self, first: usize, order: &[usize], factors: &[PlacedRows<'_>]) -> Result<(), SingularPivot> {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::has_avx2_fma() {
+            // SAFETY: the CPU has the features.
+            return unsafe { self.reorder_bottom_avx2(first, order, factors) };
+        }
+        self.reorder_bottom_generic(first, order, factors)
+    }
+
+    /// [`SqrtInformation::reorder_bottom`] compiled for AVX2 + FMA (the assembly of (1); see `simd`).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn reorder_bottom_avx2(&mut self, first: usize, order: &[usize], factors: &[PlacedRows<'_>]) -> Result<(), SingularPivot> {
+        self.reorder_bottom_generic(first, order, factors)
+    }
+
+    #[inline(always)]
+    fn reorder_bottom_generic(&mut self, first: usize, order: &[usize], factors: &[PlacedRows<'_>]) -> Result<(), SingularPivot> {
         let n = self.len();
         assert!(first <= n && order.len() == n - first, "the new order must cover the bottom of R");
         let m = n - first;
@@ -132,7 +152,7 @@ impl SqrtInformation {
                 }
             }
         }
-        eliminate_all(&mut rows).map_err(|p| SingularPivot { position: first + p.position, ..p })?;
+        eliminate_assembled(&mut rows).map_err(|p| SingularPivot { position: first + p.position, ..p })?;
         // Commit: nothing below can fail.
         for row in &mut rows {
             row.cols.iter_mut().for_each(|c| *c += first);
