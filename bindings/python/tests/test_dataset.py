@@ -17,7 +17,7 @@ STATS_KEYS = {
     "batch_steps", "givens_rotations", "partial_solves", "max_step_seconds", "read_seconds", "phase_seconds",
     "unknowns", "skipped_records", "repaired_records",
     "incremental_method", "rejected_steps", "rejected_relinearizations", "ill_scaled_solves", "initialization_seconds",
-    "solved_rows", "optimizer_seconds", "two_thread_factorizations",
+    "solved_rows", "optimizer_seconds", "two_thread_factorizations", "partial_reorders",
 }
 
 
@@ -237,8 +237,9 @@ def test_partial_reorders_replace_batch_steps_with_the_same_result(datasets):
     assert partial.stats["partial_reorders"] > 0 and full.stats["partial_reorders"] == 0
     assert partial.stats["batch_steps"] < full.stats["batch_steps"]
     assert abs(partial.stats["normalized_chi2"] - full.stats["normalized_chi2"]) <= 5e-4 * full.stats["normalized_chi2"]
-    with pytest.raises(TypeError, match="non-negative int"):
+    with pytest.raises(isam.InvalidParameterError) as e:
         isam.Isam(partial_reorders=-1)
+    assert e.value.name == "partial_reorders"
 
 
 def _loop_text():

@@ -77,7 +77,7 @@ def test_update_stats_and_batch_step():
     st = s.update()
     expected = {"step", "batch", "solved", "solved_rows", "rejected_steps", "relinearization_rejected", "givens_rotations",
                 "work", "nnz_r", "new_variables", "new_factors",
-                "seconds_linearize", "seconds_givens", "seconds_ordering", "seconds_factor", "seconds_solve", "seconds_total"}
+                "seconds_linearize", "seconds_givens", "seconds_ordering", "seconds_factor", "seconds_solve", "seconds_total", "partial_reorder"}
     assert set(st) == expected
     assert st["step"] == 0 and st["new_variables"] == 1 and st["new_factors"] == 1 and not st["batch"]
     s.add_variable(isam.X(1), isam.Pose2(1, 0, 0))
