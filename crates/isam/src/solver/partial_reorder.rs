@@ -24,6 +24,7 @@ use super::stats::UpdateStats;
 use super::Isam;
 use crate::error::Result;
 use crate::sparse::cholesky::PlacedRows;
+use crate::sparse::reorder::move_blocks;
 use std::time::Instant;
 
 impl Isam {
@@ -121,16 +122,5 @@ impl Isam {
         self.counters.partial_reorders += 1;
         stats.partial_reorder = true;
         Ok(true)
-    }
-}
-
-/// `values` from `first` on in the blocks' new order: `moved[i]` is the (offset, dimension) before
-/// of the block now `i`-th.
-fn move_blocks(values: &mut [f64], first: usize, moved: &[(usize, usize)]) {
-    let old = values[first..].to_vec();
-    let mut at = first;
-    for &(offset, dim) in moved {
-        values[at..at + dim].copy_from_slice(&old[offset - first..offset - first + dim]);
-        at += dim;
     }
 }

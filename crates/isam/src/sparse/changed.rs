@@ -139,12 +139,7 @@ impl ChangeTracking {
     /// block now at the `i`-th bottom position, whose scalars start at `first_scalar`, from block
     /// row `first_row` on.
     pub fn reorder_bottom(&mut self, first_row: usize, first_scalar: usize, moved: &[(usize, usize)]) {
-        let old = self.propagated[first_scalar..].to_vec();
-        let mut at = first_scalar;
-        for &(offset, dim) in moved {
-            self.propagated[at..at + dim].copy_from_slice(&old[offset - first_scalar..offset - first_scalar + dim]);
-            at += dim;
-        }
+        super::reorder::move_blocks(&mut self.propagated, first_scalar, moved);
         self.touched[first_row..].iter_mut().for_each(|t| *t = true);
     }
 

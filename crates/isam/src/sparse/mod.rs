@@ -48,7 +48,7 @@ pub(crate) mod givens;
 mod product;
 pub(crate) mod qr;
 mod reconstruct;
-mod reorder;
+pub(crate) mod reorder;
 mod simd;
 mod split;
 pub mod parallel;

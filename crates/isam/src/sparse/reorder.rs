@@ -182,6 +182,19 @@ impl SqrtInformation {
     }
 }
 
+/// `values` (by scalar position) from `first` on in the blocks' new order after
+/// [`SqrtInformation::reorder_bottom`]: `moved[i]` is the (scalar offset, dimension) before the
+/// reordering of the block now `i`-th from `first` on. For θ, the column norms, and the values
+/// the change tracking passed on.
+pub(crate) fn move_blocks(values: &mut [f64], first: usize, moved: &[(usize, usize)]) {
+    let old = values[first..].to_vec();
+    let mut at = first;
+    for &(offset, dim) in moved {
+        values[at..at + dim].copy_from_slice(&old[offset - first..offset - first + dim]);
+        at += dim;
+    }
+}
+
 /// Row `row` with its blocks from `start` on moved to the positions `new_position` gives them,
 /// in ascending order again; values and rhs as they were.
 fn moved_blocks(row: &BlockRow, start: usize, new_position: impl Fn(usize) -> usize) -> BlockRow {
