@@ -214,9 +214,10 @@ struct RunArgs {
     #[arg(long, value_name = "T")]
     propagation_threshold: Option<f64>,
     /// Incremental: after each batch step, this many of the batch steps the schedule asks for are
-    /// partial reordering steps instead: the last quarter of R's positions reordered and
-    /// refactored at the same linearization point (the fill-in gathers there), without
-    /// relinearizing; the same system and solution. 0 (the default) = full batch steps only
+    /// partial reordering steps instead: R reordered and refactored from the lowest row the Givens
+    /// updates touched since the last reordering (the fill-in lies there), at the same
+    /// linearization point, without relinearizing; the same system and solution. 0 (the default)
+    /// = full batch steps only
     #[arg(long, value_name = "N")]
     partial_reorders: Option<usize>,
     /// Incremental: skip the final batch step.

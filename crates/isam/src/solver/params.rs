@@ -213,11 +213,13 @@ pub struct IsamParams {
     #[serde(default)]
     pub propagation_threshold: f64,
     /// After each batch step, this many of the batch steps the schedule asks for are partial
-    /// reordering steps instead (the solver's `partial_reorder` module): the last quarter of R's
-    /// positions reordered by block COLAMD and refactored from their Schur complement, at the same
-    /// linearization point, so that the fill-in the Givens updates gathered there goes at a
-    /// fraction of a batch step's cost. The system and its solution stay the same up to rounding;
-    /// only the full batch steps relinearize. 0 (the default) = every one is a full batch step.
+    /// reordering steps instead (the solver's `partial_reorder` module): the variables from the
+    /// lowest row of R a Givens update touched since the last reordering on are reordered by block
+    /// COLAMD and refactored from their Schur complement, at the same linearization point, so that
+    /// the fill-in the Givens updates left there goes without relinearizing every factor. The
+    /// system and its solution stay the same up to rounding; only the full batch steps
+    /// relinearize. 0 (the default) = every one is a full batch step; so it is with the dog leg,
+    /// and when removals are queued.
     #[serde(default)]
     pub partial_reorders: usize,
 }

@@ -74,7 +74,8 @@ impl Isam {
             .map(|f| (f, graph.factor_variables(f).iter().map(|&v| position[v]).collect()))
             .collect();
         // The pattern of the bottom's Schur complement for COLAMD, positions from `first`: the
-        // bottom parts of the top rows, and of the factors.
+        // bottom parts of the top rows, and the factors within the bottom (a factor that also
+        // touches the top lies in the pattern of the top row of its first position).
         let r = &self.linear.r;
         let mut pattern: Vec<Vec<usize>> = Vec::new();
         for k in 0..first {
@@ -84,8 +85,8 @@ impl Isam {
                 pattern.push(cols[start..].iter().map(|&c| c - first).collect());
             }
         }
-        for (_, positions) in &touching {
-            pattern.push(positions.iter().filter(|&&p| p >= first).map(|&p| p - first).collect());
+        for (_, positions) in touching.iter().filter(|(_, positions)| positions.iter().all(|&p| p >= first)) {
+            pattern.push(positions.iter().map(|&p| p - first).collect());
         }
         let keep = self.params.keep_last_poses;
         let mut last: Vec<usize> = (0..self.pending.variables).rev().filter(|&v| graph.key(v).is_pose()).take(keep).map(|v| position[v]).filter(|&p| p >= first).map(|p| p - first).collect();
