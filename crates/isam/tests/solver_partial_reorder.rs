@@ -26,6 +26,7 @@ fn run_checked(problem: &Problem, params: &IsamParams) -> (Isam, usize) {
         if stats.partial_reorder {
             partial += 1;
             assert!(!stats.batch, "step {i}: a partial reordering is not a batch step");
+            assert!(isam.batch_steps() > 0, "step {i}: a partial reordering before the first batch step (x⁰ the initial guess)");
             let after = isam.linearization_point();
             for (k, v) in before.iter() {
                 assert_eq!(v.coordinates(), after.get(k).unwrap().coordinates(), "step {i}: a partial reordering moved x⁰ of {k}");

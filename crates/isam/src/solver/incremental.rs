@@ -269,7 +269,7 @@ impl Isam {
             };
             add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
             stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
-            if self.linearized_factors == f && self.batch_linearizations.len() >= f {
+            if self.linearized_factors == f && self.batch_linearizations.len() >= f && self.partial_reorders_on() {
                 // kept for the partial reordering steps (at x⁰, as the rows just added)
                 self.batch_linearizations.truncate(f);
                 self.batch_linearizations.push(lin);

@@ -28,11 +28,18 @@ use crate::sparse::reorder::move_blocks;
 use std::time::Instant;
 
 impl Isam {
-    /// Whether a batch step that the schedule asks for now may be a partial reordering step.
+    /// Whether partial reordering steps are on for this solver (Gauss-Newton only).
+    pub(super) fn partial_reorders_on(&self) -> bool {
+        self.params.partial_reorders > 0 && self.params.method == Method::GaussNewton
+    }
+
+    /// Whether a batch step that the schedule asks for now may be a partial reordering step:
+    /// after the first batch step (before it the linearization point is the initial guess), and
+    /// fewer than `partial_reorders` since the last one.
     pub(super) fn partial_reorder_due(&self) -> bool {
-        self.params.partial_reorders > 0
+        self.partial_reorders_on()
+            && self.counters.batch_steps > 0
             && self.linear.partials_since_batch < self.params.partial_reorders
-            && self.params.method == Method::GaussNewton
             && !self.pending.needs_batch
             && self.pending.removals.is_empty()
     }

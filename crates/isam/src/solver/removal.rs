@@ -118,6 +118,10 @@ impl Isam {
         self.pending.factors = 0;
         self.linear.solved = false;
         self.linear.forget_partial_solution();
+        // (R is empty until the batch step: nothing kept of the old numbering)
+        self.linearized_factors = 0;
+        self.linear.lowest_touched = 0;
+        self.linear.partials_since_batch = 0;
         self.pending.needs_batch = true;
         Ok(true)
     }

@@ -139,8 +139,8 @@ pub(crate) struct LinearState {
     /// [`super::IsamParams::full_back_substitution`]). The next solve back-substitutes from here on;
     /// 0 forces a full solve (after a step that was not absorbed, a failed update, a removal).
     pub solved_positions: usize,
-    /// nnz(R)/n after the last batch step: the reference of [`super::IsamParams::reorder_fill_factor`]
-    /// (0 before the first batch step).
+    /// nnz(R)/n after the last batch step or partial reordering step: the reference of
+    /// [`super::IsamParams::reorder_fill_factor`] (0 before the first batch step).
     #[serde(default)]
     pub fill_reference: f64,
     /// The work of the steps since the last batch step: the reference of

@@ -47,7 +47,9 @@ pub struct UpdateStats {
     /// Total seconds of the update.
     pub seconds_total: f64,
     /// Whether the step began with a partial reordering step of the bottom of R
-    /// ([`crate::IsamParams::partial_reorders`]; its seconds are in the ordering and factor phases).
+    /// ([`crate::IsamParams::partial_reorders`]; its seconds are in the ordering and factor phases,
+    /// and in the linearization phase those of factors it linearized again at x⁰, after a
+    /// checkpoint was loaded or a relinearization rejected).
     pub partial_reorder: bool,
 }
 

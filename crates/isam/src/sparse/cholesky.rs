@@ -368,12 +368,6 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
     }
 }
 
-/// The right-looking elimination of `rows` (ascending positions, `local(p)` the index in `rows` of
-/// position `p`, or `None` when `p` is not among them) with the updates each row sends: for every
-/// row, [`factor_row`] when `factor(row)`, then the updates to its blocks from the first one
-/// `first_target` gives, up to the first block that is not among `rows`. Stops before position
-/// `stop` and at the first singular pivot.
-#[inline(always)]
 /// The numeric factorization of rows assembled by the caller (H and g scattered into zeroed rows
 /// of their symbolic patterns, positions local to `rows`): on two threads when the tree split
 /// pays (`split`), with the AVX2 + FMA build when the CPU has it.
@@ -412,6 +406,12 @@ fn eliminate_assembled_generic(rows: &mut [BlockRow], split: Option<&TreeSplit>,
     }
 }
 
+/// The right-looking elimination of `rows` (ascending positions, `local(p)` the index in `rows` of
+/// position `p`, or `None` when `p` is not among them) with the updates each row sends: for every
+/// row, [`factor_row`] when `factor(row)`, then the updates to its blocks from the first one
+/// `first_target` gives, up to the first block that is not among `rows`. Stops before position
+/// `stop` and at the first singular pivot.
+#[inline(always)]
 fn eliminate(
     rows: &mut [BlockRow],
     stop: usize,
