@@ -55,7 +55,13 @@ pub fn optimize(graph: &FactorGraph, initial: &Values, params: &BatchParams) -> 
 
 /// The indices of the `count` most recently added pose variables, oldest first.
 pub(crate) fn last_poses(graph: &FactorGraph, count: usize) -> Vec<usize> {
-    let mut out: Vec<usize> = (0..graph.num_variables()).rev().filter(|&v| graph.key(v).is_pose()).take(count).collect();
+    last_poses_among(graph, graph.num_variables(), count)
+}
+
+/// [`last_poses`] among the first `variables` variables (those in R, for a reordering that leaves
+/// the pending ones out).
+pub(crate) fn last_poses_among(graph: &FactorGraph, variables: usize, count: usize) -> Vec<usize> {
+    let mut out: Vec<usize> = (0..variables).rev().filter(|&v| graph.key(v).is_pose()).take(count).collect();
     out.reverse();
     out
 }

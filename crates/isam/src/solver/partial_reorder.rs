@@ -95,9 +95,12 @@ impl Isam {
         for (_, positions) in touching.iter().filter(|(_, positions)| positions.iter().all(|&p| p >= first)) {
             pattern.push(positions.iter().map(|&p| p - first).collect());
         }
-        let keep = self.params.keep_last_poses;
-        let mut last: Vec<usize> = (0..self.pending.variables).rev().filter(|&v| graph.key(v).is_pose()).take(keep).map(|v| position[v]).filter(|&p| p >= first).map(|p| p - first).collect();
-        last.reverse();
+        let last: Vec<usize> = super::batch::last_poses_among(graph, self.pending.variables, self.params.keep_last_poses)
+            .into_iter()
+            .map(|v| position[v])
+            .filter(|&p| p >= first)
+            .map(|p| p - first)
+            .collect();
         let local = crate::ordering::colamd(bottom, pattern.iter().map(|p| p.as_slice()), &last)?;
         let order: Vec<usize> = local.order.iter().map(|&l| first + l).collect();
         stats.seconds_ordering += to.elapsed().as_secs_f64();

@@ -71,16 +71,18 @@ impl SqrtInformation {
         }
         let to_local = |p: usize| local[p - first];
         let dims: Vec<usize> = order.iter().map(|&p| self.block_dim(p)).collect();
+        // the top rows with blocks in the bottom, and the first of those blocks
+        let tops: Vec<(usize, usize)> = (0..first)
+            .filter_map(|k| {
+                let cols = &self.rows[k].cols;
+                let start = cols.partition_point(|&c| c < first);
+                (start < cols.len()).then_some((k, start))
+            })
+            .collect();
         // The pattern of (1) in the new order: the top rows' bottom parts, and the factors' (those
         // lie inside the cliques of the top rows they touch, but are listed so that every entry
         // scattered below has its place).
-        let mut structure: Vec<Vec<usize>> = Vec::new();
-        for row in &self.rows[..first] {
-            let start = row.cols.partition_point(|&c| c < first);
-            if start < row.cols.len() {
-                structure.push(row.cols[start..].iter().map(|&c| to_local(c)).collect());
-            }
-        }
+        let mut structure: Vec<Vec<usize>> = tops.iter().map(|&(k, start)| self.rows[k].cols[start..].iter().map(|&c| to_local(c)).collect()).collect();
         for f in factors {
             assert!(f.positions.iter().all(|&p| p < n), "a factor's position is outside R");
             let part: Vec<usize> = f.positions.iter().filter(|&&p| p >= first).map(|&p| to_local(p)).collect();
@@ -111,11 +113,8 @@ impl SqrtInformation {
         }
         // − R_PSᵀR_PS, one top row at a time: its bottom blocks as row-major d x dim arrays
         let mut blocks: Vec<(usize, Vec<f64>, Vec<f64>)> = Vec::new();
-        for row in &self.rows[..first] {
-            let start = row.cols.partition_point(|&c| c < first);
-            if start == row.cols.len() {
-                continue;
-            }
+        for &(k, start) in &tops {
+            let row = &self.rows[k];
             let (d, w) = (row.dim(), row.width());
             blocks.clear();
             for b in start..row.cols.len() {
@@ -157,15 +156,10 @@ impl SqrtInformation {
         for row in &mut rows {
             row.cols.iter_mut().for_each(|c| *c += first);
         }
-        let mut affected: Vec<usize> = Vec::new();
-        for k in 0..first {
-            let row = &self.rows[k];
-            let start = row.cols.partition_point(|&c| c < first);
-            if start < row.cols.len() {
-                self.rows[k] = moved_blocks(row, start, |p| first + to_local(p));
-                affected.push(k);
-            }
+        for &(k, start) in &tops {
+            self.rows[k] = moved_blocks(&self.rows[k], start, |p| first + to_local(p));
         }
+        let mut affected: Vec<usize> = tops.iter().map(|&(k, _)| k).collect();
         self.rows.truncate(first);
         self.rows.extend(rows);
         for k in first..n {
