@@ -9,8 +9,10 @@
 //! moved in this solve. It finds those rows one of two ways, with the same result: *push* marks the
 //! dependants of each row that moved (R's transposed pattern, kept by
 //! [`SqrtInformation::dependants`]), so a solve that recomputes few rows reads only those (and one
-//! flag per row); *pull* checks each row's pattern against the moved blocks, cheaper when most
-//! rows move.
+//! flag per row); *pull* checks each row's pattern against the moved blocks, cheaper when many
+//! rows move. When the last solve moved a large share of R's rows, the next one is likely to move
+//! as many, and a plain sweep of every row (eq. 9 for all of R) costs less than finding them: the
+//! solve then *sweeps*, which gives the exact solution of the current R and d.
 //!
 //! With threshold 0 a block moves when any of its scalars changed at all, and the result equals a
 //! full back-substitution exactly. A threshold τ > 0 lets a block move only when a scalar differs
@@ -32,6 +34,11 @@ pub struct ChangeTracking {
     /// Block rows the last solve recomputed: chooses how the next one searches.
     #[serde(skip)]
     last_solved: usize,
+    /// Block rows whose θ moved in the last solve (by more than its threshold): chooses whether
+    /// the next one sweeps all of R. Saved with the rest, so that a resumed run chooses as the
+    /// uninterrupted one did (with a threshold a sweep's result differs from a changed-only one's).
+    #[serde(default)]
+    last_moved: usize,
     /// During one solve (push): one bit per block row, set when the row must be solved (touched,
     /// or a block of its pattern moved); the solve takes the highest set bit next.
     #[serde(skip)]
@@ -56,12 +63,15 @@ pub struct ChangeTracking {
     journal_rows: Vec<u32>,
     #[serde(skip)]
     journal: Vec<f64>,
+    /// During one solve: it sweeps every row, and `journal` holds all of θ before it.
+    #[serde(skip)]
+    journal_whole: bool,
 }
 
 impl PartialEq for ChangeTracking {
     fn eq(&self, other: &Self) -> bool {
         // the rest is scratch of one solve
-        self.touched == other.touched && self.propagated == other.propagated
+        self.touched == other.touched && self.propagated == other.propagated && self.last_moved == other.last_moved
     }
 }
 
@@ -151,6 +161,10 @@ impl ChangeTracking {
 
     /// Undo the solve in progress: θ of every row solved so far as it was before.
     fn undo(&self, theta: &mut [f64], scalar_offset: impl Fn(usize) -> usize) {
+        if self.journal_whole {
+            theta.copy_from_slice(&self.journal);
+            return;
+        }
         let mut at = 0;
         for &k in &self.journal_rows {
             let (base, end) = (scalar_offset(k as usize), scalar_offset(k as usize + 1));
@@ -162,6 +176,12 @@ impl ChangeTracking {
 
 /// The push search is taken when the last solve recomputed at most 1 / this of R's rows.
 const PULL_FRACTION: usize = 8;
+
+/// The solve sweeps all of R when the last one moved at least `SWEEP_SHARE.0 / SWEEP_SHARE.1` of
+/// its rows. On Victoria Park a pull search costs about 9 ns per row of R and 80 ns per row it
+/// solves, a plain sweep 37 ns per row (`bench/results.md`, session 20): the sweep is the cheaper
+/// from about a third of the rows solved on, and the rows solved are 1.15-1.2 times those moved.
+const SWEEP_SHARE: (usize, usize) = (2, 5);
 
 /// The highest set bit of `words[..end]`, looking at the last two words only (a hint for a
 /// prefetch, not a search).
@@ -188,16 +208,33 @@ impl SqrtInformation {
         // SAFETY: one thread; θ has R's dimension.
         let solved = unsafe { self.solve_changed_rows(view, tracking, threshold, scale) };
         match solved {
+            Ok(ChangedSolve::Solved { .. }) if tracking.journal_whole => {
+                // every row was solved against the current θ: every value counts as passed on
+                tracking.last_moved = self.rows_moved(theta, &tracking.propagated, threshold);
+                tracking.propagated.copy_from_slice(theta);
+                tracking.touched.iter_mut().for_each(|t| *t = false);
+            }
             Ok(ChangedSolve::Solved { .. }) => {
                 for &k in &tracking.moved_rows {
                     let (base, d) = (self.scalar_offset(k as usize), self.block_dim(k as usize));
                     copy_small(&mut tracking.propagated[base..base + d], &theta[base..base + d]);
                 }
+                tracking.last_moved = tracking.moved_rows.len();
                 tracking.touched.iter_mut().for_each(|t| *t = false);
             }
             _ => tracking.undo(theta, |k| self.scalar_offset(k)),
         }
         solved
+    }
+
+    /// The block rows with a scalar of `theta` more than `threshold` from `propagated` (NaN counts).
+    fn rows_moved(&self, theta: &[f64], propagated: &[f64], threshold: f64) -> usize {
+        (0..self.len())
+            .filter(|&k| {
+                let (base, end) = (self.scalar_offset(k), self.scalar_offset(k + 1));
+                theta[base..end].iter().zip(&propagated[base..end]).any(|(v, last)| !((v - last).abs() <= threshold))
+            })
+            .count()
     }
 
     /// The loop of [`SqrtInformation::back_substitute_changed`], with the AVX2 + FMA build of the
@@ -230,19 +267,43 @@ impl SqrtInformation {
         tracking.moved_rows.clear();
         tracking.journal_rows.clear();
         tracking.journal.clear();
+        tracking.journal_whole = false;
         let mut progress = Progress { solved: 0, entries: 0, largest: 0.0, finite: true };
         // Two searches find the same rows. Push marks the dependants of each row that moved: its
         // cost is that of the rows solved and their columns, best when few rows move. Pull checks
         // each row's pattern against the moved blocks, stopping at the first: its cost is R's
         // length, best when many do (an exact solve after a loop closure). The last solve's count
-        // chooses.
-        if self.has_dependants() && PULL_FRACTION * tracking.last_solved <= self.len() {
+        // chooses. When the last solve moved a large share of the rows, a plain sweep is cheaper
+        // than either search.
+        if SWEEP_SHARE.1 * tracking.last_moved >= SWEEP_SHARE.0 * self.len() && tracking.touched.contains(&true) {
+            self.sweep_rows(view, tracking, scale, &mut progress)?;
+        } else if self.has_dependants() && PULL_FRACTION * tracking.last_solved <= self.len() {
             self.push_rows(view, tracking, threshold, scale, &mut progress)?;
         } else {
             self.pull_rows(view, tracking, threshold, scale, &mut progress)?;
         }
         tracking.last_solved = progress.solved;
         Ok(if progress.finite { ChangedSolve::Solved { rows: progress.solved, largest: progress.largest, entries: progress.entries } } else { ChangedSolve::NonFinite })
+    }
+
+    /// The sweep of [`SqrtInformation::solve_changed_rows_generic`]: every row solved (eq. 9), θ
+    /// journaled whole.
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_changed_rows`].
+    #[inline(always)]
+    unsafe fn sweep_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
+        tracking.journal.extend_from_slice(view.slice(0, self.dim()));
+        tracking.journal_whole = true;
+        self.solve_rows((0..self.len()).rev(), view, scale)?;
+        progress.solved = self.len();
+        progress.entries = self.nnz();
+        for &v in view.slice(0, self.dim()) {
+            let magnitude = v.abs();
+            progress.finite &= magnitude <= f64::MAX;
+            progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+        }
+        Ok(())
     }
 
     /// The push search of [`SqrtInformation::solve_changed_rows_generic`].
@@ -459,6 +520,11 @@ mod tests {
     /// [`run`] with the search forced before each solve (`Some(true)` push, `Some(false)` pull),
     /// or chosen as the solver chooses it (`None`).
     fn run_with(threshold: f64, seed: u64, push: Option<bool>) -> (f64, usize, usize) {
+        run_forced(threshold, seed, push, false)
+    }
+
+    /// [`run_with`], every solve a sweep if `sweep`.
+    fn run_forced(threshold: f64, seed: u64, push: Option<bool>, sweep: bool) -> (f64, usize, usize) {
         let mut rng = Rng::new(seed);
         let n = 120;
         let dims: Vec<usize> = (0..n).map(|_| 1 + (rng.uniform(0.0, 3.0) as usize).min(2)).collect();
@@ -473,6 +539,11 @@ mod tests {
                 Some(true) => tracking.last_solved = 0,
                 Some(false) => tracking.last_solved = usize::MAX / PULL_FRACTION,
                 None => {}
+            }
+            if sweep {
+                tracking.last_moved = r.len();
+            } else if push.is_some() {
+                tracking.last_moved = 0;
             }
             solved += rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, threshold, None));
             full += r.len();
@@ -506,6 +577,7 @@ mod tests {
             for k in 0..dims.len() {
                 grow(&mut rng, &dims, k, &mut r, &mut ws, &mut tracking, &mut theta);
                 tracking.last_solved = if push { 0 } else { usize::MAX / PULL_FRACTION };
+                tracking.last_moved = 0;
                 r.ensure_dependants();
                 let ChangedSolve::Solved { rows, entries, .. } = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None).unwrap() else { panic!("non-finite") };
                 let journaled: usize = tracking.journal_rows.iter().map(|&j| r.row(j as usize).nnz()).sum();
@@ -532,6 +604,64 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A sweep solves every row, to the bits of a full back-substitution with or without a
+    /// threshold (it is one), and leaves every value passed on; the solver sweeps on its own once
+    /// a solve moved most rows.
+    #[test]
+    fn a_sweep_is_a_full_back_substitution() {
+        for threshold in [0.0, 1e-3] {
+            for seed in 1..4 {
+                let (worst, solved, full) = run_forced(threshold, seed, None, true);
+                assert_eq!(worst, 0.0, "seed {seed}, threshold {threshold}");
+                assert_eq!(solved, full, "seed {seed}, threshold {threshold}");
+            }
+        }
+        let mut r = SqrtInformation::new();
+        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
+        for k in 0..4 {
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
+            rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None));
+        }
+        // a prior on the last position moves every row: the next solve sweeps, and solves them all
+        // even when only the top row was touched
+        r.add_linearized_rows(&[3], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![5.0] }, &mut ws);
+        ws.touched().iter().for_each(|&t| tracking.touch(t));
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 4);
+        assert_eq!(tracking.last_moved, 4);
+        assert_eq!(tracking.propagated, theta);
+        // one row touched: swept all the same, and nothing moved
+        tracking.touch(0);
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 4, "swept");
+        assert_eq!(tracking.last_moved, 0, "nothing moved in the sweep");
+        tracking.touch(0);
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 1, "no sweep");
+        // nothing touched: no sweep
+        tracking.last_moved = 4;
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 0);
+        let mut reference = vec![0.0; r.dim()];
+        r.back_substitute(&mut reference).unwrap();
+        assert_eq!(theta, reference);
+        assert_close(&theta, &[1.2, 2.4, 3.6, 4.8]);
+    }
+
+    #[test]
+    fn a_failed_sweep_leaves_theta_and_the_tracking_as_they_were() {
+        let mut r = SqrtInformation::new();
+        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
+        for k in 0..3 {
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
+        }
+        tracking.last_moved = 3;
+        let (theta_before, tracking_before) = (theta.clone(), tracking.clone());
+        let mut huge = vec![1.0; r.dim()];
+        huge[0] = 1e20;
+        assert!(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).is_err());
+        assert_eq!(theta, theta_before);
+        assert_eq!(tracking, tracking_before);
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
+        assert_close(&theta, &[1.0, 2.0, 3.0]);
     }
 
     /// θ equals `expected` up to the rounding of the updates (reflections, whose arithmetic is not
@@ -631,6 +761,8 @@ mod tests {
             rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None));
         }
         assert_close(&theta, &[1.0, 2.0, 3.0, 4.0]);
+        // (no sweep: the changed-only search)
+        tracking.last_moved = 0;
         // nothing touched: nothing solved
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 0);
         // a prior on the last position moves it, and every row above depends on it

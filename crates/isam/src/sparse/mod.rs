@@ -124,7 +124,10 @@ impl BlockRow {
     /// Structural nonzeros of this row in R's upper triangle.
     pub(crate) fn nnz(&self) -> usize {
         let d = self.dim();
-        d * (d + 1) / 2 + d * (self.width() - d)
+        // the width from the panel's length: `width()` reads `offsets`, one more allocation to
+        // fetch per row in the back-substitutions
+        let width = if d == 0 { 0 } else { self.values.len() / d };
+        d * (d + 1) / 2 + d * (width - d)
     }
 }
 

@@ -91,7 +91,7 @@ impl SqrtInformation {
     ///
     /// # Safety
     /// As [`SqrtInformation::solve_row`], for every row in turn.
-    unsafe fn solve_rows(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    pub(super) unsafe fn solve_rows(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
             return self.solve_rows_avx2(rows, view, scale);
