@@ -251,30 +251,39 @@ impl Isam {
         let new_dims = self.linear.r.dim() - self.linear.r.scalar_offset(first_new);
         let n_factors = self.problem.graph.num_factors();
         let mut new_rows = 0;
+        // The step's factors linearized (up to the first that fails), then eliminated into R by one
+        // stacked update (`add_rows_stacked`: rows on the shared part of their paths rotated once).
+        let mut lins = Vec::new();
+        let mut failure = None;
         for f in self.pending.factors..n_factors {
             let tl = Instant::now();
             let cached = self.pending.linearizations.iter().position(|(g, _)| *g == f);
             let lin = match cached {
-                Some(i) => self.pending.linearizations.swap_remove(i).1,
-                None => self.problem.graph.linearize(f, &self.problem.linpoint)?,
+                Some(i) => Ok(self.pending.linearizations.swap_remove(i).1),
+                None => self.problem.graph.linearize(f, &self.problem.linpoint),
             };
             stats.seconds_linearize += tl.elapsed().as_secs_f64();
-            new_rows += lin.rows;
-            let tg = Instant::now();
-            let positions: Vec<usize> = self.problem.graph.factor_variables(f).iter().map(|&v| self.linear.ordering.position[v]).collect();
-            let rows = NewRows {
-                rows: lin.rows,
-                blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(),
-                rhs: &lin.rhs,
-            };
-            add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, &positions, &lin);
-            stats.givens_rotations += self.linear.r.add_rows(&rows, &mut self.linear.workspace);
-            if self.linearized_factors == f && self.batch_linearizations.len() >= f && self.partial_reorders_on() {
-                // kept for the partial reordering steps (at x⁰, as the rows just added)
-                self.batch_linearizations.truncate(f);
-                self.batch_linearizations.push(lin);
-                self.linearized_factors = f + 1;
+            match lin {
+                Ok(lin) => lins.push((f, lin)),
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
             }
+        }
+        if !lins.is_empty() {
+            let tg = Instant::now();
+            let positions: Vec<Vec<usize>> = lins.iter().map(|(f, _)| self.problem.graph.factor_variables(*f).iter().map(|&v| self.linear.ordering.position[v]).collect()).collect();
+            for ((_, lin), positions) in lins.iter().zip(&positions) {
+                new_rows += lin.rows;
+                add_column_norms(&mut self.linear.column_norms_squared, &self.linear.r, positions, lin);
+            }
+            let rows: Vec<NewRows> = lins
+                .iter()
+                .zip(&positions)
+                .map(|((_, lin), positions)| NewRows { rows: lin.rows, blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(), rhs: &lin.rhs })
+                .collect();
+            stats.givens_rotations += self.linear.r.add_rows_stacked(&rows, &mut self.linear.workspace);
             let mut entries = 0;
             for &k in self.linear.workspace.touched() {
                 self.linear.lowest_touched = self.linear.lowest_touched.min(k);
@@ -282,9 +291,20 @@ impl Isam {
                 entries += self.linear.r.row(k).nnz();
             }
             self.linear.step_work.add(entries);
-            stats.seconds_givens += tg.elapsed().as_secs_f64();
             self.linear.solved = false;
-            self.pending.factors = f + 1;
+            for (f, lin) in lins {
+                if self.linearized_factors == f && self.batch_linearizations.len() >= f && self.partial_reorders_on() {
+                    // kept for the partial reordering steps (at x⁰, as the rows just added)
+                    self.batch_linearizations.truncate(f);
+                    self.batch_linearizations.push(lin);
+                    self.linearized_factors = f + 1;
+                }
+                self.pending.factors = f + 1;
+            }
+            stats.seconds_givens += tg.elapsed().as_secs_f64();
+        }
+        if let Some(e) = failure {
+            return Err(e);
         }
         // As many new rows as new unknowns: the new variables can satisfy the new rows exactly
         // whatever the older variables are (the new variables' block of the new rows is square,

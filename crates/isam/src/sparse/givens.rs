@@ -225,6 +225,11 @@ pub struct Workspace {
     active: Vec<usize>,
     /// The reflection of that column ([`reflect_column`]): v's entry per active row.
     reflector: Vec<f64>,
+    /// The factors of a stacked update not started yet: (first position, index), ascending.
+    unstarted: Vec<(usize, usize)>,
+    /// The sorted block pattern (and offsets) of a factor being stacked onto the pending rows.
+    stack_cols: Vec<usize>,
+    stack_offsets: Vec<usize>,
 }
 
 impl Workspace {
@@ -300,12 +305,68 @@ impl SqrtInformation {
     /// pattern, and the columns of K's diagonal block are zeroed in place on R's panel and the
     /// pending rows.
     pub(crate) fn add_rows(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
+        self.add_rows_stacked(std::slice::from_ref(new), ws)
+    }
+
+    /// [`SqrtInformation::add_rows`] for several factors at once (one step's), the same R up to
+    /// rounding: the factors are taken in the order of their first position, and one whose first
+    /// position the pending rows of another reach on their way down R is stacked onto them there
+    /// (iSAM's updates eliminate rows in any order, eqs. 10-11), so that the rows of R on the
+    /// shared part of their paths are rotated into once, by one reflection per column, instead of
+    /// once per factor. A factor whose first position no pending rows reach starts its own pass.
+    pub(crate) fn add_rows_stacked(&mut self, factors: &[NewRows<'_>], ws: &mut Workspace) -> usize {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
             // SAFETY: the CPU has the features.
-            return unsafe { self.add_rows_avx2(new, ws) };
+            return unsafe { self.add_rows_avx2(factors, ws) };
         }
-        self.add_rows_generic(new, ws)
+        self.add_rows_generic(factors, ws)
+    }
+
+    /// Stack `new`'s rows onto the pending rows of `ws` (`rows` of them, laid out with `stride`
+    /// from `column_offset`): the pending pattern becomes the union of both, and the pending rows
+    /// are laid out on it from column 0.
+    fn stack_pending(&self, new: &NewRows<'_>, ws: &mut Workspace, rows: &mut usize, stride: &mut usize, column_offset: &mut usize) {
+        ws.stack_cols.clear();
+        ws.stack_cols.extend(new.blocks.iter().map(|b| b.0));
+        ws.stack_cols.sort_unstable();
+        ws.stack_cols.dedup();
+        ws.stack_offsets.clear();
+        ws.stack_offsets.push(0);
+        for &p in &ws.stack_cols {
+            let last = *ws.stack_offsets.last().unwrap_or(&0);
+            ws.stack_offsets.push(last + self.block_dim(p));
+        }
+        merge_patterns(&ws.pending_cols, &ws.pending_offsets, &ws.stack_cols, &ws.stack_offsets, &mut ws.union_cols, &mut ws.union_offsets);
+        let uw = *ws.union_offsets.last().unwrap_or(&0);
+        let total = *rows + new.rows;
+        ws.spare.clear();
+        ws.spare.resize(total * uw, 0.0);
+        if *rows > 0 {
+            spans(&ws.pending_cols, &ws.pending_offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
+            let width = *ws.pending_offsets.last().unwrap_or(&0);
+            for i in 0..*rows {
+                let src = &ws.pending[i * *stride + *column_offset..i * *stride + *column_offset + width];
+                copy_spans(src, &mut ws.spare[i * uw..(i + 1) * uw], &ws.spans);
+            }
+        }
+        for &(p, block) in &new.blocks {
+            let Ok(k) = ws.union_cols.binary_search(&p) else { continue };
+            let off = ws.union_offsets[k];
+            let d = ws.union_offsets[k + 1] - off;
+            for i in 0..new.rows {
+                for c in 0..d {
+                    ws.spare[(*rows + i) * uw + off + c] += block[i * d + c];
+                }
+            }
+        }
+        std::mem::swap(&mut ws.pending, &mut ws.spare);
+        std::mem::swap(&mut ws.pending_cols, &mut ws.union_cols);
+        std::mem::swap(&mut ws.pending_offsets, &mut ws.union_offsets);
+        ws.pending_rhs.extend_from_slice(new.rhs);
+        *rows = total;
+        *stride = uw;
+        *column_offset = 0;
     }
 
     /// [`SqrtInformation::add_rows`] compiled for AVX2 + FMA (see `simd`).
@@ -314,52 +375,47 @@ impl SqrtInformation {
     /// The CPU must have AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn add_rows_avx2(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
-        self.add_rows_generic(new, ws)
+    pub(super) unsafe fn add_rows_avx2(&mut self, factors: &[NewRows<'_>], ws: &mut Workspace) -> usize {
+        self.add_rows_generic(factors, ws)
     }
 
     /// The portable build of [`SqrtInformation::add_rows`].
     #[inline(always)]
-    pub(super) fn add_rows_generic(&mut self, new: &NewRows<'_>, ws: &mut Workspace) -> usize {
-        let r = new.rows;
+    pub(super) fn add_rows_generic(&mut self, factors: &[NewRows<'_>], ws: &mut Workspace) -> usize {
         ws.touched.clear();
-        if r == 0 {
-            return 0;
+        ws.unstarted.clear();
+        ws.unstarted.extend(factors.iter().enumerate().filter(|(_, f)| f.rows > 0).filter_map(|(i, f)| f.blocks.iter().map(|b| b.0).min().map(|p| (p, i))));
+        ws.unstarted.sort_unstable();
+        let mut rotations = 0;
+        // One pass down R per group of stacked factors.
+        while !ws.unstarted.is_empty() {
+            let (_, first) = ws.unstarted.remove(0);
+            ws.pending_cols.clear();
+            ws.pending_offsets.clear();
+            ws.pending_offsets.push(0);
+            ws.pending_rhs.clear();
+            let (mut r, mut stride, mut column_offset) = (0, 0, 0);
+            self.stack_pending(&factors[first], ws, &mut r, &mut stride, &mut column_offset);
+            debug_assert_eq!(column_offset, 0);
+            rotations += self.eliminate_pending(factors, ws, r, stride);
         }
-        // Pending rows over their sorted blocks.
-        let mut order: Vec<(usize, usize)> = new.blocks.iter().enumerate().map(|(i, b)| (b.0, i)).collect();
-        order.sort_unstable();
-        ws.pending_cols.clear();
-        ws.pending_offsets.clear();
-        ws.pending_offsets.push(0);
-        for &(p, _) in &order {
-            if ws.pending_cols.last() == Some(&p) {
-                continue;
-            }
-            ws.pending_cols.push(p);
-            let last = *ws.pending_offsets.last().unwrap_or(&0);
-            ws.pending_offsets.push(last + self.block_dim(p));
-        }
-        let mut stride = *ws.pending_offsets.last().unwrap_or(&0);
-        let mut column_offset = 0usize;
-        ws.pending.clear();
-        ws.pending.resize(r * stride, 0.0);
-        for &(p, block) in &new.blocks {
-            let Ok(k) = ws.pending_cols.binary_search(&p) else { continue };
-            let off = ws.pending_offsets[k];
-            let d = ws.pending_offsets[k + 1] - off;
-            for i in 0..r {
-                for c in 0..d {
-                    ws.pending[i * stride + off + c] += block[i * d + c];
-                }
-            }
-        }
-        ws.pending_rhs.clear();
-        ws.pending_rhs.extend_from_slice(new.rhs);
+        rotations
+    }
 
+    /// The pass of [`SqrtInformation::add_rows_generic`] for the pending rows of `ws`, stacking
+    /// the unstarted factors whose first position it reaches; returns the rotations.
+    #[inline(always)]
+    fn eliminate_pending(&mut self, factors: &[NewRows<'_>], ws: &mut Workspace, rows: usize, stride: usize) -> usize {
+        let (mut r, mut stride, mut column_offset) = (rows, stride, 0);
         let mut rotations = 0;
         while !ws.pending_cols.is_empty() {
             let k_pos = ws.pending_cols[0];
+            // the factors that start here join the pending rows (those that start above and were
+            // not reached wait for a pass of their own)
+            while let Some(i) = ws.unstarted.iter().position(|&(p, _)| p == k_pos) {
+                let (_, f) = ws.unstarted.remove(i);
+                self.stack_pending(&factors[f], ws, &mut r, &mut stride, &mut column_offset);
+            }
             ws.touched.push(k_pos);
             let mut grown = 0;
             let row = &mut self.rows_mut()[k_pos];
@@ -518,6 +574,97 @@ mod tests {
     /// it or an old variable to another old one (blocks land between others: re-laid by spans).
     /// After every factor the θ index, parents and pattern heads kept by the update equal those rebuilt from the
     /// rows, and RᵀR, Rᵀd equal the dense AᵀA, Aᵀb of every row added so far.
+    /// One step's factors stacked (`add_rows_stacked`) give the R of the same system as adding
+    /// them one after another: RᵀR = AᵀA and Rᵀd = Aᵀb (dense), the same solution and residual, the
+    /// θ index, parents and heads of the rows; and the stacked passes visit fewer rows of R.
+    #[test]
+    fn stacked_factors_give_the_system_of_one_at_a_time() {
+        let (mut stacked_visits, mut sequential_visits, mut merged_steps) = (0, 0, 0);
+        for seed in 1..5 {
+            let mut rng = Rng::new(seed);
+            let (mut stacked, mut sequential) = (SqrtInformation::new(), SqrtInformation::new());
+            let (mut ws, mut ws_sequential) = (Workspace::default(), Workspace::default());
+            let mut dims = Vec::new();
+            let mut a_rows: Vec<(Vec<usize>, LinearizedRows)> = Vec::new();
+            for k in 0..50 {
+                let dim = 1 + (rng.uniform(0.0, 3.0) as usize).min(2);
+                dims.push(dim);
+                stacked.push_variable(dim);
+                sequential.push_variable(dim);
+                // odometry, up to three closures to the new variable, sometimes a factor between
+                // two old variables (a pass of its own unless another reaches it)
+                let mut factors = vec![if k == 0 { vec![0] } else { vec![k - 1, k] }];
+                if k > 4 {
+                    for _ in 0..(rng.uniform(0.0, 4.0) as usize) {
+                        factors.push(vec![(rng.uniform(0.0, 1.0) * (k - 1) as f64) as usize, k]);
+                    }
+                    if rng.uniform(0.0, 1.0) < 0.3 {
+                        let a = (rng.uniform(0.0, 1.0) * (k - 2) as f64) as usize;
+                        factors.push(vec![a, a + 1]);
+                    }
+                }
+                let lins: Vec<(Vec<usize>, LinearizedRows)> = factors
+                    .into_iter()
+                    .map(|positions| {
+                        let rows = positions.iter().map(|&p| dims[p]).max().unwrap_or(1);
+                        let blocks = positions.iter().map(|&p| (0..rows * dims[p]).map(|_| rng.uniform(-1.0, 1.0)).collect()).collect();
+                        let rhs = (0..rows).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                        (positions, LinearizedRows { rows, blocks, rhs })
+                    })
+                    .collect();
+                let new: Vec<NewRows> = lins.iter().map(|(positions, l)| NewRows { rows: l.rows, blocks: positions.iter().zip(&l.blocks).map(|(&p, b)| (p, b.as_slice())).collect(), rhs: &l.rhs }).collect();
+                stacked.add_rows_stacked(&new, &mut ws);
+                let visits = ws.touched().len();
+                stacked_visits += visits;
+                let mut one_at_a_time = 0;
+                for rows in &new {
+                    sequential.add_rows(rows, &mut ws_sequential);
+                    one_at_a_time += ws_sequential.touched().len();
+                }
+                sequential_visits += one_at_a_time;
+                merged_steps += usize::from(visits < one_at_a_time);
+                a_rows.extend(lins);
+            }
+            let rebuilt = SqrtInformation::from_rows(stacked.rows().to_vec());
+            for j in 0..stacked.len() {
+                assert_eq!(stacked.theta_index(j), rebuilt.theta_index(j), "seed {seed}: θ index of row {j}");
+                assert_eq!(stacked.parent(j), rebuilt.parent(j), "seed {seed}: parent of row {j}");
+                assert_eq!(stacked.pattern_head(j), rebuilt.pattern_head(j), "seed {seed}: pattern head of row {j}");
+            }
+            let n = stacked.dim();
+            let offsets: Vec<usize> = (0..stacked.len()).map(|j| stacked.scalar_offset(j)).collect();
+            let m: usize = a_rows.iter().map(|(_, l)| l.rows).sum();
+            let (mut a, mut b) = (DMatrix::zeros(m, n), DVector::zeros(m));
+            let mut at = 0;
+            for (positions, l) in &a_rows {
+                for (&p, block) in positions.iter().zip(&l.blocks) {
+                    for i in 0..l.rows {
+                        for c in 0..dims[p] {
+                            a[(at + i, offsets[p] + c)] += block[i * dims[p] + c];
+                        }
+                    }
+                }
+                for i in 0..l.rows {
+                    b[at + i] = l.rhs[i];
+                }
+                at += l.rows;
+            }
+            let (dense_r, d) = (stacked.to_dense(), stacked.rhs_dense());
+            let gap = (dense_r.transpose() * &dense_r - a.transpose() * &a).abs().max() + (dense_r.transpose() * &d - a.transpose() * &b).abs().max();
+            assert!(gap < 1e-9, "seed {seed}: RᵀR, Rᵀd against AᵀA, Aᵀb: {gap}");
+            let (mut theta, mut reference) = (vec![0.0; n], vec![0.0; n]);
+            stacked.back_substitute(&mut theta).unwrap();
+            sequential.back_substitute(&mut reference).unwrap();
+            assert!(theta.iter().zip(&reference).all(|(x, y)| (x - y).abs() <= 1e-9 * (1.0 + y.abs())), "seed {seed}: the solutions differ");
+            let least_squares = (a.transpose() * &a).lu().solve(&(a.transpose() * &b)).unwrap();
+            assert!(theta.iter().zip(least_squares.iter()).all(|(x, y)| (x - y).abs() <= 1e-8 * (1.0 + y.abs())), "seed {seed}: not the least-squares solution");
+            let (e1, e2) = (stacked.residual_squared(), sequential.residual_squared());
+            assert!((e1 - e2).abs() <= 1e-9 * (1.0 + e2), "seed {seed}: residual {e1} against {e2}");
+        }
+        assert!(merged_steps > 20, "{merged_steps} steps shared passes");
+        assert!(stacked_visits < sequential_visits, "{stacked_visits} rows visited stacked against {sequential_visits}");
+    }
+
     #[test]
     fn both_kinds_of_fill_keep_r_and_its_index_exact() {
         for seed in 1..5 {

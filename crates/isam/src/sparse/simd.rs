@@ -72,9 +72,9 @@ mod tests {
         let (mut ws1, mut ws2) = (Workspace::default(), Workspace::default());
         for (positions, lin) in &factors {
             let rows = NewRows { rows: lin.rows, blocks: positions.iter().zip(&lin.blocks).map(|(&p, b)| (p, b.as_slice())).collect(), rhs: &lin.rhs };
-            let a = r_portable.add_rows_generic(&rows, &mut ws1);
+            let a = r_portable.add_rows_generic(std::slice::from_ref(&rows), &mut ws1);
             // SAFETY: the CPU has the features (checked above).
-            let b = unsafe { r_avx2.add_rows_avx2(&rows, &mut ws2) };
+            let b = unsafe { r_avx2.add_rows_avx2(std::slice::from_ref(&rows), &mut ws2) };
             assert_eq!(a, b);
         }
         assert!(same(&r_portable, &r_avx2), "Givens builds differ");
