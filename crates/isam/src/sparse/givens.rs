@@ -161,12 +161,36 @@ unsafe fn reflect_fixed<const M: usize>(head: &mut [f64], base: *mut f64, active
     }
 }
 
-/// [`reflect_fixed`] for any number of pending rows, a column at a time.
+/// [`reflect_fixed`] for any number of pending rows (the stacked rows of several factors), four
+/// columns at a time too, then a column at a time.
 ///
 /// # Safety
 /// As [`reflect_fixed`].
 unsafe fn reflect_any(head: &mut [f64], base: *mut f64, active: &[usize], stride: usize, at: usize, v: &[f64], tau: f64) {
-    for j in 1..head.len() {
+    let len = head.len();
+    let h = head.as_mut_ptr();
+    let mut j = 1;
+    while j + 4 <= len {
+        let mut w = [*h.add(j), *h.add(j + 1), *h.add(j + 2), *h.add(j + 3)];
+        for (&i, &vi) in active.iter().zip(v) {
+            let row = base.add(i * stride + at + j);
+            for (l, w) in w.iter_mut().enumerate() {
+                *w += vi * *row.add(l);
+            }
+        }
+        for (l, w) in w.iter().enumerate() {
+            *h.add(j + l) -= tau * w;
+        }
+        for (&i, &vi) in active.iter().zip(v) {
+            let row = base.add(i * stride + at + j);
+            let tv = tau * vi;
+            for (l, w) in w.iter().enumerate() {
+                *row.add(l) -= tv * w;
+            }
+        }
+        j += 4;
+    }
+    for j in j..len {
         let mut w = head[j];
         for (&i, &vi) in active.iter().zip(v) {
             w += vi * *base.add(i * stride + at + j);
