@@ -14,7 +14,9 @@
 //!    and only the new variables' rows, the bottom of R, are back-substituted: R_SS δ_S = d_S.
 //!    Otherwise only the rows whose inputs changed since the last solve are (the rows the Givens
 //!    updates touched, and those with a variable in their pattern that moved; exact, or
-//!    approximate with [`IsamParams::propagation_threshold`]; see `sparse::changed`).
+//!    approximate with [`IsamParams::propagation_threshold`]; all of R when the last such solve
+//!    moved most of it; see `sparse::changed`). The step's factors are eliminated together
+//!    (`SqrtInformation::add_rows_stacked`: one pass down R where their paths meet).
 //!    [`IsamParams::full_back_substitution`] turns both off;
 //! 4. every `reorder_every` steps (and, with [`IsamParams::reorder_fill_factor`], whenever nnz(R)/n
 //!    has grown by that factor since the last one; with [`IsamParams::reorder_cost_factor`], whenever

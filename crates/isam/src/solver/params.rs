@@ -205,7 +205,8 @@ pub struct IsamParams {
     pub reorder_cost_factor: f64,
     /// The changed-only back-substitution's threshold τ (metres and radians, the units of δ). A
     /// solve recomputes a variable's δ only if a Givens update touched its row of R or a variable
-    /// of its row's pattern moved; with τ = 0 (the default) "moved" means changed at all, and the
+    /// of its row's pattern moved (or, after a changed-only solve that moved at least 2/5 of R's
+    /// rows, every δ: a sweep, exact whatever τ); with τ = 0 (the default) "moved" means changed at all, and the
     /// solution equals a full back-substitution exactly. With τ > 0 a variable moves only when
     /// its δ differs by more than τ from what its dependants last saw, so the estimate between
     /// batch steps is approximate, each input of a row within τ of current (iSAM2's "wildfire";

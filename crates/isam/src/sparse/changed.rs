@@ -34,8 +34,8 @@ pub struct ChangeTracking {
     /// Block rows the last solve recomputed: chooses how the next one searches.
     #[serde(skip)]
     last_solved: usize,
-    /// Block rows whose θ moved in the last solve (by more than its threshold): chooses whether
-    /// the next one sweeps all of R. Saved with the rest, so that a resumed run chooses as the
+    /// Block rows whose θ moved in the last changed-only solve (by more than its threshold; 0
+    /// after [`ChangeTracking::settle`], a new R): chooses whether the next one sweeps all of R. Saved with the rest, so that a resumed run chooses as the
     /// uninterrupted one did (with a threshold a sweep's result differs from a changed-only one's).
     #[serde(default)]
     last_moved: usize,
@@ -129,6 +129,7 @@ impl ChangeTracking {
     /// `theta` is the full solution of the current R and d (rows `rows`): nothing is touched, and
     /// every value counts as passed on.
     pub fn settle(&mut self, rows: usize, theta: &[f64]) {
+        self.last_moved = 0;
         self.touched.clear();
         self.touched.resize(rows, false);
         self.propagated.clear();
@@ -180,7 +181,10 @@ const PULL_FRACTION: usize = 8;
 /// The solve sweeps all of R when the last one moved at least `SWEEP_SHARE.0 / SWEEP_SHARE.1` of
 /// its rows. On Victoria Park a pull search costs about 9 ns per row of R and 80 ns per row it
 /// solves, a plain sweep 37 ns per row (`bench/results.md`, session 20): the sweep is the cheaper
-/// from about a third of the rows solved on, and the rows solved are 1.15-1.2 times those moved.
+/// from about a third of the rows solved on, and the rows solved are 1.15-1.2 times those moved,
+/// so from about 0.3 of the rows moved. The next solve is only predicted from the last one: over
+/// the logged solves of Victoria Park and Manhattan, shares from 0.3 to 0.5 came out within 2% of
+/// each other, and 2/5 among the best on both.
 const SWEEP_SHARE: (usize, usize) = (2, 5);
 
 /// The highest set bit of `words[..end]`, looking at the last two words only (a hint for a
@@ -193,9 +197,10 @@ fn next_candidate(words: &[u64], end: usize) -> Option<usize> {
 impl SqrtInformation {
     /// Back-substitution of what changed (module docs): recompute θ of the block rows that were
     /// touched or whose pattern holds a block that moved in this solve, in place, from the bottom
-    /// of R. A block moves when a scalar differs from its `propagated` value by more than
+    /// of R, or of every row when the last solve moved a large share of them (a sweep). A block
+    /// moves when a scalar differs from its `propagated` value by more than
     /// `threshold` (0: by anything); the rows that depend on it are then solved too (module docs:
-    /// push or pull). Pivot checks as in
+    /// push, pull or sweep). Pivot checks as in
     /// [`SqrtInformation::back_substitute_checked`]. On a singular pivot, or when a recomputed
     /// entry is not finite ([`ChangedSolve::NonFinite`]), θ and `tracking` are left as they were.
     ///
@@ -624,8 +629,8 @@ mod tests {
             add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
             rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None));
         }
-        // a prior on the last position moves every row: the next solve sweeps, and solves them all
-        // even when only the top row was touched
+        // a prior on the last position moves every row: the next solve solves them all, and the
+        // one after it sweeps even when only the top row was touched
         r.add_linearized_rows(&[3], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![5.0] }, &mut ws);
         ws.touched().iter().for_each(|&t| tracking.touch(t));
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 4);
@@ -658,9 +663,11 @@ mod tests {
         let mut huge = vec![1.0; r.dim()];
         huge[0] = 1e20;
         assert!(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).is_err());
+        assert!(tracking.journal_whole, "the failed solve was a sweep");
         assert_eq!(theta, theta_before);
         assert_eq!(tracking, tracking_before);
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
+        assert!(tracking.journal_whole);
         assert_close(&theta, &[1.0, 2.0, 3.0]);
     }
 

@@ -14,6 +14,13 @@
 //! (sphere400's update phase 21% faster, Manhattan's 13%, `bench/results.md`). Entries too large
 //! or too small to square take the paper's rotations. The count of rotations reported (Fig. 4) is
 //! the count of entries zeroed, as the paper's rotations would zero them.
+//!
+//! Also beyond the paper, the factors of one step are eliminated together
+//! ([`SqrtInformation::add_rows_stacked`]): the rows of a factor join the pending rows of another
+//! when those reach the factor's first position, so the rows of R below it, on the shared part of
+//! their paths to the root of the elimination tree, are rotated into once (city trees' update
+//! phase 27% faster, `bench/results.md`, session 20). The order in which rows are eliminated does
+//! not change RᵀR = AᵀA, only the rounding.
 
 use super::solve::copy_small;
 use super::{BlockRow, LinearizedRows, SqrtInformation};
@@ -241,7 +248,8 @@ pub struct Workspace {
     relayout: Vec<f64>,
     /// The copy plan of the current re-layout ([`spans`]).
     spans: Vec<(usize, usize, usize)>,
-    /// The block rows of R the last update changed (rotated into), in the order met.
+    /// The block rows of R the last update changed (rotated into), in the order met: once per
+    /// pass that met them (a stacked update's separate passes may meet a row twice).
     touched: Vec<usize>,
     /// The blocks a row's pattern gains in the current fill-in.
     added: Vec<usize>,
@@ -251,8 +259,9 @@ pub struct Workspace {
     reflector: Vec<f64>,
     /// The factors of a stacked update not started yet: (first position, index), ascending.
     unstarted: Vec<(usize, usize)>,
-    /// The sorted block pattern (and offsets) of a factor being stacked onto the pending rows.
+    /// The sorted block pattern of a factor being stacked onto the pending rows.
     stack_cols: Vec<usize>,
+    /// The scalar offsets of `stack_cols` (from 0, the last entry the width).
     stack_offsets: Vec<usize>,
 }
 
@@ -393,7 +402,7 @@ impl SqrtInformation {
         *column_offset = 0;
     }
 
-    /// [`SqrtInformation::add_rows`] compiled for AVX2 + FMA (see `simd`).
+    /// [`SqrtInformation::add_rows_stacked`] compiled for AVX2 + FMA (see `simd`).
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
@@ -403,10 +412,15 @@ impl SqrtInformation {
         self.add_rows_generic(factors, ws)
     }
 
-    /// The portable build of [`SqrtInformation::add_rows`].
+    /// The portable build of [`SqrtInformation::add_rows_stacked`].
     #[inline(always)]
     pub(super) fn add_rows_generic(&mut self, factors: &[NewRows<'_>], ws: &mut Workspace) -> usize {
         ws.touched.clear();
+        // rows without blocks (a constant error) go straight to the residual (eq. 8)
+        let constant: f64 = factors.iter().filter(|f| f.blocks.is_empty()).flat_map(|f| f.rhs.iter()).map(|v| v * v).sum();
+        if constant != 0.0 {
+            self.add_residual(constant);
+        }
         ws.unstarted.clear();
         ws.unstarted.extend(factors.iter().enumerate().filter(|(_, f)| f.rows > 0).filter_map(|(i, f)| f.blocks.iter().map(|b| b.0).min().map(|p| (p, i))));
         ws.unstarted.sort_unstable();
@@ -593,11 +607,20 @@ mod tests {
     use crate::testing::Rng;
     use nalgebra::{DMatrix, DVector};
 
-    /// Fill-in of both kinds: each step appends a variable tied to the previous one (its block
-    /// lands right of every block of the rows it meets: the in-place widening) and sometimes ties
-    /// it or an old variable to another old one (blocks land between others: re-laid by spans).
-    /// After every factor the θ index, parents and pattern heads kept by the update equal those rebuilt from the
-    /// rows, and RᵀR, Rᵀd equal the dense AᵀA, Aᵀb of every row added so far.
+    /// Rows without blocks (a constant error) add their squared rhs to the residual, stacked
+    /// with others or alone.
+    #[test]
+    fn rows_without_blocks_go_to_the_residual() {
+        let mut r = SqrtInformation::with_dims(&[1]);
+        let mut ws = Workspace::default();
+        r.add_linearized_rows(&[], &LinearizedRows { rows: 1, blocks: vec![], rhs: vec![5.0] }, &mut ws);
+        assert_eq!(r.residual_squared(), 25.0);
+        let constant = NewRows { rows: 1, blocks: vec![], rhs: &[2.0] };
+        let prior = NewRows { rows: 1, blocks: vec![(0, &[1.0][..])], rhs: &[3.0] };
+        r.add_rows_stacked(&[constant, prior], &mut ws);
+        assert_eq!(r.residual_squared(), 29.0);
+    }
+
     /// One step's factors stacked (`add_rows_stacked`) give the R of the same system as adding
     /// them one after another: RᵀR = AᵀA and Rᵀd = Aᵀb (dense), the same solution and residual, the
     /// θ index, parents and heads of the rows; and the stacked passes visit fewer rows of R.
@@ -689,6 +712,11 @@ mod tests {
         assert!(stacked_visits < sequential_visits, "{stacked_visits} rows visited stacked against {sequential_visits}");
     }
 
+    /// Fill-in of both kinds: each step appends a variable tied to the previous one (its block
+    /// lands right of every block of the rows it meets: the in-place widening) and sometimes ties
+    /// it or an old variable to another old one (blocks land between others: re-laid by spans).
+    /// After every factor the θ index, parents and pattern heads kept by the update equal those rebuilt from the
+    /// rows, and RᵀR, Rᵀd equal the dense AᵀA, Aᵀb of every row added so far.
     #[test]
     fn both_kinds_of_fill_keep_r_and_its_index_exact() {
         for seed in 1..5 {
