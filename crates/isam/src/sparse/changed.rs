@@ -35,8 +35,9 @@ pub struct ChangeTracking {
     #[serde(skip)]
     last_solved: usize,
     /// Block rows whose θ moved in the last changed-only solve (by more than its threshold; 0
-    /// after [`ChangeTracking::settle`], a new R): chooses whether the next one sweeps all of R. Saved with the rest, so that a resumed run chooses as the
-    /// uninterrupted one did (with a threshold a sweep's result differs from a changed-only one's).
+    /// after [`ChangeTracking::settle`], a new R): chooses whether the next one sweeps all of R.
+    /// Saved with the rest, so that a resumed run chooses as the uninterrupted one did (with a
+    /// threshold a sweep's result differs from a changed-only one's).
     #[serde(default)]
     last_moved: usize,
     /// During one solve (push): one bit per block row, set when the row must be solved (touched,
