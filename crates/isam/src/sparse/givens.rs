@@ -607,6 +607,41 @@ mod tests {
     use crate::testing::Rng;
     use nalgebra::{DMatrix, DVector};
 
+    /// The θ index, parents and pattern heads `r` keeps equal those rebuilt from its rows.
+    fn assert_derived_data_current(r: &SqrtInformation, context: &str) {
+        let rebuilt = SqrtInformation::from_rows(r.rows().to_vec());
+        for j in 0..r.len() {
+            assert_eq!(r.theta_index(j), rebuilt.theta_index(j), "{context}: θ index of row {j}");
+            assert_eq!(r.parent(j), rebuilt.parent(j), "{context}: parent of row {j}");
+            assert_eq!(r.pattern_head(j), rebuilt.pattern_head(j), "{context}: pattern head of row {j}");
+        }
+    }
+
+    /// The dense A and b of the rows added (`dims[p]` the dimension at position p), with R's
+    /// scalar offsets, and the largest entry of |RᵀR − AᵀA| + |Rᵀd − Aᵀb|.
+    fn dense_gap(r: &SqrtInformation, dims: &[usize], a_rows: &[(Vec<usize>, LinearizedRows)]) -> (DMatrix<f64>, DVector<f64>, f64) {
+        let n = r.dim();
+        let m: usize = a_rows.iter().map(|(_, l)| l.rows).sum();
+        let (mut a, mut b) = (DMatrix::zeros(m, n), DVector::zeros(m));
+        let mut at = 0;
+        for (positions, l) in a_rows {
+            for (&p, block) in positions.iter().zip(&l.blocks) {
+                for i in 0..l.rows {
+                    for c in 0..dims[p] {
+                        a[(at + i, r.scalar_offset(p) + c)] += block[i * dims[p] + c];
+                    }
+                }
+            }
+            for i in 0..l.rows {
+                b[at + i] = l.rhs[i];
+            }
+            at += l.rows;
+        }
+        let (dense_r, d) = (r.to_dense(), r.rhs_dense());
+        let gap = (dense_r.transpose() * &dense_r - a.transpose() * &a).abs().max() + (dense_r.transpose() * &d - a.transpose() * &b).abs().max();
+        (a, b, gap)
+    }
+
     /// Rows without blocks (a constant error) add their squared rhs to the residual, stacked
     /// with others or alone.
     #[test]
@@ -672,32 +707,9 @@ mod tests {
                 merged_steps += usize::from(visits < one_at_a_time);
                 a_rows.extend(lins);
             }
-            let rebuilt = SqrtInformation::from_rows(stacked.rows().to_vec());
-            for j in 0..stacked.len() {
-                assert_eq!(stacked.theta_index(j), rebuilt.theta_index(j), "seed {seed}: θ index of row {j}");
-                assert_eq!(stacked.parent(j), rebuilt.parent(j), "seed {seed}: parent of row {j}");
-                assert_eq!(stacked.pattern_head(j), rebuilt.pattern_head(j), "seed {seed}: pattern head of row {j}");
-            }
+            assert_derived_data_current(&stacked, &format!("seed {seed}"));
             let n = stacked.dim();
-            let offsets: Vec<usize> = (0..stacked.len()).map(|j| stacked.scalar_offset(j)).collect();
-            let m: usize = a_rows.iter().map(|(_, l)| l.rows).sum();
-            let (mut a, mut b) = (DMatrix::zeros(m, n), DVector::zeros(m));
-            let mut at = 0;
-            for (positions, l) in &a_rows {
-                for (&p, block) in positions.iter().zip(&l.blocks) {
-                    for i in 0..l.rows {
-                        for c in 0..dims[p] {
-                            a[(at + i, offsets[p] + c)] += block[i * dims[p] + c];
-                        }
-                    }
-                }
-                for i in 0..l.rows {
-                    b[at + i] = l.rhs[i];
-                }
-                at += l.rows;
-            }
-            let (dense_r, d) = (stacked.to_dense(), stacked.rhs_dense());
-            let gap = (dense_r.transpose() * &dense_r - a.transpose() * &a).abs().max() + (dense_r.transpose() * &d - a.transpose() * &b).abs().max();
+            let (a, b, gap) = dense_gap(&stacked, &dims, &a_rows);
             assert!(gap < 1e-9, "seed {seed}: RᵀR, Rᵀd against AᵀA, Aᵀb: {gap}");
             let (mut theta, mut reference) = (vec![0.0; n], vec![0.0; n]);
             stacked.back_substitute(&mut theta).unwrap();
@@ -753,34 +765,9 @@ mod tests {
                         }
                     }
                     a_rows.push((positions, lin));
-                    let rebuilt = SqrtInformation::from_rows(r.rows().to_vec());
-                    for j in 0..r.len() {
-                        assert_eq!(r.theta_index(j), rebuilt.theta_index(j), "seed {seed}, step {k}: θ index of row {j}");
-                        assert_eq!(r.parent(j), rebuilt.parent(j), "seed {seed}, step {k}: parent of row {j}");
-                        assert_eq!(r.pattern_head(j), rebuilt.pattern_head(j), "seed {seed}, step {k}: pattern head of row {j}");
-                    }
+                    assert_derived_data_current(&r, &format!("seed {seed}, step {k}"));
                     // the dense oracle
-                    let n = r.dim();
-                    let offsets: Vec<usize> = (0..=r.len()).map(|j| if j < r.len() { r.scalar_offset(j) } else { n }).collect();
-                    let m: usize = a_rows.iter().map(|(_, l)| l.rows).sum();
-                    let (mut a, mut b) = (DMatrix::zeros(m, n), DVector::zeros(m));
-                    let mut at = 0;
-                    for (positions, l) in &a_rows {
-                        for (&p, block) in positions.iter().zip(&l.blocks) {
-                            for i in 0..l.rows {
-                                for c in 0..dims[p] {
-                                    a[(at + i, offsets[p] + c)] += block[i * dims[p] + c];
-                                }
-                            }
-                        }
-                        for i in 0..l.rows {
-                            b[at + i] = l.rhs[i];
-                        }
-                        at += l.rows;
-                    }
-                    let dense_r = r.to_dense();
-                    let d = r.rhs_dense();
-                    let gap = (dense_r.transpose() * &dense_r - a.transpose() * &a).abs().max() + (dense_r.transpose() * d - a.transpose() * b).abs().max();
+                    let (_, _, gap) = dense_gap(&r, &dims, &a_rows);
                     assert!(gap < 1e-9, "seed {seed}, step {k}: RᵀR, Rᵀd against AᵀA, Aᵀb: {gap}");
                 }
             }
