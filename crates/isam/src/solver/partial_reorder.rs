@@ -84,14 +84,7 @@ impl Isam {
         // bottom parts of the top rows, and the factors within the bottom (a factor that also
         // touches the top lies in the pattern of the top row of its first position).
         let r = &self.linear.r;
-        let mut pattern: Vec<Vec<usize>> = Vec::new();
-        for k in 0..first {
-            let cols = &r.row(k).cols;
-            let start = cols.partition_point(|&c| c < first);
-            if start < cols.len() {
-                pattern.push(cols[start..].iter().map(|&c| c - first).collect());
-            }
-        }
+        let mut pattern: Vec<Vec<usize>> = r.rows_reaching(first).into_iter().map(|(k, start)| r.row(k).cols[start..].iter().map(|&c| c - first).collect()).collect();
         for (_, positions) in touching.iter().filter(|(_, positions)| positions.iter().all(|&p| p >= first)) {
             pattern.push(positions.iter().map(|&p| p - first).collect());
         }

@@ -216,7 +216,7 @@ impl SqrtInformation {
         match solved {
             Ok(ChangedSolve::Solved { .. }) if tracking.journal_whole => {
                 // every row was solved against the current θ: every value counts as passed on
-                tracking.last_moved = self.rows_moved(theta, &tracking.propagated, threshold);
+                tracking.last_moved = tracking.moved_rows.len();
                 tracking.propagated.copy_from_slice(theta);
                 tracking.touched.iter_mut().for_each(|t| *t = false);
             }
@@ -231,16 +231,6 @@ impl SqrtInformation {
             _ => tracking.undo(theta, |k| self.scalar_offset(k)),
         }
         solved
-    }
-
-    /// The block rows with a scalar of `theta` more than `threshold` from `propagated` (NaN counts).
-    fn rows_moved(&self, theta: &[f64], propagated: &[f64], threshold: f64) -> usize {
-        (0..self.len())
-            .filter(|&k| {
-                let (base, end) = (self.scalar_offset(k), self.scalar_offset(k + 1));
-                theta[base..end].iter().zip(&propagated[base..end]).any(|(v, last)| !((v - last).abs() <= threshold))
-            })
-            .count()
     }
 
     /// The loop of [`SqrtInformation::back_substitute_changed`], with the AVX2 + FMA build of the
@@ -282,7 +272,7 @@ impl SqrtInformation {
         // chooses. When the last solve moved a large share of the rows, a plain sweep is cheaper
         // than either search.
         if SWEEP_SHARE.1 * tracking.last_moved >= SWEEP_SHARE.0 * self.len() && tracking.touched.contains(&true) {
-            self.sweep_rows(view, tracking, scale, &mut progress)?;
+            self.sweep_rows(view, tracking, threshold, scale, &mut progress)?;
         } else if self.has_dependants() && PULL_FRACTION * tracking.last_solved <= self.len() {
             self.push_rows(view, tracking, threshold, scale, &mut progress)?;
         } else {
@@ -293,21 +283,31 @@ impl SqrtInformation {
     }
 
     /// The sweep of [`SqrtInformation::solve_changed_rows_generic`]: every row solved (eq. 9), θ
-    /// journaled whole.
+    /// journaled whole; then, in one pass, the rows that moved (by more than `threshold` from
+    /// their `propagated` values) into `moved_rows`, and the largest and finite checks.
     ///
     /// # Safety
     /// As [`SqrtInformation::solve_changed_rows`].
     #[inline(always)]
-    unsafe fn sweep_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
+    unsafe fn sweep_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
         tracking.journal.extend_from_slice(view.slice(0, self.dim()));
         tracking.journal_whole = true;
         self.solve_rows((0..self.len()).rev(), view, scale)?;
         progress.solved = self.len();
         progress.entries = self.nnz();
-        for &v in view.slice(0, self.dim()) {
-            let magnitude = v.abs();
-            progress.finite &= magnitude <= f64::MAX;
-            progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+        for k in (0..self.len()).rev() {
+            let (base, end) = (self.scalar_offset(k), self.scalar_offset(k + 1));
+            let mut moved = false;
+            for (&v, &last) in view.slice(base, end - base).iter().zip(&tracking.propagated[base..end]) {
+                let magnitude = v.abs();
+                progress.finite &= magnitude <= f64::MAX;
+                progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+                // (NaN counts as moved)
+                moved |= !((v - last).abs() <= threshold);
+            }
+            if moved {
+                tracking.moved_rows.push(k as u32);
+            }
         }
         Ok(())
     }

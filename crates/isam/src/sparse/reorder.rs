@@ -71,14 +71,7 @@ impl SqrtInformation {
         }
         let to_local = |p: usize| local[p - first];
         let dims: Vec<usize> = order.iter().map(|&p| self.block_dim(p)).collect();
-        // the top rows with blocks in the bottom, and the first of those blocks
-        let tops: Vec<(usize, usize)> = (0..first)
-            .filter_map(|k| {
-                let cols = &self.rows[k].cols;
-                let start = cols.partition_point(|&c| c < first);
-                (start < cols.len()).then_some((k, start))
-            })
-            .collect();
+        let tops = self.rows_reaching(first);
         // The pattern of (1) in the new order: the top rows' bottom parts, and the factors' (those
         // lie inside the cliques of the top rows they touch, but are listed so that every entry
         // scattered below has its place).
@@ -173,6 +166,20 @@ impl SqrtInformation {
         // (rebuilt when a changed-only solve next needs it)
         self.dependants = Vec::new();
         Ok(())
+    }
+}
+
+impl SqrtInformation {
+    /// The rows above position `first` with blocks from `first` on, each with the index in its
+    /// pattern of the first such block: R_PS of [`SqrtInformation::reorder_bottom`].
+    pub(crate) fn rows_reaching(&self, first: usize) -> Vec<(usize, usize)> {
+        (0..first.min(self.len()))
+            .filter_map(|k| {
+                let cols = &self.rows[k].cols;
+                let start = cols.partition_point(|&c| c < first);
+                (start < cols.len()).then_some((k, start))
+            })
+            .collect()
     }
 }
 
