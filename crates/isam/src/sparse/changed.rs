@@ -195,6 +195,24 @@ fn next_candidate(words: &[u64], end: usize) -> Option<usize> {
     (end.saturating_sub(2)..end).rev().find(|&w| words[w] != 0).map(|w| w * 64 + 63 - words[w].leading_zeros() as usize)
 }
 
+/// Row `k` was solved to `theta` (its block): the largest and finite checks of `progress`, and
+/// whether it moved, by more than `threshold` from `propagated` (NaN counts as moved), noted in
+/// `moved_rows`. Returns whether it moved.
+#[inline(always)]
+fn note_solved_row(k: usize, theta: &[f64], propagated: &[f64], threshold: f64, moved_rows: &mut Vec<u32>, progress: &mut Progress) -> bool {
+    let mut moved = false;
+    for (&v, &last) in theta.iter().zip(propagated) {
+        let magnitude = v.abs();
+        progress.finite &= magnitude <= f64::MAX;
+        progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+        moved |= !((v - last).abs() <= threshold);
+    }
+    if moved {
+        moved_rows.push(k as u32);
+    }
+    moved
+}
+
 impl SqrtInformation {
     /// Back-substitution of what changed (module docs): recompute θ of the block rows that were
     /// touched or whose pattern holds a block that moved in this solve, in place, from the bottom
@@ -297,17 +315,7 @@ impl SqrtInformation {
         progress.entries = self.nnz();
         for k in (0..self.len()).rev() {
             let (base, end) = (self.scalar_offset(k), self.scalar_offset(k + 1));
-            let mut moved = false;
-            for (&v, &last) in view.slice(base, end - base).iter().zip(&tracking.propagated[base..end]) {
-                let magnitude = v.abs();
-                progress.finite &= magnitude <= f64::MAX;
-                progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
-                // (NaN counts as moved)
-                moved |= !((v - last).abs() <= threshold);
-            }
-            if moved {
-                tracking.moved_rows.push(k as u32);
-            }
+            note_solved_row(k, view.slice(base, end - base), &tracking.propagated[base..end], threshold, &mut tracking.moved_rows, progress);
         }
         Ok(())
     }
@@ -431,19 +439,7 @@ impl SqrtInformation {
         self.solve_row(k, view, gathered, scale)?;
         progress.solved += 1;
         progress.entries += self.row(k).nnz();
-        let mut moved = false;
-        for (i, &last) in (base..base + d).zip(&tracking.propagated[base..base + d]) {
-            let v = view.get(i);
-            let magnitude = v.abs();
-            progress.finite &= magnitude <= f64::MAX;
-            progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
-            // (NaN counts as moved)
-            moved |= !((v - last).abs() <= threshold);
-        }
-        if moved {
-            tracking.moved_rows.push(k as u32);
-        }
-        Ok(moved)
+        Ok(note_solved_row(k, view.slice(base, d), &tracking.propagated[base..base + d], threshold, &mut tracking.moved_rows, progress))
     }
 
     /// Whether a block of row `k`'s pattern right of the diagonal moved (`moved_block` per block
