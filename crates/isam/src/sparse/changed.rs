@@ -10,9 +10,12 @@
 //! dependants of each row that moved (R's transposed pattern, kept by
 //! [`SqrtInformation::dependants`]), so a solve that recomputes few rows reads only those (and one
 //! flag per row); *pull* checks each row's pattern against the moved blocks, cheaper when many
-//! rows move. When the last solve moved a large share of R's rows, the next one is likely to move
-//! as many, and a plain sweep of every row (eq. 9 for all of R) costs less than finding them: the
-//! solve then *sweeps*, which gives the exact solution of the current R and d.
+//! rows move. Pull stops at the smallest position that can still change: that of the first
+//! touched row, or of the first row with a moved block in its pattern (the smallest dependant of
+//! a moved row), whichever is smaller. When the last solve moved a large share of R's rows, the
+//! next one is likely to move as many, and a plain sweep of every row (eq. 9 for all of R) costs
+//! less than finding them: the solve then *sweeps*, which gives the exact solution of the current
+//! R and d.
 //!
 //! With threshold 0 a block moves when any of its scalars changed at all, and the result equals a
 //! full back-substitution exactly. A threshold τ > 0 lets a block move only when a scalar differs
@@ -180,7 +183,7 @@ impl ChangeTracking {
 const PULL_FRACTION: usize = 8;
 
 /// The solve sweeps all of R when the last one moved at least `SWEEP_SHARE.0 / SWEEP_SHARE.1` of
-/// its rows. On Victoria Park a pull search costs about 9 ns per row of R and 80 ns per row it
+/// its rows. On Victoria Park a pull search cost about 9 ns per row it visits and 80 ns per row it
 /// solves, a plain sweep 37 ns per row (`bench/results.md`, session 20): the sweep is the cheaper
 /// from about a third of the rows solved on, and the rows solved are 1.15-1.2 times those moved,
 /// so from about 0.3 of the rows moved. The next solve is only predicted from the last one: over
@@ -285,8 +288,9 @@ impl SqrtInformation {
         let mut progress = Progress { solved: 0, entries: 0, largest: 0.0, finite: true };
         // Two searches find the same rows. Push marks the dependants of each row that moved: its
         // cost is that of the rows solved and their columns, best when few rows move. Pull checks
-        // each row's pattern against the moved blocks, stopping at the first: its cost is R's
-        // length, best when many do (an exact solve after a loop closure). The last solve's count
+        // each row's pattern against the moved blocks, stopping at the first: its cost is that of
+        // the rows from the bottom of R to the smallest position that can change, best when many
+        // move (an exact solve after a loop closure). The last solve's count
         // chooses. When the last solve moved a large share of the rows, a plain sweep is cheaper
         // than either search.
         if SWEEP_SHARE.1 * tracking.last_moved >= SWEEP_SHARE.0 * self.len() && tracking.touched.contains(&true) {
@@ -387,7 +391,16 @@ impl SqrtInformation {
         ancestor_moved.resize(self.len(), false);
         let mut gathered = Vec::new();
         let mut outcome = Ok(());
+        // At positions before both the first touched row and the first row with a moved block in
+        // its pattern (the first of each moved row's dependants, when the transposed pattern is
+        // current), no row is solved: the search stops there instead of visiting the rest of R.
+        let lowest_touched = tracking.touched.iter().position(|&t| t).unwrap_or(self.len());
+        let stops = self.has_dependants();
+        let mut lowest_reached = usize::MAX;
         for k in (0..self.len()).rev() {
+            if stops && k < lowest_touched && k < lowest_reached {
+                break;
+            }
             // the parent in the elimination tree: the first block right of the diagonal
             if let Some(parent) = self.parent(k) {
                 ancestor_moved[k] = ancestor_moved[parent] || moved_block[parent];
@@ -409,6 +422,9 @@ impl SqrtInformation {
                     let (base, d) = (self.scalar_offset(k), self.block_dim(k));
                     moved[base..base + d].iter_mut().for_each(|m| *m = true);
                     moved_block[k] = true;
+                    if let Some(&lowest) = self.dependants(k).and_then(|list| list.first()) {
+                        lowest_reached = lowest_reached.min(lowest as usize);
+                    }
                 }
                 Ok(false) => {}
                 Err(pivot) => {

@@ -607,13 +607,20 @@ mod tests {
     use crate::testing::Rng;
     use nalgebra::{DMatrix, DVector};
 
-    /// The θ index, parents and pattern heads `r` keeps equal those rebuilt from its rows.
+    /// The θ index, parents, pattern heads and dependants `r` keeps equal those rebuilt from its
+    /// rows, each list of dependants with its lowest row first.
     fn assert_derived_data_current(r: &SqrtInformation, context: &str) {
-        let rebuilt = SqrtInformation::from_rows(r.rows().to_vec());
+        let mut rebuilt = SqrtInformation::from_rows(r.rows().to_vec());
+        rebuilt.ensure_dependants();
         for j in 0..r.len() {
             assert_eq!(r.theta_index(j), rebuilt.theta_index(j), "{context}: θ index of row {j}");
             assert_eq!(r.parent(j), rebuilt.parent(j), "{context}: parent of row {j}");
             assert_eq!(r.pattern_head(j), rebuilt.pattern_head(j), "{context}: pattern head of row {j}");
+            let kept = r.dependants(j).expect("the dependants are kept");
+            let mut sorted = kept.to_vec();
+            sorted.sort_unstable();
+            assert_eq!(Some(sorted.as_slice()), rebuilt.dependants(j), "{context}: dependants of column {j}");
+            assert_eq!(kept.first(), sorted.first(), "{context}: the lowest dependant of column {j} first");
         }
     }
 

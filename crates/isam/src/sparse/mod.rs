@@ -210,8 +210,8 @@ pub struct SqrtInformation {
     /// Derived from `rows`, built on demand ([`SqrtInformation::ensure_dependants`], by the
     /// incremental solver only: batch optimizations never read it) and then kept current: per
     /// block column J, the rows K < J whose pattern holds J (the transposed pattern; each row
-    /// once). When θ_J moves these are the rows a changed-only back-substitution must recompute,
-    /// found without reading any other row.
+    /// once, the lowest first). When θ_J moves these are the rows a changed-only
+    /// back-substitution must recompute, found without reading any other row.
     #[serde(skip)]
     dependants: Vec<Vec<u32>>,
     /// Derived from `rows`, kept with `theta_index`: per block row, the start of its pattern
@@ -331,11 +331,17 @@ impl SqrtInformation {
         (parent != NO_PARENT).then_some(parent as usize)
     }
 
-    /// Row `k`'s pattern gained the blocks `added` (fill-in): keep the transposed pattern current.
+    /// Row `k`'s pattern gained the blocks `added` (fill-in): keep the transposed pattern current
+    /// (the lowest dependant first).
     pub(crate) fn note_new_blocks(&mut self, k: usize, added: &[usize]) {
         if self.has_dependants() {
             for &j in added {
-                self.dependants[j].push(k as u32);
+                let list = &mut self.dependants[j];
+                list.push(k as u32);
+                let last = list.len() - 1;
+                if list[last] < list[0] {
+                    list.swap(0, last);
+                }
             }
         }
     }
@@ -360,7 +366,8 @@ impl SqrtInformation {
         self.dependants.len() == self.rows.len()
     }
 
-    /// The rows whose pattern holds block column `j`, when the transposed pattern is current.
+    /// The rows whose pattern holds block column `j`, when the transposed pattern is current; the
+    /// lowest comes first (the rest in no order).
     #[inline]
     pub(crate) fn dependants(&self, j: usize) -> Option<&[u32]> {
         if self.has_dependants() {

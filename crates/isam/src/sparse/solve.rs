@@ -220,10 +220,12 @@ impl SqrtInformation {
         let mut off = [0.0f64; 8];
         match (d, self.theta_index(k)) {
             // The common dimensions with a current θ index: all d rows in one pass, θ read straight
-            // through the index (no per-block loop, no gather buffer).
-            (2, Some(index)) => indexed_dot::<2>(&row.values, w, d, index, theta, &mut off),
-            (3, Some(index)) => indexed_dot::<3>(&row.values, w, d, index, theta, &mut off),
-            (6, Some(index)) => indexed_dot::<6>(&row.values, w, d, index, theta, &mut off),
+            // through the index (no per-block loop, no gather buffer), then the diagonal block
+            // with θ_K in registers (`solve_indexed`: a full back-substitution of Victoria Park's
+            // final R 247 → 184 µs, Manhattan's 158 → 119 µs).
+            (2, Some(index)) => return solve_indexed::<2>(k, &row.values, w, index, &row.rhs, base, theta, scale),
+            (3, Some(index)) => return solve_indexed::<3>(k, &row.values, w, index, &row.rhs, base, theta, scale),
+            (6, Some(index)) => return solve_indexed::<6>(k, &row.values, w, index, &row.rhs, base, theta, scale),
             _ => {
                 // Gather the solved θ of the blocks to the right into one contiguous vector, so that
                 // each scalar row is a single dense dot product.
@@ -243,25 +245,61 @@ impl SqrtInformation {
         }
         for i in (0..d).rev() {
             let r = &row.values[i * w..(i + 1) * w];
-            let pivot = r[i];
-            let negligible = match scale {
-                Some((squares, tolerance)) => pivot * pivot <= tolerance * tolerance * squares[base + i],
-                None => false,
-            };
-            if pivot == 0.0 || !pivot.is_finite() || negligible {
-                return Err(SingularPivot { position: k, row: i, pivot });
-            }
-            // The reciprocal does not depend on the solution, so it is off the critical path.
-            let inverse_pivot = 1.0 / pivot;
+            let inverse = inverse_pivot(k, i, r[i], base, scale)?;
             let off_i = if i < 8 { off[i] } else { dot(&r[d..], gathered) };
             let mut acc = row.rhs[i] - off_i;
             for j in (i + 1)..d {
                 acc -= r[j] * theta.get(base + j);
             }
-            theta.set(base + i, acc * inverse_pivot);
+            theta.set(base + i, acc * inverse);
         }
         Ok(())
     }
+}
+
+/// 1 / `pivot`, the diagonal entry of scalar row `i` of block row `k` (scalar offset `base`),
+/// unless it is zero, not finite, or negligible against `scale` (r_ii² ≤ tolerance² ·
+/// scale_squared[base + i]): then that singular pivot. The reciprocal does not depend on the
+/// solution, so it is off the back-substitution's critical path.
+#[inline(always)]
+fn inverse_pivot(k: usize, i: usize, pivot: f64, base: usize, scale: Option<(&[f64], f64)>) -> Result<f64, SingularPivot> {
+    let negligible = match scale {
+        Some((squares, tolerance)) => pivot * pivot <= tolerance * tolerance * squares[base + i],
+        None => false,
+    };
+    if pivot == 0.0 || !pivot.is_finite() || negligible {
+        return Err(SingularPivot { position: k, row: i, pivot });
+    }
+    Ok(1.0 / pivot)
+}
+
+/// Block row `k` of dimension `D` (panel `values` of width `w`, θ index `index`) solved for θ_K:
+/// off = Σ_J R_KJ θ_J over the blocks to its right ([`indexed_dot`]), then θ_i = (d_i − off_i −
+/// Σ_{j>i} r_ij θ_j) / r_ii from the last scalar up, the same operations in the same order as the
+/// general loop of [`SqrtInformation::solve_row`], with θ_K kept in registers (not read back from
+/// θ, whose store would delay the next scalar). Pivot checks as there.
+///
+/// # Safety
+/// As [`indexed_dot`]; `values` holds `D` rows of width `w` ≥ `D`, `rhs` `D` entries, and θ has
+/// R's dimension.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn solve_indexed<const D: usize>(k: usize, values: &[f64], w: usize, index: &[u32], rhs: &[f64], base: usize, theta: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    assert!(D <= 8 && w >= D && values.len() >= D * w && rhs.len() >= D, "block row {k} does not fit its dimension");
+    let mut off = [0.0f64; 8];
+    indexed_dot::<D>(values, w, D, index, theta, &mut off);
+    let mut x = [0.0f64; D];
+    for i in (0..D).rev() {
+        let r = values.as_ptr().add(i * w);
+        let inverse = inverse_pivot(k, i, *r.add(i), base, scale)?;
+        let mut acc = *rhs.get_unchecked(i) - off[i];
+        for j in (i + 1)..D {
+            acc -= *r.add(j) * x[j];
+        }
+        x[i] = acc * inverse;
+        theta.set(base + i, x[i]);
+    }
+    Ok(())
 }
 
 /// out[i] = Σ_j panel(i, d + j) · θ[index[j]] for the D rows of a block row, two accumulators each.
@@ -331,4 +369,147 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
         tail += x * y;
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::Rng;
+    use nalgebra::{DMatrix, DVector};
+
+    /// A random block upper-triangular R of the given block dimensions (each block (a, b) right of
+    /// the diagonal that `allowed` allows present with probability 1/2, diagonals well away from
+    /// zero) and a random d.
+    fn random_system(rng: &mut Rng, dims: &[usize], allowed: impl Fn(usize, usize) -> bool) -> (DMatrix<f64>, DVector<f64>) {
+        let offsets: Vec<usize> = std::iter::once(0).chain(dims.iter().scan(0, |o, &d| { *o += d; Some(*o) })).collect();
+        let n = offsets[dims.len()];
+        let mut r = DMatrix::zeros(n, n);
+        for (a, &da) in dims.iter().enumerate() {
+            for b in a..dims.len() {
+                if b > a && !(allowed(a, b) && rng.chance(0.5)) {
+                    continue;
+                }
+                for i in 0..da {
+                    for j in 0..dims[b] {
+                        let (row, col) = (offsets[a] + i, offsets[b] + j);
+                        if row == col {
+                            r[(row, col)] = rng.uniform(0.5, 2.0) * if rng.chance(0.5) { 1.0 } else { -1.0 };
+                        } else if col > row {
+                            r[(row, col)] = rng.uniform(-1.0, 1.0);
+                        }
+                    }
+                }
+            }
+        }
+        (r, DVector::from_fn(n, |_, _| rng.uniform(-1.0, 1.0)))
+    }
+
+    /// R of `dense` and `d` for both kernels: with its θ index (the fixed-dimension kernel for
+    /// dimensions 2, 3 and 6) and without it (the general loop for every row).
+    fn both_kernels(dense: &DMatrix<f64>, d: &DVector<f64>, dims: &[usize]) -> [SqrtInformation; 2] {
+        let indexed = SqrtInformation::from_dense(dense, d, dims).unwrap();
+        assert!(indexed.theta_index(0).is_some());
+        let mut plain = indexed.clone();
+        plain.theta_index.clear();
+        [indexed, plain]
+    }
+
+    /// The oracle: scalar back-substitution of the dense triangular system.
+    fn dense_solve(r: &DMatrix<f64>, d: &DVector<f64>) -> Vec<f64> {
+        let n = d.len();
+        let mut x = vec![0.0; n];
+        for i in (0..n).rev() {
+            let s: f64 = (i + 1..n).map(|j| r[(i, j)] * x[j]).sum();
+            x[i] = (d[i] - s) / r[(i, i)];
+        }
+        x
+    }
+
+    /// Every block dimension 1-6, through the fixed-dimension kernels (2, 3, 6 with a θ index),
+    /// the general loop (the others, and every row without the index), portable and AVX2: the
+    /// dense oracle's solution to round-off, and the two builds bit for bit.
+    #[test]
+    fn back_substitution_matches_the_dense_triangular_solve_for_every_block_dimension() {
+        let mut rng = Rng::new(7);
+        for trial in 0..40 {
+            let dims: Vec<usize> = (0..8).map(|_| 1 + rng.below(6)).collect();
+            let (dense, d) = random_system(&mut rng, &dims, |_, _| true);
+            let expected = dense_solve(&dense, &d);
+            for r in &both_kernels(&dense, &d, &dims) {
+                let mut portable = vec![0.0; r.dim()];
+                let mut avx2 = vec![0.0; r.dim()];
+                r.back_substitute_with(&mut portable, false).unwrap();
+                r.back_substitute_with(&mut avx2, true).unwrap();
+                assert_eq!(portable, avx2, "trial {trial}: the two builds differ");
+                let scale = expected.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                for (i, (got, want)) in portable.iter().zip(&expected).enumerate() {
+                    assert!((got - want).abs() <= 1e-12 * scale, "trial {trial}, dims {dims:?}, θ[{i}] = {got}, expected {want}");
+                }
+            }
+        }
+    }
+
+    /// Where the products with the blocks to the right sum in the same order in both kernels (at
+    /// most 3 scalar columns right of the diagonal block: here only the next block, of dimension
+    /// 1-3), the fixed-dimension kernel (`solve_indexed`) gives the general loop's bits.
+    #[test]
+    fn the_fixed_dimension_kernel_gives_the_general_loops_bits() {
+        let mut rng = Rng::new(5);
+        for trial in 0..40 {
+            let dims: Vec<usize> = (0..10).map(|_| [1, 2, 3, 6][rng.below(4)]).collect();
+            // only each row's next block, if it has at most 3 scalars
+            let (dense, d) = random_system(&mut rng, &dims, |a, b| b == a + 1 && dims[b] <= 3);
+            let [indexed, plain] = both_kernels(&dense, &d, &dims);
+            let (mut fixed, mut general) = (vec![0.0; indexed.dim()], vec![0.0; indexed.dim()]);
+            indexed.back_substitute(&mut fixed).unwrap();
+            plain.back_substitute(&mut general).unwrap();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fixed), bits(&general), "trial {trial}, dims {dims:?}");
+        }
+    }
+
+    /// A pivot negligible against its column's scale, or not finite, in a block of each dimension
+    /// is reported where it is, by both kernels.
+    #[test]
+    fn a_negligible_or_non_finite_pivot_is_reported_by_both_kernels() {
+        let mut rng = Rng::new(13);
+        for dim in [2, 3, 6] {
+            for (bad, row) in [1e-14, f64::NAN, f64::INFINITY].into_iter().flat_map(|bad| (0..dim).map(move |row| (bad, row))) {
+                let dims = [2, dim, 3];
+                let (dense, d) = random_system(&mut rng, &dims, |_, _| true);
+                let scale = vec![1.0; dims.iter().sum()];
+                let mut kernels = both_kernels(&dense, &d, &dims);
+                for r in &mut kernels {
+                    // (set here: from_dense refuses non-finite entries)
+                    let w = r.rows[1].width();
+                    r.rows[1].values[row * w + row] = bad;
+                }
+                for r in &kernels {
+                    let mut theta = vec![0.0; r.dim()];
+                    let pivot = r.back_substitute_checked(&mut theta, Some((&scale, 1e-12))).unwrap_err();
+                    assert_eq!((pivot.position, pivot.row), (1, row), "dimension {dim}, pivot {bad}");
+                    assert_eq!(pivot.pivot.to_bits(), bad.to_bits());
+                }
+            }
+        }
+    }
+
+    /// A zero pivot in any scalar row of a block of each dimension is reported at its block row
+    /// and scalar row, with and without the θ index.
+    #[test]
+    fn a_zero_pivot_is_reported_at_its_block_and_scalar_row() {
+        let mut rng = Rng::new(11);
+        for dim in 1..=6 {
+            for zero in 0..dim {
+                let dims = [3, dim, 2];
+                let (mut dense, d) = random_system(&mut rng, &dims, |_, _| true);
+                dense[(3 + zero, 3 + zero)] = 0.0;
+                for r in &both_kernels(&dense, &d, &dims) {
+                    let mut theta = vec![0.0; r.dim()];
+                    let pivot = r.back_substitute(&mut theta).unwrap_err();
+                    assert_eq!((pivot.position, pivot.row, pivot.pivot), (1, zero, 0.0), "dimension {dim}");
+                }
+            }
+        }
+    }
 }
