@@ -82,9 +82,10 @@ pub(crate) struct Symbolic {
     patterns: Vec<Vec<usize>>,
     /// How the numeric phase splits the elimination tree over two threads (`split`), if it pays.
     split: Option<TreeSplit>,
-    /// The rows of an R of these patterns that is no longer needed ([`Symbolic::recycle`]): the
-    /// next factorization zeroes and refills them instead of allocating its own.
-    spare: std::cell::RefCell<Option<Vec<BlockRow>>>,
+    /// An R of these patterns that is no longer needed ([`Symbolic::recycle`]): the next
+    /// factorization zeroes and refills its rows instead of allocating its own, and keeps the
+    /// data derived from their patterns ([`SqrtInformation::refilled`]).
+    spare: std::cell::RefCell<Option<SqrtInformation>>,
     /// Factorizations by [`Symbolic::factor`] that ran the split on two threads. On one thread the
     /// split is not used: a single pass does the same operations without moving rows.
     two_thread_factorizations: std::cell::Cell<usize>,
@@ -101,29 +102,32 @@ impl Symbolic {
     /// The numeric phase: R and d of the factors (whose positions must be those given to
     /// [`Symbolic::new`]), with optional damping.
     pub(crate) fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-        let rows = match self.spare.take() {
-            Some(mut rows) if rows.len() == self.patterns.len() && rows.iter().zip(&self.patterns).all(|(r, p)| &r.cols == p) => {
+        let (rows, previous) = match self.spare.take() {
+            Some(mut previous) if previous.len() == self.patterns.len() && previous.rows().iter().zip(&self.patterns).all(|(r, p)| &r.cols == p) => {
+                let mut rows = previous.take_rows();
                 for row in &mut rows {
                     row.values.iter_mut().for_each(|v| *v = 0.0);
                     row.rhs.iter_mut().for_each(|v| *v = 0.0);
                 }
-                rows
+                (rows, Some(previous))
             }
-            _ => empty_rows(&self.dims, self.patterns.clone()),
+            _ => (empty_rows(&self.dims, self.patterns.clone()), None),
         };
         let threads = super::parallel::threads();
         let split = self.split.as_ref().filter(|_| threads > 1);
         if split.is_some() {
             self.two_thread_factorizations.set(self.two_thread_factorizations.get() + 1);
         }
-        numeric(rows, factors, damping, split, threads)
+        let (rows, residual) = numeric(rows, factors, damping, split, threads)?;
+        Ok(assemble_r(rows, residual, previous))
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
     pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
         let threads = super::parallel::threads();
         let Symbolic { dims, patterns, split, .. } = self;
-        numeric(empty_rows(&dims, patterns), factors, damping, split.as_ref().filter(|_| threads > 1), threads)
+        let (rows, residual) = numeric(empty_rows(&dims, patterns), factors, damping, split.as_ref().filter(|_| threads > 1), threads)?;
+        Ok(assemble_r(rows, residual, None))
     }
 
     /// How many of the factorizations of these patterns so far split their elimination tree over
@@ -136,8 +140,22 @@ impl Symbolic {
     /// iteration's): the next [`Symbolic::factor`] reuses its memory. An R of other patterns is
     /// dropped.
     pub(crate) fn recycle(&self, r: SqrtInformation) {
-        self.spare.replace(Some(r.into_rows()));
+        self.spare.replace(Some(r));
     }
+}
+
+/// R of the factored `rows` with the residual ‖e‖² = ‖b‖² − ‖d‖² when there is one (undamped):
+/// with the derived data of `previous`, an R of the same patterns whose rows these are
+/// ([`SqrtInformation::refilled`]), or built anew.
+pub(super) fn assemble_r(rows: Vec<BlockRow>, residual: Option<f64>, previous: Option<SqrtInformation>) -> SqrtInformation {
+    let mut r = match previous {
+        Some(previous) => previous.refilled(rows),
+        None => SqrtInformation::from_checked_rows(rows),
+    };
+    if let Some(residual) = residual {
+        r.add_residual(residual);
+    }
+    r
 }
 
 /// Zeroed block rows of R for the patterns (`dims[k]` the dimension at position k).
@@ -185,8 +203,11 @@ pub(crate) fn placed<'a>(dims: &[usize], system: &'a [(Vec<usize>, LinearizedRow
         .collect()
 }
 
+/// The rows of R and d, and the residual ‖b‖² − ‖d‖² when undamped.
+type Factored = (Vec<BlockRow>, Option<f64>);
+
 /// The numeric phase into zeroed rows of R's symbolic patterns.
-fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
+fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<Factored, SingularPivot> {
     #[cfg(target_arch = "x86_64")]
     if super::simd::has_avx2_fma() {
         // SAFETY: the CPU has the features.
@@ -201,13 +222,13 @@ fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damp
 /// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
+pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<Factored, SingularPivot> {
     numeric_generic(rows, factors, damping, split, threads)
 }
 
 /// The portable build of [`numeric`].
 #[inline(always)]
-pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
+pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<Factored, SingularPivot> {
     let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
     // Scatter H = AᵀA (upper blocks) and g = Aᵀb.
     let mut b_squared = 0.0;
@@ -260,11 +281,7 @@ pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>
             d_squared += v * v;
         }
     }
-    let mut r = SqrtInformation::from_checked_rows(rows);
-    if damping.is_none() {
-        r.add_residual((b_squared - d_squared).max(0.0));
-    }
-    Ok(r)
+    Ok((rows, damping.is_none().then(|| (b_squared - d_squared).max(0.0))))
 }
 
 /// Row `k` of the numeric phase on its own: R_KK = chol(H_KK) (upper, UᵀU = H_KK), U⁻ᵀ applied to
@@ -723,7 +740,8 @@ mod tests {
     fn factor_by(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)], plan: Option<TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
         let placed = placed(dims, system);
         let patterns = symbolic(dims.len(), placed.iter().map(|f| f.positions));
-        numeric(empty_rows(dims, patterns), &placed, None, plan.as_ref(), threads)
+        let (rows, residual) = numeric(empty_rows(dims, patterns), &placed, None, plan.as_ref(), threads)?;
+        Ok(assemble_r(rows, residual, None))
     }
 
     fn same_bits(a: &SqrtInformation, b: &SqrtInformation) -> bool {
@@ -731,6 +749,46 @@ mod tests {
             && a.rows().iter().zip(b.rows()).all(|(x, y)| {
                 x.cols == y.cols && x.values.iter().zip(&y.values).all(|(p, q)| p.to_bits() == q.to_bits()) && x.rhs.iter().zip(&y.rhs).all(|(p, q)| p.to_bits() == q.to_bits())
             })
+    }
+
+    /// A factorization into the recycled R of the previous one (its rows zeroed, the θ index and
+    /// pattern heads kept) equals a fresh factorization of the same system bit for bit, with the
+    /// derived data a fresh build gives, also after a damped one and on a new system's values.
+    #[test]
+    fn a_factorization_into_a_recycled_r_equals_a_fresh_one() {
+        let mut rng = Rng::new(21);
+        let (dims, system) = two_chains(40, 3, &mut rng, &[]);
+        let symbolic = Symbolic::new(&dims, system.iter().map(|f| f.0.as_slice()));
+        let damping = Damping { lambda: 0.1, min_diagonal: 1e-6, max_diagonal: 1e6 };
+        let mut shifted = system.clone();
+        shifted.iter_mut().flat_map(|(_, l)| l.blocks.iter_mut().flatten()).for_each(|v| *v *= 1.5);
+        for (values, damped) in [(&system, None), (&system, Some(damping)), (&shifted, None), (&system, None)] {
+            let fresh = Symbolic::new(&dims, values.iter().map(|f| f.0.as_slice())).into_factor(&placed(&dims, values), damped).unwrap();
+            let recycled = symbolic.factor(&placed(&dims, values), damped).unwrap();
+            assert!(same_bits(&fresh, &recycled));
+            let rebuilt = SqrtInformation::from_checked_rows(recycled.rows().to_vec());
+            for k in 0..recycled.len() {
+                assert_eq!(recycled.theta_index(k), rebuilt.theta_index(k), "θ index of row {k}");
+                assert_eq!(recycled.pattern_head(k), rebuilt.pattern_head(k), "pattern head of row {k}");
+            }
+            assert_eq!(recycled.nnz(), rebuilt.nnz());
+            symbolic.recycle(recycled);
+        }
+    }
+
+    /// Rows of another pattern are refused by the derived data of an R.
+    #[test]
+    #[should_panic(expected = "do not have the block patterns")]
+    fn rows_of_another_pattern_are_refused_by_refilled() {
+        let mut rng = Rng::new(3);
+        let (dims, system) = two_chains(10, 2, &mut rng, &[]);
+        let (other_dims, other_system) = two_chains(10, 2, &mut Rng::new(4), &[]);
+        assert_eq!(dims, other_dims);
+        let mut r = factor_with(&dims, &system, false, 1).unwrap();
+        let other = factor_with(&dims, &other_system, false, 1).unwrap();
+        assert!(r.rows().iter().zip(other.rows()).any(|(a, b)| a.cols != b.cols), "the two patterns differ");
+        r.take_rows();
+        r.refilled(other.into_rows());
     }
 
     #[test]

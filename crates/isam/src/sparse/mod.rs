@@ -143,6 +143,10 @@ fn fill_theta_index(row: &BlockRow, scalar_offsets: &[usize], index: &mut Vec<u3
 /// part of [`fill_theta_index`] from that block on), with the same checks.
 fn extend_theta_index_from(row: &BlockRow, first: usize, scalar_offsets: &[usize], index: &mut Vec<u32>) {
     let n = *scalar_offsets.last().unwrap_or(&0);
+    // one allocation for the whole row (an index grown block by block reallocates several times)
+    if let Some(&start) = row.offsets.get(first) {
+        index.reserve(row.width().saturating_sub(start));
+    }
     for (b, &p) in row.cols.iter().enumerate().skip(first) {
         let o = scalar_offsets[p];
         let dim = row.offsets[b + 1].checked_sub(row.offsets[b]);
@@ -278,6 +282,39 @@ impl SqrtInformation {
     /// The block rows, giving up R (the inverse of [`SqrtInformation::from_rows`]).
     pub(crate) fn into_rows(self) -> Vec<BlockRow> {
         self.rows
+    }
+    /// The block rows taken out, leaving R without them but with the data derived from their
+    /// patterns (θ index, pattern heads, scalar offsets), for [`SqrtInformation::refilled`] to take
+    /// them back with new values.
+    pub(crate) fn take_rows(&mut self) -> Vec<BlockRow> {
+        std::mem::take(&mut self.rows)
+    }
+    /// R of `rows`, which have the block patterns of the rows last taken from `self`
+    /// ([`SqrtInformation::take_rows`]) and new values: the data derived from the patterns is
+    /// kept instead of built again (a batch optimization factors the same patterns in every
+    /// iteration), the residual ‖e‖² starts at 0.
+    ///
+    /// # Panics
+    /// If a row's pattern or dimension differs from the one the derived data was built for.
+    pub(crate) fn refilled(mut self, rows: Vec<BlockRow>) -> SqrtInformation {
+        assert!(
+            rows.len() + 1 == self.scalar_offsets.len()
+                && self.theta_index.len() == rows.len()
+                && self.heads.len() == rows.len()
+                && rows.iter().enumerate().all(|(k, row)| {
+                    self.scalar_offsets[k] + row.dim() == self.scalar_offsets[k + 1]
+                        && self.heads[k] == head_of(row)
+                        && self.theta_index[k].len() + row.dim() == row.width()
+                        && row.cols.iter().zip(row.offsets.windows(2)).skip(1).all(|(&p, o)| {
+                            p < rows.len() && o[1] - o[0] == self.scalar_offsets[p + 1] - self.scalar_offsets[p] && self.theta_index[k].get(o[0] - row.dim()) == Some(&(self.scalar_offsets[p] as u32))
+                        })
+                }),
+            "the rows do not have the block patterns R's derived data was built for"
+        );
+        self.nnz = Some(rows.iter().map(|r| r.nnz()).sum());
+        self.rows = rows;
+        self.residual_squared = 0.0;
+        self
     }
     /// Extend R by an empty block row and column, d by zeros (paper III-B); returns the position.
     pub(crate) fn push_variable(&mut self, dim: usize) -> usize {

@@ -23,7 +23,7 @@ pub(crate) fn has_avx2_fma() -> bool {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
-    use super::super::cholesky::{empty_rows, numeric_avx2, numeric_generic, symbolic, PlacedRows};
+    use super::super::cholesky::{assemble_r, empty_rows, numeric_avx2, numeric_generic, symbolic, PlacedRows};
     use super::super::givens::{NewRows, Workspace};
     use super::super::{LinearizedRows as Linearization, SqrtInformation};
 
@@ -88,9 +88,11 @@ mod tests {
         // Block Cholesky.
         let placed: Vec<PlacedRows<'_>> = factors.iter().map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
         let patterns = symbolic(n, factors.iter().map(|(p, _)| p.as_slice()));
-        let c1 = numeric_generic(empty_rows(&dims, patterns.clone()), &placed, None, None, 1).unwrap();
+        let (rows, residual) = numeric_generic(empty_rows(&dims, patterns.clone()), &placed, None, None, 1).unwrap();
+        let c1 = assemble_r(rows, residual, None);
         // SAFETY: as above.
-        let c2 = unsafe { numeric_avx2(empty_rows(&dims, patterns), &placed, None, None, 1) }.unwrap();
+        let (rows, residual) = unsafe { numeric_avx2(empty_rows(&dims, patterns), &placed, None, None, 1) }.unwrap();
+        let c2 = assemble_r(rows, residual, None);
         assert!(same(&c1, &c2), "Cholesky builds differ");
     }
 }
