@@ -48,8 +48,8 @@ pub(crate) fn rotation(alpha: f64, beta: f64) -> (f64, f64) {
 /// which [`reflect_column`] may square the entries.
 const SQUARE_SAFE: std::ops::RangeInclusive<f64> = 1e-140..=1e140;
 
-/// The largest number of pending rows one reflection takes with a kernel of fixed size; more take
-/// the loop of any size.
+/// The largest number of pending rows, 1 to this, one reflection takes with a kernel of fixed
+/// size; more take the loop of any size, except 9 and 12 (several factors of 3 rows stacked).
 const FIXED_REFLECTIONS: usize = 6;
 
 /// Zero one column of the pending rows against R's diagonal entry at once (beyond the paper: a
@@ -106,6 +106,9 @@ fn reflect_column(head: &mut [f64], head_rhs: &mut f64, pending: &mut [f64], pen
             4 => reflect_fixed::<4>(head, base, active, stride, at, v, tau),
             5 => reflect_fixed::<5>(head, base, active, stride, at, v, tau),
             FIXED_REFLECTIONS => reflect_fixed::<FIXED_REFLECTIONS>(head, base, active, stride, at, v, tau),
+            // two and four factors of three rows stacked (2D loop closures of one step)
+            9 => reflect_fixed::<9>(head, base, active, stride, at, v, tau),
+            12 => reflect_fixed::<12>(head, base, active, stride, at, v, tau),
             _ => reflect_any(head, base, active, stride, at, v, tau),
         }
     }
@@ -273,6 +276,44 @@ impl Workspace {
     }
 }
 
+/// [`merge_patterns`] of a row of R (`row_cols`, `row_offsets`) and the pending rows' pattern,
+/// with a shortcut for the common case: past the first row of a pass, the pending pattern is the
+/// previous row's (its blocks after the first), which this row, its parent, holds, except for the
+/// newest variables right of this row's last block (fill-in at the end of the ordering). When
+/// every pending block up to the row's last one is the row's, the union is the row's pattern
+/// followed by the pending blocks right of it, copied without a merge.
+fn union_of_patterns(row_cols: &[usize], row_offsets: &[usize], pending_cols: &[usize], pending_offsets: &[usize], cols: &mut Vec<usize>, offsets: &mut Vec<usize>) {
+    let last = row_cols.last().copied().unwrap_or(0);
+    let inside = pending_cols.partition_point(|&p| p <= last);
+    if !row_cols.is_empty() && is_subset(&pending_cols[..inside], row_cols) {
+        cols.clear();
+        cols.extend_from_slice(row_cols);
+        cols.extend_from_slice(&pending_cols[inside..]);
+        offsets.clear();
+        offsets.extend_from_slice(row_offsets);
+        let (width, base) = (row_offsets[row_offsets.len() - 1], pending_offsets[inside]);
+        offsets.extend(pending_offsets[inside + 1..].iter().map(|&o| width + o - base));
+    } else {
+        merge_patterns(row_cols, row_offsets, pending_cols, pending_offsets, cols, offsets);
+    }
+}
+
+/// Whether every block of the ascending pattern `part` is in the ascending pattern `whole`.
+#[inline]
+fn is_subset(part: &[usize], whole: &[usize]) -> bool {
+    let mut u = 0;
+    for &p in part {
+        while u < whole.len() && whole[u] < p {
+            u += 1;
+        }
+        if u == whole.len() || whole[u] != p {
+            return false;
+        }
+        u += 1;
+    }
+    true
+}
+
 /// Merge two ascending block patterns with their scalar offsets into `cols`/`offsets`.
 fn merge_patterns(a_cols: &[usize], a_offsets: &[usize], b_cols: &[usize], b_offsets: &[usize], cols: &mut Vec<usize>, offsets: &mut Vec<usize>) {
     cols.clear();
@@ -318,6 +359,19 @@ fn spans(from_cols: &[usize], from_offsets: &[usize], to_cols: &[usize], to_offs
             _ => out.push((s0, d0, s1 - s0)),
         }
     }
+}
+
+/// Copy `src` into `dst` by [`spans`] (ascending, as [`spans`] gives them) and zero the other
+/// entries of `dst`: every entry is written once, so `dst` need not be zeroed first.
+#[inline]
+fn copy_spans_zeroing(src: &[f64], dst: &mut [f64], spans: &[(usize, usize, usize)]) {
+    let mut at = 0;
+    for &(s, d, len) in spans {
+        dst[at..d].iter_mut().for_each(|v| *v = 0.0);
+        copy_small(&mut dst[d..d + len], &src[s..s + len]);
+        at = d + len;
+    }
+    dst[at..].iter_mut().for_each(|v| *v = 0.0);
 }
 
 /// Copy `src` into `dst` by [`spans`]; other entries of `dst` are left as they are.
@@ -458,7 +512,7 @@ impl SqrtInformation {
             let mut grown = 0;
             let row = &mut self.rows_mut()[k_pos];
             let dk = row.dim();
-            merge_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
+            union_of_patterns(&row.cols, &row.offsets, &ws.pending_cols, &ws.pending_offsets, &mut ws.union_cols, &mut ws.union_offsets);
             let uw = *ws.union_offsets.last().unwrap_or(&0);
             // Fill-in: R's row takes the union pattern (`appended_from`: the first new block, when
             // the fill only appends blocks).
@@ -480,11 +534,11 @@ impl SqrtInformation {
                     }
                     ws.added.extend_from_slice(&ws.union_cols[old_len..]);
                 } else {
-                    ws.relayout.clear();
+                    // (every entry is written below: the buffer is not zeroed first)
                     ws.relayout.resize(dk * uw, 0.0);
                     spans(&row.cols, &row.offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
                     for i in 0..dk {
-                        copy_spans(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
+                        copy_spans_zeroing(&row.values[i * w..(i + 1) * w], &mut ws.relayout[i * uw..(i + 1) * uw], &ws.spans);
                     }
                     std::mem::swap(&mut row.values, &mut ws.relayout);
                     let mut old = row.cols.iter().peekable();
@@ -510,12 +564,12 @@ impl SqrtInformation {
             }
             // Pending rows on the union pattern: in place when the patterns agree, else re-laid.
             if ws.pending_cols.len() != ws.union_cols.len() {
-                ws.spare.clear();
+                // (every entry is written below: the buffer is not zeroed first)
                 ws.spare.resize(r * uw, 0.0);
                 spans(&ws.pending_cols, &ws.pending_offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
                 for i in 0..r {
                     let src = &ws.pending[i * stride + column_offset..i * stride + column_offset + *ws.pending_offsets.last().unwrap_or(&0)];
-                    copy_spans(src, &mut ws.spare[i * uw..(i + 1) * uw], &ws.spans);
+                    copy_spans_zeroing(src, &mut ws.spare[i * uw..(i + 1) * uw], &ws.spans);
                 }
                 std::mem::swap(&mut ws.pending, &mut ws.spare);
                 stride = uw;
@@ -806,20 +860,62 @@ mod tests {
             assert_eq!(cols, union, "{a:?} and {b:?}");
             assert_eq!(offsets.len(), cols.len() + 1);
             assert!(cols.iter().enumerate().all(|(k, &p)| offsets[k + 1] - offsets[k] == dim_of(p)), "{a:?} and {b:?}: offsets {offsets:?}");
+            // the update's union (a row's pattern and the pending one): the merge's, whether or
+            // not its shortcut applies (b as drawn, and b within a but for blocks right of a's last)
+            let (merged, merged_offsets) = (cols.clone(), offsets.clone());
+            let (mut shortcut, mut shortcut_offsets) = (Vec::new(), Vec::new());
+            union_of_patterns(&a, &ao, &b, &bo, &mut shortcut, &mut shortcut_offsets);
+            assert_eq!((&shortcut, &shortcut_offsets), (&merged, &merged_offsets), "{a:?} and {b:?}");
+            let last = a.last().copied().unwrap_or(0);
+            let mut within: Vec<usize> = a.iter().copied().filter(|_| rng.chance(0.6)).collect();
+            within.extend((last + 1..last + 4).filter(|_| rng.chance(0.5)));
+            let mut within_offsets = vec![0];
+            for &p in &within {
+                within_offsets.push(within_offsets.last().unwrap() + dim_of(p));
+            }
+            merge_patterns(&a, &ao, &within, &within_offsets, &mut cols, &mut offsets);
+            union_of_patterns(&a, &ao, &within, &within_offsets, &mut shortcut, &mut shortcut_offsets);
+            assert_eq!((&shortcut, &shortcut_offsets), (&cols, &offsets), "{a:?} and {within:?}");
+        }
+    }
+
+    /// A copy by spans into a buffer of stale values writes every entry: the spans' values, and
+    /// zeros between and after them.
+    #[test]
+    fn a_copy_by_spans_zeroes_the_rest_of_a_stale_buffer() {
+        let mut rng = Rng::new(8);
+        let mut spans_found = Vec::new();
+        for _ in 0..200 {
+            let dims: Vec<usize> = (0..1 + rng.below(6)).map(|_| 1 + rng.below(3)).collect();
+            let from_cols: Vec<usize> = (0..dims.len()).map(|b| 3 * b + rng.below(2)).collect();
+            let to_cols: Vec<usize> = (0..3 * dims.len() + 2).filter(|c| from_cols.contains(c) || rng.chance(0.4)).collect();
+            let dim_of = |p: usize| from_cols.iter().position(|&c| c == p).map_or(1 + p % 2, |b| dims[b]);
+            let offsets_of = |cols: &[usize]| cols.iter().fold(vec![0], |mut o, &p| {
+                o.push(o.last().unwrap() + dim_of(p));
+                o
+            });
+            let (from_offsets, to_offsets) = (offsets_of(&from_cols), offsets_of(&to_cols));
+            let src: Vec<f64> = (0..*from_offsets.last().unwrap()).map(|_| rng.uniform(1.0, 2.0)).collect();
+            spans(&from_cols, &from_offsets, &to_cols, &to_offsets, &mut spans_found);
+            let mut expected = vec![0.0; *to_offsets.last().unwrap()];
+            copy_spans(&src, &mut expected, &spans_found);
+            let mut stale: Vec<f64> = (0..expected.len()).map(|_| f64::NAN).collect();
+            copy_spans_zeroing(&src, &mut stale, &spans_found);
+            assert_eq!(stale, expected, "{from_cols:?} into {to_cols:?}");
         }
     }
 
     /// One column eliminated by [`reflect_column`] against the paper's rotations, one pending row
     /// after another: R's new row (with its entry of d) is the same up to its sign (it is
     /// ±xᵀ[R; P]/‖x‖ for either orthogonal transformation), the pivot column of the pending rows is
-    /// zero, and the Gram matrix of [R | d; P | p] is kept. For 1 to 9 pending rows (the kernels of
-    /// fixed size and the loop), some with a zero pivot entry; entries beyond the range that may be
-    /// squared are refused.
+    /// zero, and the Gram matrix of [R | d; P | p] is kept. For 1 to 13 pending rows (the kernels of
+    /// fixed size, 1-6, 9 and 12, and the loop), some with a zero pivot entry; entries beyond the
+    /// range that may be squared are refused.
     #[test]
     fn a_reflection_eliminates_a_column_as_the_rotations_do() {
         let mut rng = Rng::new(5);
-        for trial in 0..200 {
-            let (m, len) = (1 + trial % 9, 1 + (rng.uniform(0.0, 14.0) as usize));
+        for trial in 0..390 {
+            let (m, len) = (1 + trial % 13, 1 + (rng.uniform(0.0, 14.0) as usize));
             let (stride, at) = (len + 3, 2);
             let mut head: Vec<f64> = (0..len).map(|_| rng.uniform(-2.0, 2.0)).collect();
             if trial % 7 == 0 {
