@@ -18,6 +18,12 @@ Reported next to ours:
     (graph construction per step included, parsing excluded);
   * optionally g2o (g2opy, batch) through bench/anchors/g2o_bench.py (2D datasets).
 
+The runs of one dataset are interleaved: each round runs every mode of ours and every other tool
+once, and the next round starts only then, so that the figures compared in a row come from the same
+minutes (this machine's speed changes by up to 2x between phases of a few minutes, and a block of
+runs per tool once gave a ratio that the interleaved scripts, bench/isam17_interleaved.py and
+bench/batch_interleaved.py, did not see).
+
 The table goes to stdout and to bench/results.md (overwritten) with the date, `uname -a`, nproc and
 the load average before and after (the machine may be shared: read ratios, not absolute times).
 
@@ -109,25 +115,36 @@ def uptime():
             return 'loadavg ' + f.read().strip()
 
 
-def run_ours(path, extra, reps):
-    """REPS runs of the CLI; returns the first run's stats plus median/min/max seconds and max RSS."""
-    runs = []
+def ours_once(path, extra, r):
+    """One run of the CLI (repetition r): its stats, with the peak RSS."""
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = os.path.join(tmp, 's.json')
-        for r in range(reps):
-            cmd = ['/usr/bin/time', '-v', ISAM_BIN, 'run', path, '--stats', stats_path, '-q'] + extra
-            p = subprocess.run(cmd, capture_output=True, text=True)
-            if p.returncode != 0:
-                raise SystemExit('failed (%d): %s\n%s' % (p.returncode, ' '.join(cmd), p.stderr[-2000:]))
-            m = re.search(r'Maximum resident set size \(kbytes\): (\d+)', p.stderr)
-            with open(stats_path) as f:
-                s = json.load(f)
-            s['rss_mb'] = int(m.group(1)) / 1024.0 if m else float('nan')
-            runs.append(s)
-            log('  ours %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
-                % (os.path.basename(path), ' '.join(extra) or 'incremental', r + 1, s['total_seconds'], s['chi2'],
-                   s['rss_mb']))
-    return summarize(runs, 'total_seconds', 'rss_mb')
+        cmd = ['/usr/bin/time', '-v', ISAM_BIN, 'run', path, '--stats', stats_path, '-q'] + extra
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise SystemExit('failed (%d): %s\n%s' % (p.returncode, ' '.join(cmd), p.stderr[-2000:]))
+        m = re.search(r'Maximum resident set size \(kbytes\): (\d+)', p.stderr)
+        with open(stats_path) as f:
+            s = json.load(f)
+    s['rss_mb'] = int(m.group(1)) / 1024.0 if m else float('nan')
+    log('  ours %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
+        % (os.path.basename(path), ' '.join(extra) or 'incremental', r + 1, s['total_seconds'], s['chi2'], s['rss_mb']))
+    return s
+
+
+def interleaved(jobs):
+    """Run `jobs` (name, repetitions, one(r)) round-robin: repetition r of every job before
+    repetition r + 1 of any, so that the figures compared in a table row come from the same
+    minutes (this machine's speed changes by up to 2x between phases of a few minutes; a block of
+    runs per tool can fall into one phase and its rival's into another). A job whose run returns
+    None (an anchor that failed) is not run again and gives None. Returns {name: [results] or None}."""
+    results = {name: [] for name, _, _ in jobs}
+    for r in range(max((reps for _, reps, _ in jobs), default=0)):
+        for name, reps, one in jobs:
+            if r < reps and results[name] is not None:
+                res = one(r)
+                results[name] = None if res is None else results[name] + [res]
+    return results
 
 
 def summarize(runs, seconds_key, rss_key):
@@ -141,41 +158,41 @@ def summarize(runs, seconds_key, rss_key):
     return out
 
 
-def run_anchor(script, args, reps):
-    """REPS fresh processes of an anchor script (single mode, --json); median of solve_s."""
-    runs = []
-    for r in range(reps):
-        cmd = [GTSAM_PY, os.path.join(ANCHORS, script)] + args + ['--json']
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, capture_output=True, text=True)
-        if p.returncode != 0:
-            log('  anchor failed (%d): %s\n%s' % (p.returncode, ' '.join(cmd), p.stderr[-1500:]))
-            return None
-        res = json.loads(p.stdout.strip().splitlines()[-1])
-        res['process_wall_s'] = time.perf_counter() - t0
-        runs.append(res)
-        log('  %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
-            % (script, ' '.join(args[1:]), r + 1, res['solve_s'], res.get('chi2_isam', res['chi2']),
-               res['peak_rss_mb']))
+def anchor_once(script, args, r):
+    """One fresh process of an anchor script (single mode, --json), repetition r; None if it fails."""
+    cmd = [GTSAM_PY, os.path.join(ANCHORS, script)] + args + ['--json']
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        log('  anchor failed (%d): %s\n%s' % (p.returncode, ' '.join(cmd), p.stderr[-1500:]))
+        return None
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    res['process_wall_s'] = time.perf_counter() - t0
+    log('  %s %s rep %d: %.3f s, chi2 %.6g, RSS %.0f MB'
+        % (script, ' '.join(args[1:]), r + 1, res['solve_s'], res.get('chi2_isam', res['chi2']), res['peak_rss_mb']))
+    return res
+
+
+def summarize_anchor(runs):
+    """An anchor's runs summarized (median of solve_s), or None when it failed."""
+    if not runs:
+        return None
     out = summarize(runs, 'solve_s', 'peak_rss_mb')
-    out['reps'] = reps
+    out['reps'] = len(runs)
     return out
 
 
-def run_isam17(binary, path, reps):
-    """REPS runs of an iSAM 1.7 binary in its default mode (full solution every step, batch step
-    every 100, final batch step); median of its "Accumulated computation time" (file reading
+def isam17_once(binary, path, r):
+    """One run of an iSAM 1.7 binary in its default mode (full solution every step, batch step
+    every 100, final batch step), repetition r: its "Accumulated computation time" (file reading
     excluded, as our total_seconds), or None if it fails."""
-    times = []
-    for r in range(reps):
-        p = subprocess.run([binary, path], capture_output=True, text=True)
-        m = re.search(r'Accumulated computation time: ([0-9.eE+-]+)s', p.stdout)
-        if p.returncode != 0 or not m:
-            log('  iSAM 1.7 failed on %s (exit %d)' % (os.path.basename(path), p.returncode))
-            return None
-        times.append(float(m.group(1)))
-        log('  iSAM 1.7 %s rep %d: %.3f s' % (os.path.basename(path), r + 1, times[-1]))
-    return statistics.median(times)
+    p = subprocess.run([binary, path], capture_output=True, text=True)
+    m = re.search(r'Accumulated computation time: ([0-9.eE+-]+)s', p.stdout)
+    if p.returncode != 0 or not m:
+        log('  iSAM 1.7 failed on %s (exit %d)' % (os.path.basename(path), p.returncode))
+        return None
+    log('  iSAM 1.7 %s rep %d: %.3f s' % (os.path.basename(path), r + 1, float(m.group(1))))
+    return float(m.group(1))
 
 
 def fmt(v, spec='%.3f'):
@@ -244,34 +261,50 @@ def main():
         if name not in wanted:
             continue
         log('%s' % name)
-        inc = run_ours(path, [], reps)
-        full = run_ours(path, ['--full-back-substitution'], reps)
-        fast = [(mode, run_ours(path, extra, reps)) for mode, extra in FAST_MODES]
-        bat = run_ours(path, ['--batch', '--method', method], reps)
-        g_inc = g_nl = g_bat = None
-        if use_gtsam and name in gtsam_sets:
-            g_inc = run_anchor('gtsam_bench.py', [path, '--mode', 'isam2'], gtsam_reps)
-            g_nl = run_anchor('gtsam_bench.py', [path, '--mode', 'nlisam'], gtsam_reps)
-            for tool, mode, res, ours in (('GTSAM ISAM2', 'incremental', g_inc, inc),
-                                          ('GTSAM NonlinearISAM', 'incremental', g_nl, inc)):
-                if res:
-                    anchors.append((name, tool, mode, res, ours))
-        if use_gtsam and (name in gtsam_sets or name in THREE_D):
-            # batch GTSAM on every 3D dataset too (issue 14 compares batch GN against it there)
-            g_bat = run_anchor('gtsam_bench.py', [path, '--mode', method], gtsam_reps)
-            if g_bat:
-                anchors.append((name, 'GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat))
-                solver_rows.append((name, 'GTSAM batch ' + method.upper(), g_bat, 'optimize_s', bat))
-                # the same stopping rule as GTSAM's default (relativeErrorTol 1e-5; ours is 1e-6)
-                bat_tol = run_ours(path, ['--batch', '--method', method, '--relative-tolerance', GTSAM_RELATIVE_TOLERANCE], reps)
-                solver_rows.append((name, 'GTSAM batch %s, ours at its tolerance %s' % (method.upper(), GTSAM_RELATIVE_TOLERANCE),
-                                    g_bat, 'optimize_s', bat_tol))
+        # Every run of this dataset, each tool and mode once per round (`interleaved`): the batch
+        # runs side by side, then our incremental modes, iSAM 1.7 and GTSAM's incremental ones.
+        gtsam_incremental = use_gtsam and name in gtsam_sets
+        # batch GTSAM on every 3D dataset too (issue 14 compares batch GN against it there), and
+        # ours at the same stopping rule as GTSAM's default (relativeErrorTol 1e-5; ours is 1e-6)
+        gtsam_batch = use_gtsam and (name in gtsam_sets or name in THREE_D)
+        ours_jobs = [('bat', ['--batch', '--method', method])]
+        if gtsam_batch:
+            ours_jobs.append(('bat_tol', ['--batch', '--method', method, '--relative-tolerance', GTSAM_RELATIVE_TOLERANCE]))
+        ours_batch = len(ours_jobs)
+        ours_jobs += [('inc', []), ('full', ['--full-back-substitution'])]
+        ours_jobs += [('fast %d' % i, extra) for i, (_, extra) in enumerate(FAST_MODES)]
+        ours_one = [(key, reps, lambda r, extra=extra: ours_once(path, extra, r)) for key, extra in ours_jobs]
+        jobs = ours_one[:ours_batch]
+        if gtsam_batch:
+            jobs.append(('g_bat', gtsam_reps, lambda r: anchor_once('gtsam_bench.py', [path, '--mode', method], r)))
         if use_g2o and name in TWO_D:
-            res = run_anchor('g2o_bench.py', [path, '--algo', method], gtsam_reps)
-            if res:
-                anchors.append((name, 'g2o batch ' + method.upper(), 'batch ' + method, res, bat))
-                solver_rows.append((name, 'g2o batch ' + method.upper(), res, 'solve_s', bat))
-        isam17 = run_isam17(args.isam17, path, reps) if args.isam17 else ISAM17_INCREMENTAL.get(name)
+            jobs.append(('g2o', gtsam_reps, lambda r: anchor_once('g2o_bench.py', [path, '--algo', method], r)))
+        jobs += ours_one[ours_batch:]
+        if args.isam17:
+            jobs.append(('isam17', reps, lambda r: isam17_once(args.isam17, path, r)))
+        if gtsam_incremental:
+            jobs.append(('g_inc', gtsam_reps, lambda r: anchor_once('gtsam_bench.py', [path, '--mode', 'isam2'], r)))
+            jobs.append(('g_nl', gtsam_reps, lambda r: anchor_once('gtsam_bench.py', [path, '--mode', 'nlisam'], r)))
+        done = interleaved(jobs)
+        ours = {key: summarize(done[key], 'total_seconds', 'rss_mb') for key, _ in ours_jobs}
+        inc, full, bat = ours['inc'], ours['full'], ours['bat']
+        fast = [(mode, ours['fast %d' % i]) for i, (mode, _) in enumerate(FAST_MODES)]
+        g_inc, g_nl, g_bat, res = (summarize_anchor(done.get(key)) for key in ('g_inc', 'g_nl', 'g_bat', 'g2o'))
+        for tool, mode, anchor in (('GTSAM ISAM2', 'incremental', g_inc), ('GTSAM NonlinearISAM', 'incremental', g_nl)):
+            if anchor:
+                anchors.append((name, tool, mode, anchor, inc))
+        if g_bat:
+            anchors.append((name, 'GTSAM batch ' + method.upper(), 'batch ' + method, g_bat, bat))
+            solver_rows.append((name, 'GTSAM batch ' + method.upper(), g_bat, 'optimize_s', bat))
+            solver_rows.append((name, 'GTSAM batch %s, ours at its tolerance %s' % (method.upper(), GTSAM_RELATIVE_TOLERANCE),
+                                g_bat, 'optimize_s', ours['bat_tol']))
+        if res:
+            anchors.append((name, 'g2o batch ' + method.upper(), 'batch ' + method, res, bat))
+            solver_rows.append((name, 'g2o batch ' + method.upper(), res, 'solve_s', bat))
+        if args.isam17:
+            isam17 = statistics.median(done['isam17']) if done['isam17'] else None
+        else:
+            isam17 = ISAM17_INCREMENTAL.get(name)
         rows.append((name, 'incremental', inc, isam17, g_inc, g_nl))
         rows.append((name, 'incremental, full back-substitution', full, isam17, None, None))
         for mode, res in fast:
@@ -325,7 +358,7 @@ def main():
     uname = subprocess.run(['uname', '-a'], capture_output=True, text=True).stdout.strip()
     nproc = subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()
     notes = [
-        'Ours: median of %d run(s) of `target/release/isam run FILE --stats s.json -q` (incremental: CLI defaults, '
+        'Ours: median of %d run(s), interleaved with the other tools\' runs round by round, of `target/release/isam run FILE --stats s.json -q` (incremental: CLI defaults, '
         'full solution every step, batch step every 100, final batch step; batch: `--batch --method M`), the '
         'solver\'s total_seconds (file reading excluded). The default incremental run back-substitutes only the new '
         'variables\' rows on steps whose new rows are exactly as many as the new unknowns (odometry to a new pose, '
