@@ -83,8 +83,8 @@ pub(crate) struct Symbolic {
     /// How the numeric phase splits the elimination tree over two threads (`split`), if it pays.
     split: Option<TreeSplit>,
     /// An R of these patterns that is no longer needed ([`Symbolic::recycle`]): the next
-    /// factorization zeroes and refills its rows instead of allocating its own, and keeps the
-    /// data derived from their patterns ([`SqrtInformation::refilled`]).
+    /// factorization zeroes and refills it ([`SqrtInformation::zero_values`]) instead of
+    /// allocating its own rows and building the data derived from their patterns again.
     spare: std::cell::RefCell<Option<SqrtInformation>>,
     /// Factorizations by [`Symbolic::factor`] that ran the split on two threads. On one thread the
     /// split is not used: a single pass does the same operations without moving rows.
@@ -102,32 +102,29 @@ impl Symbolic {
     /// The numeric phase: R and d of the factors (whose positions must be those given to
     /// [`Symbolic::new`]), with optional damping.
     pub(crate) fn factor(&self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
-        let (rows, previous) = match self.spare.take() {
-            Some(mut previous) if previous.len() == self.patterns.len() && previous.rows().iter().zip(&self.patterns).all(|(r, p)| &r.cols == p) => {
-                let mut rows = previous.take_rows();
-                for row in &mut rows {
-                    row.values.iter_mut().for_each(|v| *v = 0.0);
-                    row.rhs.iter_mut().for_each(|v| *v = 0.0);
-                }
-                (rows, Some(previous))
+        let mut r = match self.spare.take() {
+            Some(mut r) if r.len() == self.patterns.len() && r.rows().iter().zip(&self.patterns).all(|(row, p)| &row.cols == p) => {
+                r.zero_values();
+                r
             }
-            _ => (empty_rows(&self.dims, self.patterns.clone()), None),
+            _ => SqrtInformation::from_checked_rows(empty_rows(&self.dims, self.patterns.clone())),
         };
         let threads = super::parallel::threads();
         let split = self.split.as_ref().filter(|_| threads > 1);
         if split.is_some() {
             self.two_thread_factorizations.set(self.two_thread_factorizations.get() + 1);
         }
-        let (rows, residual) = numeric(rows, factors, damping, split, threads)?;
-        Ok(assemble_r(rows, residual, previous))
+        numeric(&mut r, factors, damping, split, threads)?;
+        Ok(r)
     }
 
     /// [`Symbolic::factor`] for a single use: the patterns move into R instead of being copied.
     pub(crate) fn into_factor(self, factors: &[PlacedRows<'_>], damping: Option<Damping>) -> Result<SqrtInformation, SingularPivot> {
         let threads = super::parallel::threads();
         let Symbolic { dims, patterns, split, .. } = self;
-        let (rows, residual) = numeric(empty_rows(&dims, patterns), factors, damping, split.as_ref().filter(|_| threads > 1), threads)?;
-        Ok(assemble_r(rows, residual, None))
+        let mut r = SqrtInformation::from_checked_rows(empty_rows(&dims, patterns));
+        numeric(&mut r, factors, damping, split.as_ref().filter(|_| threads > 1), threads)?;
+        Ok(r)
     }
 
     /// How many of the factorizations of these patterns so far split their elimination tree over
@@ -142,20 +139,6 @@ impl Symbolic {
     pub(crate) fn recycle(&self, r: SqrtInformation) {
         self.spare.replace(Some(r));
     }
-}
-
-/// R of the factored `rows` with the residual ‖e‖² = ‖b‖² − ‖d‖² when there is one (undamped):
-/// with the derived data of `previous`, an R of the same patterns whose rows these are
-/// ([`SqrtInformation::refilled`]), or built anew.
-pub(super) fn assemble_r(rows: Vec<BlockRow>, residual: Option<f64>, previous: Option<SqrtInformation>) -> SqrtInformation {
-    let mut r = match previous {
-        Some(previous) => previous.refilled(rows),
-        None => SqrtInformation::from_checked_rows(rows),
-    };
-    if let Some(residual) = residual {
-        r.add_residual(residual);
-    }
-    r
 }
 
 /// Zeroed block rows of R for the patterns (`dims[k]` the dimension at position k).
@@ -203,17 +186,15 @@ pub(crate) fn placed<'a>(dims: &[usize], system: &'a [(Vec<usize>, LinearizedRow
         .collect()
 }
 
-/// The rows of R and d, and the residual ‖b‖² − ‖d‖² when undamped.
-type Factored = (Vec<BlockRow>, Option<f64>);
-
-/// The numeric phase into zeroed rows of R's symbolic patterns.
-fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<Factored, SingularPivot> {
+/// The numeric phase into `r`, whose rows have R's symbolic patterns, every value zero and
+/// residual 0: R and d, and (undamped) the residual ‖e‖² = ‖b‖² − ‖d‖².
+fn numeric(r: &mut SqrtInformation, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<(), SingularPivot> {
     #[cfg(target_arch = "x86_64")]
     if super::simd::has_avx2_fma() {
         // SAFETY: the CPU has the features.
-        return unsafe { numeric_avx2(rows, factors, damping, split, threads) };
+        return unsafe { numeric_avx2(r, factors, damping, split, threads) };
     }
-    numeric_generic(rows, factors, damping, split, threads)
+    numeric_generic(r, factors, damping, split, threads)
 }
 
 /// [`numeric`] compiled for AVX2 + FMA (see `simd`).
@@ -222,13 +203,14 @@ fn numeric(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damp
 /// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn numeric_avx2(rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<Factored, SingularPivot> {
-    numeric_generic(rows, factors, damping, split, threads)
+pub(super) unsafe fn numeric_avx2(r: &mut SqrtInformation, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<(), SingularPivot> {
+    numeric_generic(r, factors, damping, split, threads)
 }
 
 /// The portable build of [`numeric`].
 #[inline(always)]
-pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<Factored, SingularPivot> {
+pub(super) fn numeric_generic(r: &mut SqrtInformation, factors: &[PlacedRows<'_>], damping: Option<Damping>, split: Option<&TreeSplit>, threads: usize) -> Result<(), SingularPivot> {
+    let rows = r.rows_mut();
     let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
     // Scatter H = AᵀA (upper blocks) and g = Aᵀb.
     let mut b_squared = 0.0;
@@ -272,16 +254,19 @@ pub(super) fn numeric_generic(mut rows: Vec<BlockRow>, factors: &[PlacedRows<'_>
     // Numeric factorization, right-looking: in one pass, or the two subtrees of `split` on two
     // threads and then the top of the tree (the same operations in the same order, `split`).
     match split {
-        Some(split) => eliminate_split(&mut rows, split, threads)?,
-        None => eliminate(&mut rows, usize::MAX, Some, |_| true, |_| 1)?,
+        Some(split) => eliminate_split(rows, split, threads)?,
+        None => eliminate(rows, usize::MAX, Some, |_| true, |_| 1)?,
     }
     let mut d_squared = 0.0;
-    for row in &rows {
+    for row in rows.iter() {
         for v in &row.rhs {
             d_squared += v * v;
         }
     }
-    Ok((rows, damping.is_none().then(|| (b_squared - d_squared).max(0.0))))
+    if damping.is_none() {
+        r.add_residual((b_squared - d_squared).max(0.0));
+    }
+    Ok(())
 }
 
 /// Row `k` of the numeric phase on its own: R_KK = chol(H_KK) (upper, UᵀU = H_KK), U⁻ᵀ applied to
@@ -740,8 +725,9 @@ mod tests {
     fn factor_by(dims: &[usize], system: &[(Vec<usize>, LinearizedRows)], plan: Option<TreeSplit>, threads: usize) -> Result<SqrtInformation, SingularPivot> {
         let placed = placed(dims, system);
         let patterns = symbolic(dims.len(), placed.iter().map(|f| f.positions));
-        let (rows, residual) = numeric(empty_rows(dims, patterns), &placed, None, plan.as_ref(), threads)?;
-        Ok(assemble_r(rows, residual, None))
+        let mut r = SqrtInformation::from_checked_rows(empty_rows(dims, patterns));
+        numeric(&mut r, &placed, None, plan.as_ref(), threads)?;
+        Ok(r)
     }
 
     fn same_bits(a: &SqrtInformation, b: &SqrtInformation) -> bool {
@@ -776,19 +762,23 @@ mod tests {
         }
     }
 
-    /// Rows of another pattern are refused by the derived data of an R.
+    /// An R of another pattern given back is not refilled: the next factorization is a fresh
+    /// one's, bit for bit, with the derived data of its own patterns.
     #[test]
-    #[should_panic(expected = "do not have the block patterns")]
-    fn rows_of_another_pattern_are_refused_by_refilled() {
+    fn an_r_of_another_pattern_is_not_refilled() {
         let mut rng = Rng::new(3);
         let (dims, system) = two_chains(10, 2, &mut rng, &[]);
         let (other_dims, other_system) = two_chains(10, 2, &mut Rng::new(4), &[]);
         assert_eq!(dims, other_dims);
-        let mut r = factor_with(&dims, &system, false, 1).unwrap();
+        let fresh = factor_with(&dims, &system, false, 1).unwrap();
         let other = factor_with(&dims, &other_system, false, 1).unwrap();
-        assert!(r.rows().iter().zip(other.rows()).any(|(a, b)| a.cols != b.cols), "the two patterns differ");
-        r.take_rows();
-        r.refilled(other.into_rows());
+        assert!(fresh.rows().iter().zip(other.rows()).any(|(a, b)| a.cols != b.cols), "the two patterns differ");
+        let symbolic = Symbolic::new(&dims, system.iter().map(|f| f.0.as_slice()));
+        symbolic.recycle(other);
+        let r = symbolic.factor(&placed(&dims, &system), None).unwrap();
+        assert!(same_bits(&fresh, &r));
+        let rebuilt = SqrtInformation::from_checked_rows(r.rows().to_vec());
+        assert!((0..r.len()).all(|k| r.theta_index(k) == rebuilt.theta_index(k) && r.pattern_head(k) == rebuilt.pattern_head(k)));
     }
 
     #[test]

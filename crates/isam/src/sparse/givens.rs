@@ -344,7 +344,7 @@ fn merge_patterns(a_cols: &[usize], a_offsets: &[usize], b_cols: &[usize], b_off
 /// How to copy a row laid out by (`from_cols`, `from_offsets`) into the layout (`to_cols`,
 /// `to_offsets`), whose pattern contains the source's: spans (source start, destination start,
 /// length) of consecutive blocks that stay consecutive, found once per block row and then applied
-/// to each of its scalar rows by [`copy_spans`].
+/// to each of its scalar rows by [`copy_spans_zeroing`].
 fn spans(from_cols: &[usize], from_offsets: &[usize], to_cols: &[usize], to_offsets: &[usize], out: &mut Vec<(usize, usize, usize)>) {
     out.clear();
     let mut u = 0;
@@ -374,13 +374,6 @@ fn copy_spans_zeroing(src: &[f64], dst: &mut [f64], spans: &[(usize, usize, usiz
     dst[at..].iter_mut().for_each(|v| *v = 0.0);
 }
 
-/// Copy `src` into `dst` by [`spans`]; other entries of `dst` are left as they are.
-#[inline]
-fn copy_spans(src: &[f64], dst: &mut [f64], spans: &[(usize, usize, usize)]) {
-    for &(s, d, len) in spans {
-        copy_small(&mut dst[d..d + len], &src[s..s + len]);
-    }
-}
 
 impl SqrtInformation {
     /// Eliminate new measurement rows into R and d by Givens rotations (module docs: a column's
@@ -427,16 +420,18 @@ impl SqrtInformation {
         merge_patterns(&ws.pending_cols, &ws.pending_offsets, &ws.stack_cols, &ws.stack_offsets, &mut ws.union_cols, &mut ws.union_offsets);
         let uw = *ws.union_offsets.last().unwrap_or(&0);
         let total = *rows + new.rows;
-        ws.spare.clear();
+        // (every entry is written below: the buffer is not zeroed first)
         ws.spare.resize(total * uw, 0.0);
         if *rows > 0 {
             spans(&ws.pending_cols, &ws.pending_offsets, &ws.union_cols, &ws.union_offsets, &mut ws.spans);
             let width = *ws.pending_offsets.last().unwrap_or(&0);
             for i in 0..*rows {
                 let src = &ws.pending[i * *stride + *column_offset..i * *stride + *column_offset + width];
-                copy_spans(src, &mut ws.spare[i * uw..(i + 1) * uw], &ws.spans);
+                copy_spans_zeroing(src, &mut ws.spare[i * uw..(i + 1) * uw], &ws.spans);
             }
         }
+        // the new rows, added into zeros below
+        ws.spare[*rows * uw..].iter_mut().for_each(|v| *v = 0.0);
         for &(p, block) in &new.blocks {
             let Ok(k) = ws.union_cols.binary_search(&p) else { continue };
             let off = ws.union_offsets[k];
@@ -898,7 +893,9 @@ mod tests {
             let src: Vec<f64> = (0..*from_offsets.last().unwrap()).map(|_| rng.uniform(1.0, 2.0)).collect();
             spans(&from_cols, &from_offsets, &to_cols, &to_offsets, &mut spans_found);
             let mut expected = vec![0.0; *to_offsets.last().unwrap()];
-            copy_spans(&src, &mut expected, &spans_found);
+            for &(s, d, len) in &spans_found {
+                expected[d..d + len].copy_from_slice(&src[s..s + len]);
+            }
             let mut stale: Vec<f64> = (0..expected.len()).map(|_| f64::NAN).collect();
             copy_spans_zeroing(&src, &mut stale, &spans_found);
             assert_eq!(stale, expected, "{from_cols:?} into {to_cols:?}");

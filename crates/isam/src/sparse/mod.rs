@@ -283,38 +283,15 @@ impl SqrtInformation {
     pub(crate) fn into_rows(self) -> Vec<BlockRow> {
         self.rows
     }
-    /// The block rows taken out, leaving R without them but with the data derived from their
-    /// patterns (θ index, pattern heads, scalar offsets), for [`SqrtInformation::refilled`] to take
-    /// them back with new values.
-    pub(crate) fn take_rows(&mut self) -> Vec<BlockRow> {
-        std::mem::take(&mut self.rows)
-    }
-    /// R of `rows`, which have the block patterns of the rows last taken from `self`
-    /// ([`SqrtInformation::take_rows`]) and new values: the data derived from the patterns is
-    /// kept instead of built again (a batch optimization factors the same patterns in every
-    /// iteration), the residual ‖e‖² starts at 0.
-    ///
-    /// # Panics
-    /// If a row's pattern or dimension differs from the one the derived data was built for.
-    pub(crate) fn refilled(mut self, rows: Vec<BlockRow>) -> SqrtInformation {
-        assert!(
-            rows.len() + 1 == self.scalar_offsets.len()
-                && self.theta_index.len() == rows.len()
-                && self.heads.len() == rows.len()
-                && rows.iter().enumerate().all(|(k, row)| {
-                    self.scalar_offsets[k] + row.dim() == self.scalar_offsets[k + 1]
-                        && self.heads[k] == head_of(row)
-                        && self.theta_index[k].len() + row.dim() == row.width()
-                        && row.cols.iter().zip(row.offsets.windows(2)).skip(1).all(|(&p, o)| {
-                            p < rows.len() && o[1] - o[0] == self.scalar_offsets[p + 1] - self.scalar_offsets[p] && self.theta_index[k].get(o[0] - row.dim()) == Some(&(self.scalar_offsets[p] as u32))
-                        })
-                }),
-            "the rows do not have the block patterns R's derived data was built for"
-        );
-        self.nnz = Some(rows.iter().map(|r| r.nnz()).sum());
-        self.rows = rows;
+    /// Every value of R and d zero and the residual ‖e‖² 0, the patterns and the data derived
+    /// from them kept: a factorization of the same patterns refills it (a batch optimization
+    /// factors the same patterns in every iteration).
+    pub(crate) fn zero_values(&mut self) {
+        for row in &mut self.rows {
+            row.values.iter_mut().for_each(|v| *v = 0.0);
+            row.rhs.iter_mut().for_each(|v| *v = 0.0);
+        }
         self.residual_squared = 0.0;
-        self
     }
     /// Extend R by an empty block row and column, d by zeros (paper III-B); returns the position.
     pub(crate) fn push_variable(&mut self, dim: usize) -> usize {

@@ -23,7 +23,7 @@ pub(crate) fn has_avx2_fma() -> bool {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
-    use super::super::cholesky::{assemble_r, empty_rows, numeric_avx2, numeric_generic, symbolic, PlacedRows};
+    use super::super::cholesky::{empty_rows, numeric_avx2, numeric_generic, symbolic, PlacedRows};
     use super::super::givens::{NewRows, Workspace};
     use super::super::{LinearizedRows as Linearization, SqrtInformation};
 
@@ -88,11 +88,11 @@ mod tests {
         // Block Cholesky.
         let placed: Vec<PlacedRows<'_>> = factors.iter().map(|(p, l)| PlacedRows { positions: p, linearization: l }).collect();
         let patterns = symbolic(n, factors.iter().map(|(p, _)| p.as_slice()));
-        let (rows, residual) = numeric_generic(empty_rows(&dims, patterns.clone()), &placed, None, None, 1).unwrap();
-        let c1 = assemble_r(rows, residual, None);
+        let mut c1 = SqrtInformation::from_checked_rows(empty_rows(&dims, patterns.clone()));
+        numeric_generic(&mut c1, &placed, None, None, 1).unwrap();
+        let mut c2 = SqrtInformation::from_checked_rows(empty_rows(&dims, patterns));
         // SAFETY: as above.
-        let (rows, residual) = unsafe { numeric_avx2(empty_rows(&dims, patterns), &placed, None, None, 1) }.unwrap();
-        let c2 = assemble_r(rows, residual, None);
+        unsafe { numeric_avx2(&mut c2, &placed, None, None, 1) }.unwrap();
         assert!(same(&c1, &c2), "Cholesky builds differ");
     }
 }
