@@ -63,13 +63,14 @@ pub struct ChangeTracking {
     #[serde(skip)]
     moved_rows: Vec<u32>,
     /// During one solve: the rows solved and, in `journal`, their θ before, to undo a failed solve.
+    /// A sweep solves into `journal` instead and, if it succeeds, swaps it with θ.
     #[serde(skip)]
     journal_rows: Vec<u32>,
     #[serde(skip)]
     journal: Vec<f64>,
-    /// During one solve: it sweeps every row, and `journal` holds all of θ before it.
+    /// The last solve was a sweep of every row.
     #[serde(skip)]
-    journal_whole: bool,
+    swept: bool,
 }
 
 impl PartialEq for ChangeTracking {
@@ -166,10 +167,6 @@ impl ChangeTracking {
 
     /// Undo the solve in progress: θ of every row solved so far as it was before.
     fn undo(&self, theta: &mut [f64], scalar_offset: impl Fn(usize) -> usize) {
-        if self.journal_whole {
-            theta.copy_from_slice(&self.journal);
-            return;
-        }
         let mut at = 0;
         for &k in &self.journal_rows {
             let (base, end) = (scalar_offset(k as usize), scalar_offset(k as usize + 1));
@@ -228,19 +225,19 @@ impl SqrtInformation {
     ///
     /// # Panics
     /// If `theta` or `tracking` do not fit R.
-    pub(crate) fn back_substitute_changed(&self, theta: &mut [f64], tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
+    pub(crate) fn back_substitute_changed(&self, theta: &mut Vec<f64>, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
         assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         assert!(tracking.touched.len() == self.len() && tracking.propagated.len() == self.dim(), "the change tracking does not fit R");
+        // When the last solve moved a large share of the rows, a plain sweep is cheaper than
+        // either search.
+        tracking.swept = SWEEP_SHARE.1 * tracking.last_moved >= SWEEP_SHARE.0 * self.len() && tracking.touched.contains(&true);
+        if tracking.swept {
+            return self.sweep(theta, tracking, threshold, scale);
+        }
         let view = ThetaView::new(theta);
         // SAFETY: one thread; θ has R's dimension.
         let solved = unsafe { self.solve_changed_rows(view, tracking, threshold, scale) };
         match solved {
-            Ok(ChangedSolve::Solved { .. }) if tracking.journal_whole => {
-                // every row was solved against the current θ: every value counts as passed on
-                tracking.last_moved = tracking.moved_rows.len();
-                tracking.propagated.copy_from_slice(theta);
-                tracking.touched.iter_mut().for_each(|t| *t = false);
-            }
             Ok(ChangedSolve::Solved { .. }) => {
                 for &k in &tracking.moved_rows {
                     let (base, d) = (self.scalar_offset(k as usize), self.block_dim(k as usize));
@@ -284,18 +281,14 @@ impl SqrtInformation {
         tracking.moved_rows.clear();
         tracking.journal_rows.clear();
         tracking.journal.clear();
-        tracking.journal_whole = false;
         let mut progress = Progress { solved: 0, entries: 0, largest: 0.0, finite: true };
         // Two searches find the same rows. Push marks the dependants of each row that moved: its
         // cost is that of the rows solved and their columns, best when few rows move. Pull checks
         // each row's pattern against the moved blocks, stopping at the first: its cost is that of
         // the rows from the bottom of R to the smallest position that can change, best when many
         // move (an exact solve after a loop closure). The last solve's count
-        // chooses. When the last solve moved a large share of the rows, a plain sweep is cheaper
-        // than either search.
-        if SWEEP_SHARE.1 * tracking.last_moved >= SWEEP_SHARE.0 * self.len() && tracking.touched.contains(&true) {
-            self.sweep_rows(view, tracking, threshold, scale, &mut progress)?;
-        } else if self.has_dependants() && PULL_FRACTION * tracking.last_solved <= self.len() {
+        // chooses.
+        if self.has_dependants() && PULL_FRACTION * tracking.last_solved <= self.len() {
             self.push_rows(view, tracking, threshold, scale, &mut progress)?;
         } else {
             self.pull_rows(view, tracking, threshold, scale, &mut progress)?;
@@ -304,24 +297,43 @@ impl SqrtInformation {
         Ok(if progress.finite { ChangedSolve::Solved { rows: progress.solved, largest: progress.largest, entries: progress.entries } } else { ChangedSolve::NonFinite })
     }
 
-    /// The sweep of [`SqrtInformation::solve_changed_rows_generic`]: every row solved (eq. 9), θ
-    /// journaled whole; then, in one pass, the rows that moved (by more than `threshold` from
-    /// their `propagated` values) into `moved_rows`, and the largest and finite checks.
-    ///
-    /// # Safety
-    /// As [`SqrtInformation::solve_changed_rows`].
-    #[inline(always)]
-    unsafe fn sweep_rows(&self, view: ThetaView, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>, progress: &mut Progress) -> Result<(), SingularPivot> {
-        tracking.journal.extend_from_slice(view.slice(0, self.dim()));
-        tracking.journal_whole = true;
-        self.solve_rows((0..self.len()).rev(), view, scale)?;
-        progress.solved = self.len();
-        progress.entries = self.nnz();
+    /// The sweep of [`SqrtInformation::back_substitute_changed`]: every row solved (eq. 9) into
+    /// a second buffer, which then becomes θ; in one pass over it, the rows that moved (by more
+    /// than `threshold` from their `propagated` values) into `moved_rows`, the largest and finite
+    /// checks, and every value counted as passed on. A sweep reads only θ it has itself solved
+    /// (each row's pattern lies to its right), so it needs neither the old θ nor a journal, and a
+    /// failed one leaves θ and the tracking as they were.
+    fn sweep(&self, theta: &mut Vec<f64>, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
+        let mut solved = std::mem::take(&mut tracking.journal);
+        if solved.len() != self.dim() {
+            // (only the length matters: every entry is written before it is read)
+            solved.clear();
+            solved.resize(self.dim(), 0.0);
+        }
+        // SAFETY: one thread, rows in descending order; the buffer has R's dimension.
+        let outcome = unsafe { self.solve_rows((0..self.len()).rev(), ThetaView::new(&mut solved), scale) };
+        if let Err(pivot) = outcome {
+            tracking.journal = solved;
+            return Err(pivot);
+        }
+        let mut progress = Progress { solved: self.len(), entries: self.nnz(), largest: 0.0, finite: true };
+        tracking.moved_rows.clear();
         for k in (0..self.len()).rev() {
             let (base, end) = (self.scalar_offset(k), self.scalar_offset(k + 1));
-            note_solved_row(k, view.slice(base, end - base), &tracking.propagated[base..end], threshold, &mut tracking.moved_rows, progress);
+            note_solved_row(k, &solved[base..end], &tracking.propagated[base..end], threshold, &mut tracking.moved_rows, &mut progress);
         }
-        Ok(())
+        if !progress.finite {
+            tracking.journal = solved;
+            tracking.last_solved = progress.solved;
+            return Ok(ChangedSolve::NonFinite);
+        }
+        tracking.propagated.copy_from_slice(&solved);
+        std::mem::swap(theta, &mut solved);
+        tracking.journal = solved;
+        tracking.last_solved = progress.solved;
+        tracking.last_moved = tracking.moved_rows.len();
+        tracking.touched.iter_mut().for_each(|t| *t = false);
+        Ok(ChangedSolve::Solved { rows: progress.solved, largest: progress.largest, entries: progress.entries })
     }
 
     /// The push search of [`SqrtInformation::solve_changed_rows_generic`].
@@ -676,11 +688,11 @@ mod tests {
         let mut huge = vec![1.0; r.dim()];
         huge[0] = 1e20;
         assert!(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).is_err());
-        assert!(tracking.journal_whole, "the failed solve was a sweep");
+        assert!(tracking.swept, "the failed solve was a sweep");
         assert_eq!(theta, theta_before);
         assert_eq!(tracking, tracking_before);
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
-        assert!(tracking.journal_whole);
+        assert!(tracking.swept);
         assert_close(&theta, &[1.0, 2.0, 3.0]);
     }
 

@@ -325,35 +325,20 @@ fn factor_row(row: &mut BlockRow, k: usize) -> Result<(), SingularPivot> {
 fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
     let d = row.dim();
     let w = row.width();
-    let nb = row.cols.len();
-    let tw = target.width();
     let (oa0, oa1) = (row.offsets[a], row.offsets[a + 1]);
     let da = oa1 - oa0;
-    // The blocks a.. of this row in runs that are also consecutive in the target's pattern (the
-    // target's pattern contains this row's blocks right of it, usually as one run): each run is one
-    // contiguous span in both panels.
-    let mut t = 0; // walk target's blocks
-    let mut b = a;
-    while b < nb {
-        while target.cols[t] != row.cols[b] {
-            t += 1;
-        }
-        let (run_start, target_start) = (b, t);
-        while b + 1 < nb && t + 1 < target.cols.len() && target.cols[t + 1] == row.cols[b + 1] {
-            b += 1;
-            t += 1;
-        }
-        b += 1;
-        t += 1;
-        let (s0, s1) = (row.offsets[run_start], row.offsets[b]);
-        let toff = target.offsets[target_start];
-        match (d, da) {
-            // all the target's scalar rows in one pass (each source entry read once)
-            (2, 2) => schur_update_rows::<2, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-            (3, 3) => schur_update_rows::<3, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-            (3, 2) => schur_update_rows::<3, 2>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-            (2, 3) => schur_update_rows::<2, 3>(&mut target.values, tw, toff, &row.values, w, oa0, s0, s1),
-            _ => {
+    match (d, da) {
+        // all the target's scalar rows in one pass (each source entry read once)
+        (2, 2) => update_rows::<2, 2>(row, a, target),
+        (3, 3) => update_rows::<3, 3>(row, a, target),
+        (3, 2) => update_rows::<3, 2>(row, a, target),
+        (2, 3) => update_rows::<2, 3>(row, a, target),
+        (6, 6) => update_rows::<6, 6>(row, a, target),
+        (6, 3) => update_rows::<6, 3>(row, a, target),
+        (6, 2) => update_rows::<6, 2>(row, a, target),
+        _ => {
+            let tw = target.width();
+            for (s0, s1, toff) in runs(row, a, &target.cols, &target.offsets) {
                 for i in 0..da {
                     let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
                     schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
@@ -367,6 +352,60 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
             acc += row.values[r * w + oa0 + i] * row.rhs[r];
         }
         target.rhs[i] -= acc;
+    }
+}
+
+/// The blocks a.. of `row` in runs that are also consecutive in the target's pattern (the
+/// target's pattern contains the row's blocks right of it, usually as one run), each run one
+/// contiguous span in both panels: (s0, s1, toff), the run's columns in the row's panel and its
+/// first column in the target's.
+#[inline(always)]
+fn runs<'a>(row: &'a BlockRow, a: usize, target_cols: &'a [usize], target_offsets: &'a [usize]) -> Runs<'a> {
+    Runs { cols: &row.cols, offsets: &row.offsets, target_cols, target_offsets, b: a, t: 0 }
+}
+
+/// The iterator of [`runs`].
+struct Runs<'a> {
+    cols: &'a [usize],
+    offsets: &'a [usize],
+    target_cols: &'a [usize],
+    target_offsets: &'a [usize],
+    b: usize,
+    t: usize,
+}
+
+impl Iterator for Runs<'_> {
+    type Item = (usize, usize, usize);
+    #[inline(always)]
+    fn next(&mut self) -> Option<(usize, usize, usize)> {
+        let (nb, (mut b, mut t)) = (self.cols.len(), (self.b, self.t));
+        if b >= nb {
+            return None;
+        }
+        while self.target_cols[t] != self.cols[b] {
+            t += 1;
+        }
+        let (run_start, target_start) = (b, t);
+        while b + 1 < nb && t + 1 < self.target_cols.len() && self.target_cols[t + 1] == self.cols[b + 1] {
+            b += 1;
+            t += 1;
+        }
+        (self.b, self.t) = (b + 1, t + 1);
+        Some((self.offsets[run_start], self.offsets[b + 1], self.target_offsets[target_start]))
+    }
+}
+
+/// The values part of [`update_target`] for a row of dimension `D` and a target block of `DA`:
+/// the coefficients R_KI once, then [`schur_update_rows`] over each run.
+#[inline(always)]
+fn update_rows<const D: usize, const DA: usize>(row: &BlockRow, a: usize, target: &mut BlockRow) {
+    let (w, tw, oa0) = (row.width(), target.width(), row.offsets[a]);
+    let mut coef = [[0.0f64; DA]; D];
+    for (r, c) in coef.iter_mut().enumerate() {
+        c.copy_from_slice(&row.values[r * w + oa0..r * w + oa0 + DA]);
+    }
+    for (s0, s1, toff) in runs(row, a, &target.cols, &target.offsets) {
+        schur_update_rows::<D, DA>(&mut target.values, tw, toff, &row.values, w, &coef, s0, s1);
     }
 }
 
@@ -610,26 +649,61 @@ pub(super) fn scatter_product(values: &mut [f64], w: usize, off: usize, ja: &[f6
 }
 
 /// [`schur_update`] for all `DA` scalar rows of a target block at once (rows `i` of the target's
-/// panel of width `tw`, columns `toff..`, against panel columns `oa0 + i`), for small blocks: each
-/// source entry is read once for all of them. Per entry the same sum in the same order as
-/// [`schur_update`], so the same bits.
+/// panel of width `tw`, columns `toff..`, with the coefficients `coef[r][i]`), for the common block
+/// dimensions: four columns at a time, each source entry read once for all DA rows, with the DA
+/// rows' accumulators in registers. Per entry the same sum in the same order as [`schur_update`],
+/// so the same bits. Against one scalar row at a time, sphere2500's batch (6 x 6 blocks) 3490M →
+/// 2423M instructions, `optimizer_seconds` 0.219 → 0.196 s (median of 9 alternating runs).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn schur_update_rows<const D: usize, const DA: usize>(target: &mut [f64], tw: usize, toff: usize, panel: &[f64], w: usize, oa0: usize, s0: usize, s1: usize) {
+fn schur_update_rows<const D: usize, const DA: usize>(target: &mut [f64], tw: usize, toff: usize, panel: &[f64], w: usize, coef: &[[f64; DA]; D], s0: usize, s1: usize) {
+    const LANES: usize = 4;
     let n = s1 - s0;
-    let coef: [[f64; D]; DA] = std::array::from_fn(|i| std::array::from_fn(|r| panel[r * w + oa0 + i]));
-    // every slice exactly n long, so that the loop runs without bounds checks
-    let src: [&[f64]; D] = std::array::from_fn(|r| &panel[r * w + s0..][..n]);
-    let mut rows = target.chunks_exact_mut(tw);
-    let dst: [&mut [f64]; DA] = std::array::from_fn(|_| match rows.next() {
-        Some(row) => &mut row[toff..toff + n],
-        None => &mut [],
-    });
-    for j in 0..n {
+    // (loops, not `array::from_fn`, whose closures are not always inlined into the AVX2 build)
+    let mut src: [&[f64]; D] = [&[]; D];
+    for (r, span) in src.iter_mut().enumerate() {
+        // every slice exactly n long
+        *span = &panel[r * w + s0..][..n];
+    }
+    let mut dst: [&mut [f64]; DA] = std::array::from_fn(|_| Default::default());
+    let mut rows = 0;
+    for (d, row) in dst.iter_mut().zip(target.chunks_exact_mut(tw)) {
+        *d = &mut row[toff..toff + n];
+        rows += 1;
+    }
+    assert_eq!(rows, DA, "the target block has {DA} rows");
+    let whole = n / LANES * LANES;
+    let mut j = 0;
+    while j < whole {
+        let mut v = [[0.0f64; LANES]; DA];
+        for i in 0..DA {
+            // SAFETY: j + LANES ≤ n, the length of every target span (asserted above).
+            v[i].copy_from_slice(unsafe { dst[i].get_unchecked(j..j + LANES) });
+        }
+        let mut sum = [[0.0f64; LANES]; DA];
+        for r in 0..D {
+            // SAFETY: j + LANES ≤ n, the length of every source span.
+            let x = unsafe { src[r].get_unchecked(j..j + LANES) };
+            for i in 0..DA {
+                for l in 0..LANES {
+                    sum[i][l] += coef[r][i] * x[l];
+                }
+            }
+        }
+        for i in 0..DA {
+            for l in 0..LANES {
+                v[i][l] -= sum[i][l];
+            }
+            // SAFETY: as above.
+            unsafe { dst[i].get_unchecked_mut(j..j + LANES) }.copy_from_slice(&v[i]);
+        }
+        j += LANES;
+    }
+    for j in whole..n {
         for i in 0..DA {
             let mut s = 0.0;
             for r in 0..D {
-                s += coef[i][r] * src[r][j];
+                s += coef[r][i] * src[r][j];
             }
             dst[i][j] -= s;
         }
@@ -728,6 +802,43 @@ mod tests {
         let mut r = SqrtInformation::from_checked_rows(empty_rows(dims, patterns));
         numeric(&mut r, &placed, None, plan.as_ref(), threads)?;
         Ok(r)
+    }
+
+    /// [`schur_update_rows`] for all DA rows at once, `LANES` columns at a time, against
+    /// [`schur_update`] row by row: the same bits, for every pair of dimensions it serves and for
+    /// spans that are and are not whole multiples of the lanes.
+    #[test]
+    fn the_update_of_all_target_rows_at_once_equals_row_by_row_bit_for_bit() {
+        fn check<const D: usize, const DA: usize>(rng: &mut Rng) {
+            for n in 1..=11 {
+                // a source panel: D rows, the target block's columns (DA) then a span of n
+                let (oa0, s0) = (1, 1 + DA + 2);
+                let w = s0 + n + 1;
+                let panel: Vec<f64> = (0..D * w).map(|_| rng.uniform(-2.0, 2.0)).collect();
+                let (tw, toff) = (n + 5, 3);
+                let target: Vec<f64> = (0..DA * tw).map(|_| rng.uniform(-2.0, 2.0)).collect();
+                let mut coef = [[0.0; DA]; D];
+                for (r, c) in coef.iter_mut().enumerate() {
+                    c.copy_from_slice(&panel[r * w + oa0..r * w + oa0 + DA]);
+                }
+                let mut at_once = target.clone();
+                schur_update_rows::<D, DA>(&mut at_once, tw, toff, &panel, w, &coef, s0, s0 + n);
+                let mut by_row = target.clone();
+                for i in 0..DA {
+                    schur_update(&mut by_row[i * tw + toff..i * tw + toff + n], &panel, w, D, oa0 + i, s0, s0 + n);
+                }
+                assert!(at_once.iter().zip(&by_row).all(|(a, b)| a.to_bits() == b.to_bits()), "D = {D}, DA = {DA}, n = {n}");
+                assert!(at_once.iter().zip(&target).filter(|(a, b)| a != b).count() == DA * n, "only the span changes");
+            }
+        }
+        let mut rng = Rng::new(17);
+        check::<2, 2>(&mut rng);
+        check::<2, 3>(&mut rng);
+        check::<3, 2>(&mut rng);
+        check::<3, 3>(&mut rng);
+        check::<6, 2>(&mut rng);
+        check::<6, 3>(&mut rng);
+        check::<6, 6>(&mut rng);
     }
 
     fn same_bits(a: &SqrtInformation, b: &SqrtInformation) -> bool {
