@@ -104,28 +104,35 @@ impl SqrtInformation {
                 }
             }
         }
-        // − R_PSᵀR_PS, one top row at a time: its bottom blocks as row-major d x dim arrays
-        let mut blocks: Vec<(usize, Vec<f64>, Vec<f64>)> = Vec::new();
+        // − R_PSᵀR_PS, one top row at a time: its bottom blocks as row-major d x dim arrays, one
+        // after the other in `values` (and negated in `negated`), `blocks` their (local index,
+        // start) (buffers shared by all top rows)
+        let (mut blocks, mut values, mut negated): (Vec<(usize, usize)>, Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new(), Vec::new());
         for &(k, start) in &tops {
             let row = &self.rows[k];
             let (d, w) = (row.dim(), row.width());
             blocks.clear();
+            values.clear();
             for b in start..row.cols.len() {
                 let (o0, o1) = (row.offsets[b], row.offsets[b + 1]);
-                let block: Vec<f64> = (0..d).flat_map(|i| row.values[i * w + o0..i * w + o1].iter().copied()).collect();
-                let negated = block.iter().map(|v| -v).collect();
-                blocks.push((to_local(row.cols[b]), block, negated));
+                blocks.push((to_local(row.cols[b]), values.len()));
+                for i in 0..d {
+                    values.extend_from_slice(&row.values[i * w + o0..i * w + o1]);
+                }
             }
-            for (la, _, negated) in &blocks {
-                for (lb, block, _) in &blocks {
+            negated.clear();
+            negated.extend(values.iter().map(|v| -v));
+            for &(la, at_a) in &blocks {
+                let size_a = d * dims[la];
+                for &(lb, at_b) in &blocks {
                     if lb < la {
                         continue;
                     }
-                    let target = &mut rows[*la];
+                    let target = &mut rows[la];
                     let tw = target.width();
-                    let at = target.find(*lb).expect("the structure holds the top rows' bottom parts");
+                    let at = target.find(lb).expect("the structure holds the top rows' bottom parts");
                     let off = target.offsets[at];
-                    scatter_product(&mut target.values, tw, off, negated, dims[*la], block, dims[*lb], d);
+                    scatter_product(&mut target.values, tw, off, &negated[at_a..at_a + size_a], dims[la], &values[at_b..at_b + d * dims[lb]], dims[lb], d);
                 }
             }
         }
