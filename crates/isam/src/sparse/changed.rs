@@ -299,8 +299,8 @@ impl SqrtInformation {
 
     /// The sweep of [`SqrtInformation::back_substitute_changed`]: every row solved (eq. 9) into
     /// a second buffer, which then becomes θ; in one pass over it, the rows that moved (by more
-    /// than `threshold` from their `propagated` values) into `moved_rows`, the largest and finite
-    /// checks, and every value counted as passed on. A sweep reads only θ it has itself solved
+    /// than `threshold` from their `propagated` values) into `moved_rows` and the largest and
+    /// finite checks; then every value counts as passed on. A sweep reads only θ it has itself solved
     /// (each row's pattern lies to its right), so it needs neither the old θ nor a journal, and a
     /// failed one leaves θ and the tracking as they were.
     fn sweep(&self, theta: &mut Vec<f64>, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
