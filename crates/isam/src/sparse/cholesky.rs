@@ -653,7 +653,7 @@ pub(super) fn scatter_product(values: &mut [f64], w: usize, off: usize, ja: &[f6
 /// dimensions: four columns at a time, each source entry read once for all DA rows, with the DA
 /// rows' accumulators in registers. Per entry the same sum in the same order as [`schur_update`],
 /// so the same bits. Against one scalar row at a time, sphere2500's batch (6 x 6 blocks) 3490M →
-/// 2423M instructions, `optimizer_seconds` 0.219 → 0.196 s (median of 9 alternating runs).
+/// 2422M instructions, `optimizer_seconds` 0.233 → 0.188 s (median of 9 alternating runs).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn schur_update_rows<const D: usize, const DA: usize>(target: &mut [f64], tw: usize, toff: usize, panel: &[f64], w: usize, coef: &[[f64; DA]; D], s0: usize, s1: usize) {
