@@ -11,6 +11,7 @@
 //! R_KK = chol(H_KK), [R_KJ | d_K] = R_KK⁻ᵀ [H_KJ | g_K], then H_IJ -= R_KIᵀ R_KJ and g_I -= R_KIᵀ d_K
 //! for all pairs I ≤ J of the row's off-diagonal blocks. With g = Aᵀb this yields Rᵀd = Aᵀb.
 
+use super::runs::runs;
 use super::solve::{SingularPivot, PIVOT_TOLERANCE};
 use super::split::{TreeSplit, TOP};
 use super::{BlockRow, LinearizedRows, SqrtInformation};
@@ -338,7 +339,7 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
         (6, 2) => update_rows::<6, 2>(row, a, target),
         _ => {
             let tw = target.width();
-            for (s0, s1, toff) in runs(row, a, &target.cols, &target.offsets) {
+            for (s0, s1, toff) in runs(&row.cols, &row.offsets, a, &target.cols, &target.offsets) {
                 for i in 0..da {
                     let dst = &mut target.values[i * tw + toff..i * tw + toff + (s1 - s0)];
                     schur_update(dst, &row.values, w, d, oa0 + i, s0, s1);
@@ -355,48 +356,9 @@ fn update_target(row: &BlockRow, a: usize, target: &mut BlockRow) {
     }
 }
 
-/// The blocks a.. of `row` in runs that are also consecutive in the target's pattern (the
-/// target's pattern contains the row's blocks right of it, usually as one run), each run one
-/// contiguous span in both panels: (s0, s1, toff), the run's columns in the row's panel and its
-/// first column in the target's.
-#[inline(always)]
-fn runs<'a>(row: &'a BlockRow, a: usize, target_cols: &'a [usize], target_offsets: &'a [usize]) -> Runs<'a> {
-    Runs { cols: &row.cols, offsets: &row.offsets, target_cols, target_offsets, b: a, t: 0 }
-}
-
-/// The iterator of [`runs`].
-struct Runs<'a> {
-    cols: &'a [usize],
-    offsets: &'a [usize],
-    target_cols: &'a [usize],
-    target_offsets: &'a [usize],
-    b: usize,
-    t: usize,
-}
-
-impl Iterator for Runs<'_> {
-    type Item = (usize, usize, usize);
-    #[inline(always)]
-    fn next(&mut self) -> Option<(usize, usize, usize)> {
-        let (nb, (mut b, mut t)) = (self.cols.len(), (self.b, self.t));
-        if b >= nb {
-            return None;
-        }
-        while self.target_cols[t] != self.cols[b] {
-            t += 1;
-        }
-        let (run_start, target_start) = (b, t);
-        while b + 1 < nb && t + 1 < self.target_cols.len() && self.target_cols[t + 1] == self.cols[b + 1] {
-            b += 1;
-            t += 1;
-        }
-        (self.b, self.t) = (b + 1, t + 1);
-        Some((self.offsets[run_start], self.offsets[b + 1], self.target_offsets[target_start]))
-    }
-}
-
 /// The values part of [`update_target`] for a row of dimension `D` and a target block of `DA`:
-/// the coefficients R_KI once, then [`schur_update_rows`] over each run.
+/// the coefficients R_KI once, then [`schur_update_rows`] over each run of the row's blocks a.. in
+/// the target's pattern (module `runs`).
 #[inline(always)]
 fn update_rows<const D: usize, const DA: usize>(row: &BlockRow, a: usize, target: &mut BlockRow) {
     let (w, tw, oa0) = (row.width(), target.width(), row.offsets[a]);
@@ -404,7 +366,7 @@ fn update_rows<const D: usize, const DA: usize>(row: &BlockRow, a: usize, target
     for (r, c) in coef.iter_mut().enumerate() {
         c.copy_from_slice(&row.values[r * w + oa0..r * w + oa0 + DA]);
     }
-    for (s0, s1, toff) in runs(row, a, &target.cols, &target.offsets) {
+    for (s0, s1, toff) in runs(&row.cols, &row.offsets, a, &target.cols, &target.offsets) {
         schur_update_rows::<D, DA>(&mut target.values, tw, toff, &row.values, w, &coef, s0, s1);
     }
 }

@@ -22,6 +22,7 @@
 //! phase 27% faster, `bench/results.md`, session 20). The order in which rows are eliminated does
 //! not change RᵀR = AᵀA, only the rounding.
 
+use super::runs::runs;
 use super::solve::copy_small;
 use super::{BlockRow, LinearizedRows, SqrtInformation};
 
@@ -347,18 +348,7 @@ fn merge_patterns(a_cols: &[usize], a_offsets: &[usize], b_cols: &[usize], b_off
 /// to each of its scalar rows by [`copy_spans_zeroing`].
 fn spans(from_cols: &[usize], from_offsets: &[usize], to_cols: &[usize], to_offsets: &[usize], out: &mut Vec<(usize, usize, usize)>) {
     out.clear();
-    let mut u = 0;
-    for (b, &p) in from_cols.iter().enumerate() {
-        while to_cols[u] != p {
-            u += 1;
-        }
-        let (s0, s1) = (from_offsets[b], from_offsets[b + 1]);
-        let d0 = to_offsets[u];
-        match out.last_mut() {
-            Some((s, d, len)) if *s + *len == s0 && *d + *len == d0 => *len += s1 - s0,
-            _ => out.push((s0, d0, s1 - s0)),
-        }
-    }
+    out.extend(runs(from_cols, from_offsets, 0, to_cols, to_offsets).map(|(s0, s1, d0)| (s0, d0, s1 - s0)));
 }
 
 /// Copy `src` into `dst` by [`spans`] (ascending, as [`spans`] gives them) and zero the other
@@ -373,7 +363,6 @@ fn copy_spans_zeroing(src: &[f64], dst: &mut [f64], spans: &[(usize, usize, usiz
     }
     dst[at..].iter_mut().for_each(|v| *v = 0.0);
 }
-
 
 impl SqrtInformation {
     /// Eliminate new measurement rows into R and d by Givens rotations (module docs: a column's

@@ -49,6 +49,7 @@ mod product;
 pub(crate) mod qr;
 mod reconstruct;
 pub(crate) mod reorder;
+mod runs;
 mod simd;
 mod split;
 pub mod parallel;
