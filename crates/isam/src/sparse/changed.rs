@@ -310,8 +310,8 @@ impl SqrtInformation {
             solved.clear();
             solved.resize(self.dim(), 0.0);
         }
-        // SAFETY: one thread, rows in descending order; the buffer has R's dimension.
-        let outcome = unsafe { self.solve_rows((0..self.len()).rev(), ThetaView::new(&mut solved), scale) };
+        // SAFETY: one thread; the buffer has R's dimension.
+        let outcome = unsafe { self.solve_rows(0..self.len(), ThetaView::new(&mut solved), scale) };
         if let Err(pivot) = outcome {
             tracking.journal = solved;
             return Err(pivot);

@@ -4,6 +4,15 @@
 //! θ_K = R_KK⁻¹ (d_K - Σ_{J>K} R_KJ θ_J).
 
 use super::SqrtInformation;
+use std::ops::Range;
+
+/// How many rows ahead a back-substitution of consecutive rows prefetches
+/// ([`SqrtInformation::prefetch_row`]). Victoria Park's final R (2.5 MB with its index), each
+/// solve after a 64 MB buffer was written (R in DRAM), one process alternating the settings, best
+/// of 290 solves: 421-474 µs prefetching the next row, 326 µs 4 rows ahead, 274-297 µs 8 ahead.
+/// With R in the L3 or hot, every setting took the same time (140 and 166 µs). The whole run with
+/// a process streaming through 64 MB on the other core: solve phase 0.476 → 0.450 s.
+const PREFETCH_ROWS_AHEAD: usize = 8;
 
 /// A pivot of R that is zero (or negligibly small against its row): the variable at `position` is
 /// not determined by the measurements.
@@ -82,16 +91,16 @@ impl SqrtInformation {
         // (checked in release too: the kernels read θ through R's index without bounds checks)
         assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         let view = ThetaView::new(theta);
-        // SAFETY: one thread, rows in descending order; θ has R's dimension.
-        unsafe { self.solve_rows((first.min(self.len())..self.len()).rev(), view, scale) }
+        // SAFETY: one thread; θ has R's dimension.
+        unsafe { self.solve_rows(first.min(self.len())..self.len(), view, scale) }
     }
 
-    /// Solve the given block rows in order ([`SqrtInformation::solve_row`] for each), with the
-    /// AVX2 + FMA build of the kernel when the CPU has it (see `simd`).
+    /// Solve the block rows `rows` from the last down ([`SqrtInformation::solve_row`] for each),
+    /// with the AVX2 + FMA build of the kernel when the CPU has it (see `simd`).
     ///
     /// # Safety
     /// As [`SqrtInformation::solve_row`], for every row in turn.
-    pub(super) unsafe fn solve_rows(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    pub(super) unsafe fn solve_rows(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
             return self.solve_rows_avx2(rows, view, scale);
@@ -104,8 +113,8 @@ impl SqrtInformation {
     pub(super) fn back_substitute_with(&self, theta: &mut [f64], avx2: bool) -> Result<(), SingularPivot> {
         assert_eq!(theta.len(), self.dim());
         let view = ThetaView::new(theta);
-        let rows = (0..self.len()).rev();
-        // SAFETY: one thread, rows in descending order; the AVX2 build only when the CPU has it.
+        let rows = 0..self.len();
+        // SAFETY: one thread; the AVX2 build only when the CPU has it.
         unsafe {
             #[cfg(target_arch = "x86_64")]
             if avx2 && super::simd::has_avx2_fma() {
@@ -122,7 +131,7 @@ impl SqrtInformation {
     /// As [`SqrtInformation::solve_rows`], and the CPU must have AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn solve_rows_avx2(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    unsafe fn solve_rows_avx2(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         self.solve_rows_generic(rows, view, scale)
     }
 
@@ -131,14 +140,16 @@ impl SqrtInformation {
     /// # Safety
     /// As [`SqrtInformation::solve_rows`].
     #[inline(always)]
-    unsafe fn solve_rows_generic(&self, rows: impl Iterator<Item = usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    unsafe fn solve_rows_generic(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let mut gathered = Vec::new();
-        let mut rows = rows.peekable();
-        while let Some(k) = rows.next() {
-            // The rows live in separate allocations: ask for the next row's panel, rhs and θ index
-            // while this one is solved (they are usually not in L1).
-            if let Some(&next) = rows.peek() {
-                self.prefetch_row(next);
+        // The rows live in separate allocations: ask for the panel, rhs and θ index of the row
+        // PREFETCH_ROWS_AHEAD below while this one is solved (the first ones all at once).
+        for k in rows.clone().rev().skip(1).take(PREFETCH_ROWS_AHEAD - 1) {
+            self.prefetch_row(k);
+        }
+        for k in rows.clone().rev() {
+            if k >= rows.start + PREFETCH_ROWS_AHEAD {
+                self.prefetch_row(k - PREFETCH_ROWS_AHEAD);
             }
             self.solve_row(k, view, &mut gathered, scale)?;
         }
