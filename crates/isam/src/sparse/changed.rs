@@ -317,10 +317,22 @@ impl SqrtInformation {
             return Err(pivot);
         }
         let mut progress = Progress { solved: self.len(), entries: self.nnz(), largest: 0.0, finite: true };
+        // The checks of `note_solved_row` in two flat passes: the largest and finite over all of θ,
+        // then the rows that moved, from the bottom (no slices per row).
+        for &v in solved.iter() {
+            let magnitude = v.abs();
+            progress.finite &= magnitude <= f64::MAX;
+            progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+        }
         tracking.moved_rows.clear();
+        let offsets = &self.scalar_offsets;
+        let (solved_all, propagated_all) = (&solved[..offsets[self.len()]], &tracking.propagated[..offsets[self.len()]]);
         for k in (0..self.len()).rev() {
-            let (base, end) = (self.scalar_offset(k), self.scalar_offset(k + 1));
-            note_solved_row(k, &solved[base..end], &tracking.propagated[base..end], threshold, &mut tracking.moved_rows, &mut progress);
+            let (base, end) = (offsets[k], offsets[k + 1]);
+            let moved = solved_all[base..end].iter().zip(&propagated_all[base..end]).any(|(&v, &last)| !((v - last).abs() <= threshold));
+            if moved {
+                tracking.moved_rows.push(k as u32);
+            }
         }
         if !progress.finite {
             tracking.journal = solved;

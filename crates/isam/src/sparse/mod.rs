@@ -422,28 +422,29 @@ impl SqrtInformation {
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            /// The first `PREFETCH_LINES` cache lines from `start` that a span of `bytes` reaches.
             #[inline(always)]
-            fn lines<T>(data: &[T]) {
-                let start = data.as_ptr() as *const i8;
-                let bytes = std::mem::size_of_val(data).min(PREFETCH_LINES * 64);
+            fn lines(start: *const i8, bytes: usize) {
                 let mut offset = 0;
-                while offset < bytes {
-                    // SAFETY: prefetching has no side effects; the address is inside the slice.
-                    unsafe { _mm_prefetch(start.add(offset), _MM_HINT_T0) };
+                while offset < bytes.min(PREFETCH_LINES * 64) {
+                    // SAFETY: prefetching has no side effects; the address is inside the span.
+                    unsafe { _mm_prefetch(start.wrapping_add(offset), _MM_HINT_T0) };
                     offset += 64;
                 }
             }
             let row = &self.rows[k];
             let d = row.rhs.len();
             if d > 0 {
-                let w = row.values.len() / d;
+                // (the scalar rows' starts by arithmetic: no slice per row)
+                let row_bytes = row.values.len() / d * std::mem::size_of::<f64>();
+                let panel = row.values.as_ptr() as *const i8;
                 for i in 0..d {
-                    lines(&row.values[i * w..(i + 1) * w]);
+                    lines(panel.wrapping_add(i * row_bytes), row_bytes);
                 }
             }
-            lines(&row.rhs);
+            lines(row.rhs.as_ptr() as *const i8, std::mem::size_of_val(row.rhs.as_slice()));
             if let Some(index) = self.theta_index(k) {
-                lines(index);
+                lines(index.as_ptr() as *const i8, std::mem::size_of_val(index));
             }
         }
         #[cfg(not(target_arch = "x86_64"))]
