@@ -274,14 +274,19 @@ impl SqrtInformation {
 /// solution, so it is off the back-substitution's critical path.
 #[inline(always)]
 fn inverse_pivot(k: usize, i: usize, pivot: f64, base: usize, scale: Option<(&[f64], f64)>) -> Result<f64, SingularPivot> {
-    let negligible = match scale {
-        Some((squares, tolerance)) => pivot * pivot <= tolerance * tolerance * squares[base + i],
-        None => false,
+    // One test for all three cases: |pivot| (or pivot², against the scale) must exceed the bound,
+    // which a zero or NaN pivot does not, and the reciprocal of an infinite pivot is 0. (A
+    // squared column norm is a sum of squares, never NaN; with one of +∞ every pivot is
+    // negligible, as before.)
+    let (value, bound) = match scale {
+        Some((squares, tolerance)) => (pivot * pivot, tolerance * tolerance * squares[base + i]),
+        None => (pivot.abs(), 0.0),
     };
-    if pivot == 0.0 || !pivot.is_finite() || negligible {
+    let inverse = 1.0 / pivot;
+    if !(value > bound) | (inverse == 0.0) {
         return Err(SingularPivot { position: k, row: i, pivot });
     }
-    Ok(1.0 / pivot)
+    Ok(inverse)
 }
 
 /// Block row `k` of dimension `D` (panel `values` of width `w`, θ index `index`) solved for θ_K:
