@@ -213,6 +213,18 @@ fn note_solved_row(k: usize, theta: &[f64], propagated: &[f64], threshold: f64, 
     moved
 }
 
+/// Every scalar of a block set: for the common block sizes by single stores (a loop over a few
+/// bools compiles to a call of memset, 1.2 million of them in a run on Victoria Park).
+#[inline(always)]
+fn mark_moved(block: &mut [bool]) {
+    match block {
+        [a, b] => (*a, *b) = (true, true),
+        [a, b, c] => (*a, *b, *c) = (true, true, true),
+        [a, b, c, e, f, g] => (*a, *b, *c, *e, *f, *g) = (true, true, true, true, true, true),
+        _ => block.fill(true),
+    }
+}
+
 impl SqrtInformation {
     /// Back-substitution of what changed (module docs): recompute θ of the block rows that were
     /// touched or whose pattern holds a block that moved in this solve, in place, from the bottom
@@ -444,7 +456,7 @@ impl SqrtInformation {
             match self.solve_tracked(k, view, tracking, threshold, scale, &mut gathered, progress) {
                 Ok(true) => {
                     let (base, d) = (self.scalar_offset(k), self.block_dim(k));
-                    moved[base..base + d].iter_mut().for_each(|m| *m = true);
+                    mark_moved(&mut moved[base..base + d]);
                     moved_block[k] = true;
                     if let Some(&lowest) = self.dependants(k).and_then(|list| list.first()) {
                         lowest_reached = lowest_reached.min(lowest as usize);
