@@ -220,7 +220,7 @@ fn mark_moved(block: &mut [bool]) {
     match block {
         [a, b] => (*a, *b) = (true, true),
         [a, b, c] => (*a, *b, *c) = (true, true, true),
-        [a, b, c, e, f, g] => (*a, *b, *c, *e, *f, *g) = (true, true, true, true, true, true),
+        [a, b, c, d, e, f] => (*a, *b, *c, *d, *e, *f) = (true, true, true, true, true, true),
         _ => block.fill(true),
     }
 }
