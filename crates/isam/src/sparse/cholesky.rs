@@ -37,31 +37,64 @@ pub(crate) struct Damping {
 }
 
 /// Symbolic block patterns of R's rows for the given factor patterns (positions per factor).
+///
+/// Row K's pattern is K, the positions J > K that share a factor with K, and the patterns right
+/// of K of the rows whose parent (first block right of the diagonal) is K. The neighbours are
+/// kept in one array by position (counted, then filled), the rows' children as linked lists, and
+/// a mark per position drops repeats, so that only the patterns themselves are allocated.
 pub(crate) fn symbolic<'a>(num_positions: usize, patterns: impl Iterator<Item = &'a [usize]>) -> Vec<Vec<usize>> {
-    let mut adj: Vec<Vec<usize>> = (0..num_positions).map(|k| vec![k]).collect();
-    for pos in patterns {
-        for &a in pos {
-            for &b in pos {
-                if b > a {
-                    adj[a].push(b);
-                }
+    const NONE: usize = usize::MAX;
+    let factors: Vec<&[usize]> = patterns.collect();
+    // neighbours right of each position, by position: start[a]..start[a + 1] in `upper`
+    let mut start = vec![0usize; num_positions + 1];
+    for pos in &factors {
+        for &a in pos.iter() {
+            start[a + 1] += pos.iter().filter(|&&b| b > a).count();
+        }
+    }
+    for a in 0..num_positions {
+        start[a + 1] += start[a];
+    }
+    let mut fill = start.clone();
+    let mut upper = vec![0usize; start[num_positions]];
+    for pos in &factors {
+        for &a in pos.iter() {
+            for &b in pos.iter().filter(|&&b| b > a) {
+                upper[fill[a]] = b;
+                fill[a] += 1;
             }
         }
     }
-    let mut children: Vec<Vec<usize>> = vec![Vec::new(); num_positions];
+    let (mut first_child, mut next_sibling) = (vec![NONE; num_positions], vec![NONE; num_positions]);
+    let mut mark = vec![NONE; num_positions];
     let mut patterns: Vec<Vec<usize>> = Vec::with_capacity(num_positions);
+    let mut row = Vec::new();
     for k in 0..num_positions {
-        let mut p = std::mem::take(&mut adj[k]);
-        for &c in &children[k] {
-            let pc: &Vec<usize> = &patterns[c];
-            p.extend(pc.iter().copied().filter(|&j| j > k));
+        row.clear();
+        row.push(k);
+        mark[k] = k;
+        let mut add = |j: usize, row: &mut Vec<usize>| {
+            if mark[j] != k {
+                mark[j] = k;
+                row.push(j);
+            }
+        };
+        for &j in &upper[start[k]..start[k + 1]] {
+            add(j, &mut row);
         }
-        p.sort_unstable();
-        p.dedup();
-        if p.len() > 1 {
-            children[p[1]].push(k);
+        let mut c = first_child[k];
+        while c != NONE {
+            for &j in patterns[c].iter().filter(|&&j| j > k) {
+                add(j, &mut row);
+            }
+            c = next_sibling[c];
         }
-        patterns.push(p);
+        row[1..].sort_unstable();
+        if let Some(&parent) = row.get(1) {
+            next_sibling[k] = first_child[parent];
+            first_child[parent] = k;
+        }
+        patterns.push(row.clone());
     }
     patterns
 }
@@ -747,6 +780,38 @@ mod tests {
             add(vec![2 * half + s - 1, 2 * half + s], rng);
         }
         (dims, system)
+    }
+
+    /// The symbolic patterns are those of a dense symbolic elimination of the same AᵀA: row K
+    /// holds J ≥ K when H_KJ is nonzero after the rows before K were eliminated (each joining the
+    /// patterns of its entries pairwise). Random factors of one to four positions, repeats in a
+    /// factor included, and positions that no factor touches.
+    #[test]
+    fn the_symbolic_patterns_are_those_of_a_dense_symbolic_elimination() {
+        let mut rng = Rng::new(23);
+        for trial in 0..60 {
+            let n = 1 + rng.below(40);
+            let factors: Vec<Vec<usize>> = (0..rng.below(3 * n + 1)).map(|_| (0..1 + rng.below(4)).map(|_| rng.below(n)).collect()).collect();
+            let mut h = vec![vec![false; n]; n];
+            for f in &factors {
+                for &a in f {
+                    for &b in f {
+                        h[a][b] = true;
+                    }
+                }
+            }
+            let mut expected = Vec::new();
+            for k in 0..n {
+                let row: Vec<usize> = std::iter::once(k).chain((k + 1..n).filter(|&j| h[k][j])).collect();
+                for &i in &row[1..] {
+                    for &j in &row[1..] {
+                        h[i][j] = true;
+                    }
+                }
+                expected.push(row);
+            }
+            assert_eq!(symbolic(n, factors.iter().map(|f| f.as_slice())), expected, "trial {trial}, factors {factors:?}");
+        }
     }
 
     /// R by one pass, or by a split of its tree (module `split`, whatever its size) on the threads
