@@ -81,10 +81,12 @@ impl Isam {
             .map(|f| (f, graph.factor_variables(f).iter().map(|&v| position[v]).collect()))
             .collect();
         // The pattern of the bottom's Schur complement for COLAMD, positions from `first`: the
-        // bottom parts of the top rows, and the factors within the bottom (a factor that also
-        // touches the top lies in the pattern of the top row of its first position).
+        // bottom parts of the top rows whose parent is in the bottom (they cover those of the
+        // other top rows, `rows_entering`; one row per clique, no row inside another's), and the
+        // factors within the bottom (a factor that also touches the top lies in the pattern of
+        // the top row of its first position).
         let r = &self.linear.r;
-        let mut pattern: Vec<Vec<usize>> = r.rows_reaching(first).into_iter().map(|(k, start)| r.row(k).cols[start..].iter().map(|&c| c - first).collect()).collect();
+        let mut pattern: Vec<Vec<usize>> = r.rows_entering(first).into_iter().map(|k| r.row(k).cols[1..].iter().map(|&c| c - first).collect()).collect();
         for (_, positions) in touching.iter().filter(|(_, positions)| positions.iter().all(|&p| p >= first)) {
             pattern.push(positions.iter().map(|&p| p - first).collect());
         }

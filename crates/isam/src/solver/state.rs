@@ -218,6 +218,9 @@ impl LinearState {
                 return Err(bad(format!("block row {k} of R has a non-finite entry")));
             }
         }
+        if let Some(k) = self.r.first_row_outside_its_parent() {
+            return Err(bad(format!("block row {k} of R holds a block that the row of its parent does not: not the pattern of a factorization")));
+        }
         let residual = self.r.residual_squared();
         let mut r = SqrtInformation::from_checked_rows(std::mem::replace(&mut self.r, SqrtInformation::new()).into_rows());
         r.add_residual(residual);

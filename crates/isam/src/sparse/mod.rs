@@ -361,6 +361,18 @@ impl SqrtInformation {
         }
     }
 
+    /// The first block row holding a block, right of its parent (its first block right of the
+    /// diagonal), that its parent's row does not hold, if any. The rows of a factorization nest
+    /// so (a row's pattern past its parent lies in its parent's), and the Givens updates keep it:
+    /// the partial reordering relies on it (`rows_entering`), and a loaded R is checked for it.
+    pub(crate) fn first_row_outside_its_parent(&self) -> Option<usize> {
+        self.rows.iter().enumerate().position(|(_, row)| {
+            let Some(&parent) = row.cols.get(1) else { return false };
+            let mut of_parent = self.rows[parent].cols.iter();
+            !row.cols[2..].iter().all(|c| of_parent.any(|p| p == c))
+        })
+    }
+
     /// Build the transposed pattern ([`SqrtInformation::dependants`]) unless it is current.
     pub(crate) fn ensure_dependants(&mut self) {
         if self.has_dependants() {
@@ -614,6 +626,23 @@ mod tests {
         lower[(1, 0)] = 1.0;
         assert!(SqrtInformation::from_dense(&lower, &r.rhs_dense(), &[2, 2]).is_err());
         assert!(SqrtInformation::from_dense(&dense, &r.rhs_dense(), &[2, 1]).is_err());
+    }
+
+    /// Rows whose patterns nest (every row's blocks past its parent in its parent's row) pass;
+    /// a row with a block its parent's row lacks is found.
+    #[test]
+    fn a_row_with_a_block_outside_its_parents_row_is_found() {
+        let row = |cols: Vec<usize>| {
+            let offsets: Vec<usize> = (0..=cols.len()).collect();
+            let width = cols.len();
+            BlockRow { cols, offsets, values: vec![1.0; width], rhs: vec![1.0] }
+        };
+        let nested = SqrtInformation::from_rows(vec![row(vec![0, 1, 3]), row(vec![1, 2, 3]), row(vec![2, 3]), row(vec![3])]);
+        assert_eq!(nested.first_row_outside_its_parent(), None);
+        let parent_only = SqrtInformation::from_rows(vec![row(vec![0, 1]), row(vec![1, 2, 3]), row(vec![2, 3]), row(vec![3]), row(vec![4])]);
+        assert_eq!(parent_only.first_row_outside_its_parent(), None);
+        let broken = SqrtInformation::from_rows(vec![row(vec![0, 1, 4]), row(vec![1, 2, 3]), row(vec![2, 3]), row(vec![3]), row(vec![4])]);
+        assert_eq!(broken.first_row_outside_its_parent(), Some(0));
     }
 
     #[test]
