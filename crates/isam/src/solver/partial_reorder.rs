@@ -82,11 +82,11 @@ impl Isam {
             .collect();
         // The pattern of the bottom's Schur complement for COLAMD, positions from `first`: the
         // bottom parts of the top rows whose parent is in the bottom (they cover those of the
-        // other top rows, `rows_entering`; one row per clique, no row inside another's), and the
+        // other top rows, `parts_entering`; one row per clique, no row inside another's), and the
         // factors within the bottom (a factor that also touches the top lies in the pattern of
         // the top row of its first position).
         let r = &self.linear.r;
-        let mut pattern: Vec<Vec<usize>> = r.rows_entering(first).into_iter().map(|k| r.row(k).cols[1..].iter().map(|&c| c - first).collect()).collect();
+        let mut pattern: Vec<Vec<usize>> = r.parts_entering(first).map(|part| part.iter().map(|&c| c - first).collect()).collect();
         for (_, positions) in touching.iter().filter(|(_, positions)| positions.iter().all(|&p| p >= first)) {
             pattern.push(positions.iter().map(|&p| p - first).collect());
         }

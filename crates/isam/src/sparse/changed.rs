@@ -195,17 +195,29 @@ fn next_candidate(words: &[u64], end: usize) -> Option<usize> {
     (end.saturating_sub(2)..end).rev().find(|&w| words[w] != 0).map(|w| w * 64 + 63 - words[w].leading_zeros() as usize)
 }
 
-/// Row `k` was solved to `theta` (its block): the largest and finite checks of `progress`, and
-/// whether it moved, by more than `threshold` from `propagated` (NaN counts as moved), noted in
-/// `moved_rows`. Returns whether it moved.
+/// The largest and finite checks of `progress` for a solved entry `v`.
+#[inline(always)]
+fn note_magnitude(v: f64, progress: &mut Progress) {
+    let magnitude = v.abs();
+    progress.finite &= magnitude <= f64::MAX;
+    progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+}
+
+/// Whether a solved entry `v` moved by more than `threshold` from the value `last` passed on (NaN
+/// counts as moved).
+#[inline(always)]
+fn moved_beyond(v: f64, last: f64, threshold: f64) -> bool {
+    !((v - last).abs() <= threshold)
+}
+
+/// Row `k` was solved to `theta` (its block): [`note_magnitude`] for each entry, and whether it
+/// moved ([`moved_beyond`] `propagated`), noted in `moved_rows`. Returns whether it moved.
 #[inline(always)]
 fn note_solved_row(k: usize, theta: &[f64], propagated: &[f64], threshold: f64, moved_rows: &mut Vec<u32>, progress: &mut Progress) -> bool {
     let mut moved = false;
     for (&v, &last) in theta.iter().zip(propagated) {
-        let magnitude = v.abs();
-        progress.finite &= magnitude <= f64::MAX;
-        progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
-        moved |= !((v - last).abs() <= threshold);
+        note_magnitude(v, progress);
+        moved |= moved_beyond(v, last, threshold);
     }
     if moved {
         moved_rows.push(k as u32);
@@ -332,16 +344,14 @@ impl SqrtInformation {
         // The checks of `note_solved_row` in two flat passes: the largest and finite over all of θ,
         // then the rows that moved, from the bottom (no slices per row).
         for &v in solved.iter() {
-            let magnitude = v.abs();
-            progress.finite &= magnitude <= f64::MAX;
-            progress.largest = if magnitude > progress.largest { magnitude } else { progress.largest };
+            note_magnitude(v, &mut progress);
         }
         tracking.moved_rows.clear();
         let offsets = &self.scalar_offsets;
         let (solved_all, propagated_all) = (&solved[..offsets[self.len()]], &tracking.propagated[..offsets[self.len()]]);
         for k in (0..self.len()).rev() {
             let (base, end) = (offsets[k], offsets[k + 1]);
-            let moved = solved_all[base..end].iter().zip(&propagated_all[base..end]).any(|(&v, &last)| !((v - last).abs() <= threshold));
+            let moved = solved_all[base..end].iter().zip(&propagated_all[base..end]).any(|(&v, &last)| moved_beyond(v, last, threshold));
             if moved {
                 tracking.moved_rows.push(k as u32);
             }

@@ -364,7 +364,7 @@ impl SqrtInformation {
     /// The first block row holding a block, right of its parent (its first block right of the
     /// diagonal), that its parent's row does not hold, if any. The rows of a factorization nest
     /// so (a row's pattern past its parent lies in its parent's), and the Givens updates keep it:
-    /// the partial reordering relies on it (`rows_entering`), and a loaded R is checked for it.
+    /// the partial reordering relies on it (`parts_entering`), and a loaded R is checked for it.
     pub(crate) fn first_row_outside_its_parent(&self) -> Option<usize> {
         self.rows.iter().enumerate().position(|(_, row)| {
             let Some(&parent) = row.cols.get(1) else { return false };

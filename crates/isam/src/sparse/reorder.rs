@@ -73,10 +73,10 @@ impl SqrtInformation {
         let dims: Vec<usize> = order.iter().map(|&p| self.block_dim(p)).collect();
         let tops = self.rows_reaching(first);
         // The pattern of (1) in the new order: the bottom parts of the top rows whose parent is in
-        // the bottom (`rows_entering`: they cover the other top rows' parts), and the factors'
+        // the bottom (`parts_entering`: they cover the other top rows' parts), and the factors'
         // (those lie inside the cliques of the top rows they touch, but are listed so that every
         // entry scattered below has its place).
-        let mut structure: Vec<Vec<usize>> = self.rows_entering(first).into_iter().map(|k| self.rows[k].cols[1..].iter().map(|&c| to_local(c)).collect()).collect();
+        let mut structure: Vec<Vec<usize>> = self.parts_entering(first).map(|part| part.iter().map(|&c| to_local(c)).collect()).collect();
         for f in factors {
             assert!(f.positions.iter().all(|&p| p < n), "a factor's position is outside R");
             let part: Vec<usize> = f.positions.iter().filter(|&&p| p >= first).map(|&p| to_local(p)).collect();
@@ -178,14 +178,14 @@ impl SqrtInformation {
 }
 
 impl SqrtInformation {
-    /// The rows above position `first` whose parent in the elimination tree (their first block
-    /// right of the diagonal) lies at `first` or after it. Their parts from `first` on (the
-    /// pattern after the diagonal) give the whole pattern of R_PSᵀR_PS: the pattern of any other
-    /// row above that reaches the bottom lies, right of its parent, in its parent's (R's rows
-    /// have the patterns of a factorization, which the Givens updates keep), and so, by
+    /// The parts from position `first` on of the rows above it whose parent in the elimination
+    /// tree (their first block right of the diagonal) lies at `first` or after it: their
+    /// patterns after the diagonal. They give the whole pattern of R_PSᵀR_PS: the pattern of any
+    /// other row above that reaches the bottom lies, right of its parent, in its parent's (R's
+    /// rows have the patterns of a factorization, which the Givens updates keep), and so, by
     /// induction, in that of the first ancestor whose parent is at `first` or after it.
-    pub(crate) fn rows_entering(&self, first: usize) -> Vec<usize> {
-        (0..first.min(self.len())).filter(|&k| self.parent(k).is_some_and(|p| p >= first)).collect()
+    pub(crate) fn parts_entering(&self, first: usize) -> impl Iterator<Item = &[usize]> + '_ {
+        (0..first.min(self.len())).filter(move |&k| self.parent(k).is_some_and(|p| p >= first)).map(|k| &self.rows[k].cols[1..])
     }
 
     /// The rows above position `first` with blocks from `first` on, each with the index in its
@@ -341,12 +341,10 @@ mod tests {
         }
     }
 
-    /// The pairs of bottom positions that the bottom parts of the rows above `first` join, from
-    /// the given rows.
-    fn joined_pairs(r: &SqrtInformation, parts: &[(usize, usize)], first: usize) -> std::collections::BTreeSet<(usize, usize)> {
+    /// The pairs of bottom positions that the given bottom parts of rows above `first` join.
+    fn joined_pairs<'a>(parts: impl Iterator<Item = &'a [usize]>, first: usize) -> std::collections::BTreeSet<(usize, usize)> {
         let mut pairs = std::collections::BTreeSet::new();
-        for &(k, start) in parts {
-            let cols = &r.row(k).cols[start..];
+        for cols in parts {
             assert!(cols.iter().all(|&c| c >= first));
             for &a in cols {
                 for &b in cols {
@@ -357,9 +355,9 @@ mod tests {
         pairs
     }
 
-    /// The rows entering the bottom (`rows_entering`) join the same pairs of bottom positions as all
-    /// the rows that reach it, on R filled in by Givens updates in a shuffled order, for splits
-    /// anywhere; and some splits need fewer rows.
+    /// The parts of the rows entering the bottom (`parts_entering`) join the same pairs of bottom
+    /// positions as all the rows that reach it, on R filled in by Givens updates in a shuffled
+    /// order, for splits anywhere; and some splits need fewer rows.
     #[test]
     fn the_rows_entering_the_bottom_give_the_whole_pattern_of_its_schur_complement() {
         let mut fewer = 0;
@@ -380,9 +378,10 @@ mod tests {
             let r = by_givens(&moved_dims, &moved);
             for first in 0..=n {
                 let reaching = r.rows_reaching(first);
-                let entering: Vec<(usize, usize)> = r.rows_entering(first).into_iter().map(|k| (k, 1)).collect();
-                assert_eq!(joined_pairs(&r, &entering, first), joined_pairs(&r, &reaching, first), "seed {seed}, split at {first}");
-                fewer += usize::from(entering.len() < reaching.len());
+                let entering = r.parts_entering(first).count();
+                let reaching_parts = reaching.iter().map(|&(k, start)| &r.row(k).cols[start..]);
+                assert_eq!(joined_pairs(r.parts_entering(first), first), joined_pairs(reaching_parts, first), "seed {seed}, split at {first}");
+                fewer += usize::from(entering < reaching.len());
             }
         }
         assert!(fewer > 0, "no split had rows that another row's pattern covers");
