@@ -127,8 +127,21 @@ impl BlockRow {
         let d = self.dim();
         // the width from the panel's length: `width()` reads `offsets`, one more allocation to
         // fetch per row in the back-substitutions
-        let width = if d == 0 { 0 } else { self.values.len() / d };
+        let width = self.width_from_panel();
         d * (d + 1) / 2 + d * (width - d)
+    }
+    /// Panel width in scalars from the panel's length, without reading `offsets`: the division
+    /// by a constant for the common dimensions (a multiplication), not by the dimension.
+    #[inline(always)]
+    pub(crate) fn width_from_panel(&self) -> usize {
+        let len = self.values.len();
+        match self.dim() {
+            0 => 0,
+            2 => len / 2,
+            3 => len / 3,
+            6 => len / 6,
+            d => len / d,
+        }
     }
 }
 
@@ -446,16 +459,25 @@ impl SqrtInformation {
             }
             let row = &self.rows[k];
             let d = row.rhs.len();
-            if d > 0 {
-                // (the scalar rows' starts by arithmetic: no slice per row)
-                let row_bytes = row.values.len() / d * std::mem::size_of::<f64>();
-                let panel = row.values.as_ptr() as *const i8;
-                for i in 0..d {
-                    lines(panel.wrapping_add(i * row_bytes), row_bytes);
+            let index = self.theta_index(k);
+            // (the width from the θ index when it is current, without a division; the scalar
+            // rows' starts by arithmetic, no slice per row)
+            let row_bytes = match index {
+                Some(index) => (index.len() + d) * std::mem::size_of::<f64>(),
+                None => row.width_from_panel() * std::mem::size_of::<f64>(),
+            };
+            let panel = row.values.as_ptr() as *const i8;
+            for i in 0..d {
+                let start = panel.wrapping_add(i * row_bytes);
+                for line in 0..PREFETCH_LINES {
+                    if line * 64 < row_bytes {
+                        // SAFETY: prefetching has no side effects; the address is inside the row.
+                        unsafe { _mm_prefetch(start.wrapping_add(line * 64), _MM_HINT_T0) };
+                    }
                 }
             }
             lines(row.rhs.as_ptr() as *const i8, std::mem::size_of_val(row.rhs.as_slice()));
-            if let Some(index) = self.theta_index(k) {
+            if let Some(index) = index {
                 lines(index.as_ptr() as *const i8, std::mem::size_of_val(index));
             }
         }

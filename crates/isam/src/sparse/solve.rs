@@ -223,40 +223,49 @@ impl SqrtInformation {
     #[inline(always)]
     pub(super) unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
         let row = self.row(k);
-        let d = row.dim();
-        // the width from the panel's length: `row.width()` would read `offsets`, one more
-        // allocation to fetch per row
-        let w = if d == 0 { 0 } else { row.values.len() / d };
         let base = self.scalar_offset(k);
-        let mut off = [0.0f64; 8];
-        match (d, self.theta_index(k)) {
-            // The common dimensions with a current θ index: all d rows in one pass, θ read straight
-            // through the index (no per-block loop, no gather buffer), then the diagonal block
-            // with θ_K in registers (`solve_indexed`: a full back-substitution of Victoria Park's
-            // final R 247 → 184 µs, Manhattan's 158 → 119 µs).
-            (2, Some(index)) => return solve_indexed::<2>(k, &row.values, w, index, &row.rhs, base, theta, scale),
-            (3, Some(index)) => return solve_indexed::<3>(k, &row.values, w, index, &row.rhs, base, theta, scale),
-            (6, Some(index)) => return solve_indexed::<6>(k, &row.values, w, index, &row.rhs, base, theta, scale),
-            _ => {
-                // Gather the solved θ of the blocks to the right into one contiguous vector, so that
-                // each scalar row is a single dense dot product.
-                gathered.clear();
-                gathered.resize(w - d, 0.0);
-                for (b, &p) in row.cols.iter().enumerate().skip(1) {
-                    let o = self.scalar_offset(p);
-                    let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
-                    for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
-                        *g = theta.get(o + j);
-                    }
-                }
-                for (i, o) in off.iter_mut().enumerate().take(d.min(8)) {
-                    *o = dot(&row.values[i * w + d..(i + 1) * w], gathered);
-                }
+        // The common dimensions with a current θ index: all d rows in one pass, θ read straight
+        // through the index (no per-block loop, no gather buffer), then the diagonal block with
+        // θ_K in registers (`solve_indexed`: a full back-substitution of Victoria Park's final R
+        // 247 → 184 µs, Manhattan's 158 → 119 µs).
+        if let Some(index) = self.theta_index(k) {
+            match row.dim() {
+                2 => return solve_indexed::<2>(k, &row.values, index, &row.rhs, base, theta, scale),
+                3 => return solve_indexed::<3>(k, &row.values, index, &row.rhs, base, theta, scale),
+                6 => return solve_indexed::<6>(k, &row.values, index, &row.rhs, base, theta, scale),
+                _ => {}
             }
+        }
+        self.solve_row_gathered(k, base, theta, gathered, scale)
+    }
+
+    /// [`SqrtInformation::solve_row`] for the other dimensions, or without a current θ index:
+    /// the solved θ of the blocks to the right gathered into one contiguous vector, so that each
+    /// scalar row is a single dense dot product.
+    ///
+    /// # Safety
+    /// As [`SqrtInformation::solve_row`]; `base` is row `k`'s scalar offset.
+    #[inline(never)]
+    unsafe fn solve_row_gathered(&self, k: usize, base: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+        let row = self.row(k);
+        let d = row.dim();
+        let w = row.width();
+        let mut off = [0.0f64; 8];
+        gathered.clear();
+        gathered.resize(w - d, 0.0);
+        for (b, &p) in row.cols.iter().enumerate().skip(1) {
+            let o = self.scalar_offset(p);
+            let (g0, g1) = (row.offsets[b] - d, row.offsets[b + 1] - d);
+            for (j, g) in gathered[g0..g1].iter_mut().enumerate() {
+                *g = theta.get(o + j);
+            }
+        }
+        for (i, o) in off.iter_mut().enumerate().take(d.min(8)) {
+            *o = dot(&row.values[i * w + d..(i + 1) * w], gathered);
         }
         for i in (0..d).rev() {
             let r = &row.values[i * w..(i + 1) * w];
-            let inverse = inverse_pivot(k, i, r[i], base, scale)?;
+            let inverse = inverse_pivot(k, i, r[i], scale.map(|(squares, tolerance)| (squares[base + i], tolerance)))?;
             let off_i = if i < 8 { off[i] } else { dot(&r[d..], gathered) };
             let mut acc = row.rhs[i] - off_i;
             for j in (i + 1)..d {
@@ -268,18 +277,19 @@ impl SqrtInformation {
     }
 }
 
-/// 1 / `pivot`, the diagonal entry of scalar row `i` of block row `k` (scalar offset `base`),
-/// unless it is zero, not finite, or negligible against `scale` (r_ii² ≤ tolerance² ·
-/// scale_squared[base + i]): then that singular pivot. The reciprocal does not depend on the
-/// solution, so it is off the back-substitution's critical path.
+/// 1 / `pivot`, the diagonal entry of scalar row `i` of block row `k`, unless it is zero, not
+/// finite, or negligible against the scale: with `Some((scale_squared, tolerance))` (the entry of
+/// the scale for this scalar row) when r_ii² ≤ tolerance² · scale_squared. Then that singular
+/// pivot. The reciprocal does not depend on the solution, so it is off the back-substitution's
+/// critical path.
 #[inline(always)]
-fn inverse_pivot(k: usize, i: usize, pivot: f64, base: usize, scale: Option<(&[f64], f64)>) -> Result<f64, SingularPivot> {
+fn inverse_pivot(k: usize, i: usize, pivot: f64, scale: Option<(f64, f64)>) -> Result<f64, SingularPivot> {
     // One test for all three cases: |pivot| (or pivot², against the scale) must exceed the bound,
     // which a zero or NaN pivot does not, and the reciprocal of an infinite pivot is 0. (A
     // squared column norm is a sum of squares, never NaN; with one of +∞ every pivot is
     // negligible, as before.)
     let (value, bound) = match scale {
-        Some((squares, tolerance)) => (pivot * pivot, tolerance * tolerance * squares[base + i]),
+        Some((square, tolerance)) => (pivot * pivot, tolerance * tolerance * square),
         None => (pivot.abs(), 0.0),
     };
     let inverse = 1.0 / pivot;
@@ -289,31 +299,37 @@ fn inverse_pivot(k: usize, i: usize, pivot: f64, base: usize, scale: Option<(&[f
     Ok(inverse)
 }
 
-/// Block row `k` of dimension `D` (panel `values` of width `w`, θ index `index`) solved for θ_K:
-/// off = Σ_J R_KJ θ_J over the blocks to its right ([`indexed_dot`]), then θ_i = (d_i − off_i −
-/// Σ_{j>i} r_ij θ_j) / r_ii from the last scalar up, the same operations in the same order as the
-/// general loop of [`SqrtInformation::solve_row`], with θ_K kept in registers (not read back from
-/// θ, whose store would delay the next scalar). Pivot checks as there.
+/// Block row `k` of dimension `D` (panel `values`, θ index `index`, so of width `D +
+/// index.len()`) solved for θ_K: off = Σ_J R_KJ θ_J over the blocks to its right
+/// ([`indexed_dot`]), then θ_i = (d_i − off_i − Σ_{j>i} r_ij θ_j) / r_ii from the last scalar up,
+/// the same operations in the same order as the general loop of
+/// [`SqrtInformation::solve_row_gathered`], with θ_K kept in registers (not read back from θ,
+/// whose store would delay the next scalar). Pivot checks as there. The bounds are checked once
+/// per row (not per scalar), so that the row's bookkeeping stays small beside its products: a
+/// Victoria Park block row has about ten scalars right of its diagonal block.
 ///
 /// # Safety
-/// As [`indexed_dot`]; `values` holds `D` rows of width `w` ≥ `D`, `rhs` `D` entries, and θ has
-/// R's dimension.
+/// As [`indexed_dot`].
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-unsafe fn solve_indexed<const D: usize>(k: usize, values: &[f64], w: usize, index: &[u32], rhs: &[f64], base: usize, theta: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
-    assert!(D <= 8 && w >= D && values.len() >= D * w && rhs.len() >= D, "block row {k} does not fit its dimension");
+unsafe fn solve_indexed<const D: usize>(k: usize, values: &[f64], index: &[u32], rhs: &[f64], base: usize, theta: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    let w = D + index.len();
+    assert!(D <= 8 && values.len() == D * w && rhs.len() == D && base + D <= theta.len, "block row {k} does not fit its dimension");
+    // (one bounds check for the row's entries of the scale)
+    let scale = scale.map(|(squares, tolerance)| (&squares[base..base + D], tolerance));
     let mut off = [0.0f64; 8];
     indexed_dot::<D>(values, w, D, index, theta, &mut off);
     let mut x = [0.0f64; D];
+    let out = theta.ptr.add(base);
     for i in (0..D).rev() {
         let r = values.as_ptr().add(i * w);
-        let inverse = inverse_pivot(k, i, *r.add(i), base, scale)?;
+        let inverse = inverse_pivot(k, i, *r.add(i), scale.map(|(squares, tolerance)| (squares[i], tolerance)))?;
         let mut acc = *rhs.get_unchecked(i) - off[i];
         for j in (i + 1)..D {
             acc -= *r.add(j) * x[j];
         }
         x[i] = acc * inverse;
-        theta.set(base + i, x[i]);
+        // SAFETY: base + D ≤ θ's length (asserted above).
+        *out.add(i) = x[i];
     }
     Ok(())
 }
