@@ -47,7 +47,8 @@ pub struct ChangeTracking {
     /// or a block of its pattern moved); the solve takes the highest set bit next.
     #[serde(skip)]
     candidates: Vec<u64>,
-    /// During one solve (pull): per scalar, the block moved in this solve.
+    /// During one solve (pull): per scalar, the block moved in this solve. (In a sweep: the
+    /// scalar moved.)
     #[serde(skip)]
     moved: Vec<bool>,
     /// During one solve (pull): per block row, it moved in this solve (what `moved` says of its
@@ -322,18 +323,17 @@ impl SqrtInformation {
     }
 
     /// The sweep of [`SqrtInformation::back_substitute_changed`]: every row solved (eq. 9) into
-    /// a second buffer, which then becomes θ; in one pass over it, the rows that moved (by more
-    /// than `threshold` from their `propagated` values) into `moved_rows` and the largest and
-    /// finite checks; then every value counts as passed on. A sweep reads only θ it has itself solved
+    /// a second buffer, which then becomes θ; in flat passes over it
+    /// ([`SqrtInformation::sweep_checks`]), the rows that moved (by more than `threshold` from
+    /// their `propagated` values) into `moved_rows` and the largest and finite checks; then every
+    /// value counts as passed on. A sweep reads only θ it has itself solved
     /// (each row's pattern lies to its right), so it needs neither the old θ nor a journal, and a
     /// failed one leaves θ and the tracking as they were.
     fn sweep(&self, theta: &mut Vec<f64>, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
         let mut solved = std::mem::take(&mut tracking.journal);
-        if solved.len() != self.dim() {
-            // (only the length matters: every entry is written before it is read)
-            solved.clear();
-            solved.resize(self.dim(), 0.0);
-        }
+        // Only the length matters: every entry is written before it is read, so the entries
+        // already there stay (a growing R fills only the new tail, not the whole buffer).
+        solved.resize(self.dim(), 0.0);
         // SAFETY: one thread; the buffer has R's dimension.
         let outcome = unsafe { self.solve_rows(0..self.len(), ThetaView::new(&mut solved), scale) };
         if let Err(pivot) = outcome {
@@ -341,21 +341,7 @@ impl SqrtInformation {
             return Err(pivot);
         }
         let mut progress = Progress { solved: self.len(), entries: self.nnz(), largest: 0.0, finite: true };
-        // The checks of `note_solved_row` in two flat passes: the largest and finite over all of θ,
-        // then the rows that moved, from the bottom (no slices per row).
-        for &v in solved.iter() {
-            note_magnitude(v, &mut progress);
-        }
-        tracking.moved_rows.clear();
-        let offsets = &self.scalar_offsets;
-        let (solved_all, propagated_all) = (&solved[..offsets[self.len()]], &tracking.propagated[..offsets[self.len()]]);
-        for k in (0..self.len()).rev() {
-            let (base, end) = (offsets[k], offsets[k + 1]);
-            let moved = solved_all[base..end].iter().zip(&propagated_all[base..end]).any(|(&v, &last)| moved_beyond(v, last, threshold));
-            if moved {
-                tracking.moved_rows.push(k as u32);
-            }
-        }
+        self.sweep_checks(&solved, &tracking.propagated, threshold, &mut progress, &mut tracking.moved, &mut tracking.moved_rows);
         if !progress.finite {
             tracking.journal = solved;
             tracking.last_solved = progress.solved;
@@ -368,6 +354,65 @@ impl SqrtInformation {
         tracking.last_moved = tracking.moved_rows.len();
         tracking.touched.iter_mut().for_each(|t| *t = false);
         Ok(ChangedSolve::Solved { rows: progress.solved, largest: progress.largest, entries: progress.entries })
+    }
+
+    /// The checks of [`note_solved_row`] for a sweep, as flat passes over all of θ (`solved`):
+    /// the largest and finite into `progress`, each scalar's [`moved_beyond`] into `moved`, then
+    /// the rows with a moved scalar into `moved_rows`, from the bottom. With the AVX2 build when
+    /// the CPU has it: the first two passes run four scalars at a time.
+    fn sweep_checks(&self, solved: &[f64], propagated: &[f64], threshold: f64, progress: &mut Progress, moved: &mut Vec<bool>, moved_rows: &mut Vec<u32>) {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::has_avx2_fma() {
+            // SAFETY: the CPU has AVX2 and FMA.
+            unsafe { self.sweep_checks_avx2(solved, propagated, threshold, progress, moved, moved_rows) };
+            return;
+        }
+        self.sweep_checks_generic(solved, propagated, threshold, progress, moved, moved_rows);
+    }
+
+    /// [`SqrtInformation::sweep_checks`] compiled for AVX2 + FMA.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn sweep_checks_avx2(&self, solved: &[f64], propagated: &[f64], threshold: f64, progress: &mut Progress, moved: &mut Vec<bool>, moved_rows: &mut Vec<u32>) {
+        self.sweep_checks_generic(solved, propagated, threshold, progress, moved, moved_rows);
+    }
+
+    #[inline(always)]
+    fn sweep_checks_generic(&self, solved: &[f64], propagated: &[f64], threshold: f64, progress: &mut Progress, moved: &mut Vec<bool>, moved_rows: &mut Vec<u32>) {
+        let n = self.dim();
+        let (solved, propagated) = (&solved[..n], &propagated[..n]);
+        // Four independent lanes: the largest magnitude and the conjunction do not depend on the
+        // order in which the entries are seen.
+        let mut largest = [0.0f64; 4];
+        let mut finite = [true; 4];
+        let chunks = solved.chunks_exact(4);
+        let rest = chunks.remainder();
+        for chunk in chunks {
+            for lane in 0..4 {
+                let magnitude = chunk[lane].abs();
+                finite[lane] &= magnitude <= f64::MAX;
+                largest[lane] = if magnitude > largest[lane] { magnitude } else { largest[lane] };
+            }
+        }
+        for lane in 0..4 {
+            progress.finite &= finite[lane];
+            progress.largest = if largest[lane] > progress.largest { largest[lane] } else { progress.largest };
+        }
+        for &v in rest {
+            note_magnitude(v, progress);
+        }
+        moved.clear();
+        moved.extend(solved.iter().zip(propagated).map(|(&v, &last)| moved_beyond(v, last, threshold)));
+        moved_rows.clear();
+        let offsets = &self.scalar_offsets;
+        for k in (0..self.len()).rev() {
+            if moved[offsets[k]..offsets[k + 1]].contains(&true) {
+                moved_rows.push(k as u32);
+            }
+        }
     }
 
     /// The push search of [`SqrtInformation::solve_changed_rows_generic`].
@@ -440,25 +485,38 @@ impl SqrtInformation {
         // At positions before both the first touched row and the first row with a moved block in
         // its pattern (the first of each moved row's dependants, when the transposed pattern is
         // current), no row is solved: the search stops there instead of visiting the rest of R.
-        let lowest_touched = tracking.touched.iter().position(|&t| t).unwrap_or(self.len());
+        let len = self.len();
+        let lowest_touched = tracking.touched.iter().position(|&t| t).unwrap_or(len);
         let stops = self.has_dependants();
         let mut lowest_reached = usize::MAX;
-        for k in (0..self.len()).rev() {
+        // (the loop's per-row state as slices of R's length, and the choice between the pattern
+        // heads and the rows made once: a visited row that is not solved costs a few loads)
+        let touched = std::mem::take(&mut tracking.touched);
+        let (touched_rows, ancestor_rows) = (&touched[..len], &mut ancestor_moved[..len]);
+        let heads = self.pattern_heads();
+        // the parent in the elimination tree: the first block right of the diagonal
+        let parent = |k: usize| match heads {
+            Some(heads) => super::head_parent(&heads[k]),
+            None => super::parent_of(&self.rows[k]),
+        };
+        for k in (0..len).rev() {
             if stops && k < lowest_touched && k < lowest_reached {
                 break;
             }
-            // the parent in the elimination tree: the first block right of the diagonal
-            if let Some(parent) = self.parent(k) {
-                ancestor_moved[k] = ancestor_moved[parent] || moved_block[parent];
+            let parent_k = parent(k);
+            if parent_k != super::NO_PARENT {
+                let p = parent_k as usize;
+                ancestor_rows[k] = ancestor_rows[p] || moved_block[p];
             }
-            if !tracking.touched[k] && !(ancestor_moved[k] && self.pattern_moved(k, &moved, &moved_block)) {
+            if !touched_rows[k] && !(ancestor_rows[k] && self.pattern_moved(k, &moved, &moved_block)) {
                 continue;
             }
             // Ask for the next row while this one is solved if it will likely be solved too:
             // touched, or its parent is this row or has moved or has a moved ancestor.
             if k > 0 {
                 let next = k - 1;
-                let likely = tracking.touched[next] || self.parent(next).is_some_and(|p| p == k || ancestor_moved[p] || moved_block[p]);
+                let parent_next = parent(next);
+                let likely = touched_rows[next] || (parent_next != super::NO_PARENT && { let p = parent_next as usize; p == k || ancestor_rows[p] || moved_block[p] });
                 if likely {
                     self.prefetch_row(next);
                 }
@@ -479,6 +537,7 @@ impl SqrtInformation {
                 }
             }
         }
+        tracking.touched = touched;
         tracking.moved = moved;
         tracking.moved_block = moved_block;
         tracking.ancestor_moved = ancestor_moved;

@@ -417,6 +417,12 @@ impl SqrtInformation {
         }
     }
 
+    /// The starts of all rows' patterns, when they are current (with the θ index).
+    #[inline(always)]
+    pub(crate) fn pattern_heads(&self) -> Option<&[PatternHead]> {
+        (self.heads.len() == self.rows.len()).then_some(self.heads.as_slice())
+    }
+
     /// The start of row `k`'s pattern, when it is current (with the θ index).
     #[inline(always)]
     pub(crate) fn pattern_head(&self, k: usize) -> Option<&PatternHead> {
