@@ -22,6 +22,11 @@
 //! by more than τ from the value its dependants last saw (`propagated`): smaller changes are kept in
 //! the block itself but not passed on, so each θ_J a row was solved with is within τ of the current
 //! one, and the solution is approximate.
+//!
+//! A pivot r_ii depends on R alone, not on θ: a row's pivots are checked (zero, not finite, or
+//! negligible against the scale) at its first solve after it changed, and a row solved again
+//! because its pattern moved divides by them unchecked (the same bits, about a fifth fewer
+//! instructions for a Victoria Park row).
 
 use super::solve::{copy_small, SingularPivot, ThetaView};
 use super::SqrtInformation;
@@ -32,6 +37,13 @@ use super::SqrtInformation;
 pub struct ChangeTracking {
     /// Per block row: touched since the last solve (its θ must be recomputed).
     touched: Vec<bool>,
+    /// Per block row: R's row may have changed since its pivots were last checked, so its next
+    /// solve checks them (the others passed and are divided by unchecked). Set with `touched`,
+    /// but kept by [`ChangeTracking::settle_suffix`] (the rows before the suffix changed without
+    /// being solved), cleared when a solve checks the row. Not saved: a loaded state checks every
+    /// row once.
+    #[serde(skip)]
+    pivots_unchecked: Vec<bool>,
     /// Per scalar: θ as last passed on to the rows that depend on it.
     propagated: Vec<f64>,
     /// Block rows the last solve recomputed: chooses how the next one searches.
@@ -117,6 +129,7 @@ impl ChangeTracking {
     pub fn extend(&mut self, rows: usize, theta: &[f64]) {
         let old = self.propagated.len().min(theta.len());
         self.touched.resize(rows, true);
+        self.pivots_unchecked.resize(rows, true);
         self.propagated.extend_from_slice(&theta[old..]);
     }
 
@@ -125,25 +138,32 @@ impl ChangeTracking {
         if let Some(t) = self.touched.get_mut(k) {
             *t = true;
         }
+        if let Some(t) = self.pivots_unchecked.get_mut(k) {
+            *t = true;
+        }
     }
 
     /// Every row changed, or what changed is not known: the next changed-only solve is a full one.
     pub fn touch_all(&mut self) {
         self.touched.iter_mut().for_each(|t| *t = true);
+        self.pivots_unchecked.iter_mut().for_each(|t| *t = true);
     }
 
-    /// `theta` is the full solution of the current R and d (rows `rows`): nothing is touched, and
-    /// every value counts as passed on.
+    /// `theta` is the full solution of the current R and d (rows `rows`), its pivots checked:
+    /// nothing is touched, and every value counts as passed on.
     pub fn settle(&mut self, rows: usize, theta: &[f64]) {
         self.last_moved = 0;
         self.touched.clear();
         self.touched.resize(rows, false);
+        self.pivots_unchecked.clear();
+        self.pivots_unchecked.resize(rows, false);
         self.propagated.clear();
         self.propagated.extend_from_slice(theta);
     }
 
     /// `theta` was solved exactly (up to rounding) by other means at the positions from
-    /// `first_scalar` on, and the rows before are taken as solved: nothing is touched.
+    /// `first_scalar` on, and the rows before are taken as solved: nothing is touched (the rows
+    /// whose pivots are unchecked stay so).
     pub fn settle_suffix(&mut self, first_scalar: usize, theta: &[f64]) {
         self.touched.iter_mut().for_each(|t| *t = false);
         self.propagated.resize(theta.len(), 0.0);
@@ -158,6 +178,9 @@ impl ChangeTracking {
     pub fn reorder_bottom(&mut self, first_row: usize, first_scalar: usize, moved: &[(usize, usize)]) {
         super::reorder::move_blocks(&mut self.propagated, first_scalar, moved);
         self.touched[first_row..].iter_mut().for_each(|t| *t = true);
+        if let Some(unchecked) = self.pivots_unchecked.get_mut(first_row..) {
+            unchecked.iter_mut().for_each(|t| *t = true);
+        }
     }
 
     /// Whether the state fits an R of `rows` block rows and dimension `dim` (and every value passed
@@ -253,6 +276,11 @@ impl SqrtInformation {
     pub(crate) fn back_substitute_changed(&self, theta: &mut Vec<f64>, tracking: &mut ChangeTracking, threshold: f64, scale: Option<(&[f64], f64)>) -> Result<ChangedSolve, SingularPivot> {
         assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         assert!(tracking.touched.len() == self.len() && tracking.propagated.len() == self.dim(), "the change tracking does not fit R");
+        if tracking.pivots_unchecked.len() != self.len() {
+            // (a loaded state: every row's pivots are checked once)
+            tracking.pivots_unchecked.clear();
+            tracking.pivots_unchecked.resize(self.len(), true);
+        }
         // When the last solve moved a large share of the rows, a plain sweep is cheaper than
         // either search.
         tracking.swept = SWEEP_SHARE.1 * tracking.last_moved >= SWEEP_SHARE.0 * self.len() && tracking.touched.contains(&true);
@@ -335,7 +363,7 @@ impl SqrtInformation {
         // already there stay (a growing R fills only the new tail, not the whole buffer).
         solved.resize(self.dim(), 0.0);
         // SAFETY: one thread; the buffer has R's dimension.
-        let outcome = unsafe { self.solve_rows(0..self.len(), ThetaView::new(&mut solved), scale) };
+        let outcome = unsafe { self.solve_rows(0..self.len(), ThetaView::new(&mut solved), scale, Some(&tracking.pivots_unchecked)) };
         if let Err(pivot) = outcome {
             tracking.journal = solved;
             return Err(pivot);
@@ -353,6 +381,8 @@ impl SqrtInformation {
         tracking.last_solved = progress.solved;
         tracking.last_moved = tracking.moved_rows.len();
         tracking.touched.iter_mut().for_each(|t| *t = false);
+        // (every row was solved, and the flagged ones checked)
+        tracking.pivots_unchecked.iter_mut().for_each(|t| *t = false);
         Ok(ChangedSolve::Solved { rows: progress.solved, largest: progress.largest, entries: progress.entries })
     }
 
@@ -557,7 +587,10 @@ impl SqrtInformation {
         tracking.journal_rows.push(k as u32);
         // (element by element: a block is a few scalars, and a memcpy call costs more)
         tracking.journal.extend(view.slice(base, d).iter().copied());
-        self.solve_row(k, view, gathered, scale)?;
+        let check = tracking.pivots_unchecked[k];
+        self.solve_row(k, view, gathered, scale, check)?;
+        // (checked now, whether or not this solve succeeds as a whole)
+        tracking.pivots_unchecked[k] = false;
         progress.solved += 1;
         progress.entries += self.row(k).nnz();
         Ok(note_solved_row(k, view.slice(base, d), &tracking.propagated[base..base + d], threshold, &mut tracking.moved_rows, progress))
@@ -830,6 +863,87 @@ mod tests {
         // and then it solves
         assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
         assert_close(&theta, &[1.0, 2.0, 3.0]);
+    }
+
+    /// A prior x1 = `value` on the chain of [`add_chain_link`]: rows 1 and 2 are touched (not 0),
+    /// and x1 moves, so row 0 is solved again through its pattern.
+    fn add_prior_on_x1(value: f64, r: &mut SqrtInformation, ws: &mut Workspace, tracking: &mut ChangeTracking) {
+        r.add_linearized_rows(&[1], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![value] }, ws);
+        for &t in ws.touched() {
+            tracking.touch(t);
+        }
+    }
+
+    /// The next changed-only solve of `r` forced to be a sweep (0), a push (1) or a pull (2).
+    fn force_search(mode: usize, r: &mut SqrtInformation, tracking: &mut ChangeTracking) {
+        r.ensure_dependants();
+        tracking.last_moved = if mode == 0 { r.len() } else { 0 };
+        tracking.last_solved = if mode == 1 { 0 } else { usize::MAX / PULL_FRACTION };
+    }
+
+    #[test]
+    fn a_pivot_that_passed_is_not_checked_again_until_its_row_changes() {
+        for mode in 0..3 {
+            pivot_checked_until_changed(mode);
+        }
+    }
+
+    fn pivot_checked_until_changed(mode: usize) {
+        let mut r = SqrtInformation::new();
+        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
+        for k in 0..3 {
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
+        }
+        let normal = vec![1.0; r.dim()];
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&normal, 1e-8)))), 3);
+        add_prior_on_x1(5.0, &mut r, &mut ws, &mut tracking);
+        assert!(!tracking.touched[0] && tracking.touched[1]);
+        // Row 0 is solved again (x1 moved) but has not changed: a scale that would call its
+        // pivot negligible is not applied to it, and the solution is a full back-substitution's.
+        let mut huge = normal.clone();
+        huge[0] = 1e20;
+        force_search(mode, &mut r, &mut tracking);
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8)))), 3, "mode {mode}");
+        assert_eq!(tracking.swept, mode == 0);
+        let mut reference = vec![0.0; r.dim()];
+        r.back_substitute(&mut reference).unwrap();
+        assert_eq!(theta, reference);
+        // once row 0 changes, its pivot is checked again
+        r.add_linearized_rows(&[0], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] }, &mut ws);
+        ws.touched().iter().for_each(|&t| tracking.touch(t));
+        force_search(mode, &mut r, &mut tracking);
+        let err = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).unwrap_err();
+        assert_eq!(err.position, 0, "mode {mode}");
+    }
+
+    #[test]
+    fn a_row_changed_before_a_solved_suffix_has_its_pivots_checked_at_its_next_solve() {
+        for mode in 0..3 {
+            pivot_checked_after_suffix(mode);
+        }
+    }
+
+    fn pivot_checked_after_suffix(mode: usize) {
+        let mut r = SqrtInformation::new();
+        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
+        for k in 0..3 {
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
+        }
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
+        // Row 0 changes, then the rows from position 1 on are solved by other means and the
+        // rows before taken as solved (the solver's new-variables shortcut): nothing is touched,
+        // but row 0's pivot has not been checked since it changed.
+        r.add_linearized_rows(&[0], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] }, &mut ws);
+        ws.touched().iter().for_each(|&t| tracking.touch(t));
+        r.back_substitute_from(&mut theta, 1, None).unwrap();
+        tracking.settle_suffix(r.scalar_offset(1), &theta);
+        assert!(!tracking.touched.contains(&true));
+        add_prior_on_x1(5.0, &mut r, &mut ws, &mut tracking);
+        let mut huge = vec![1.0; r.dim()];
+        huge[0] = 1e20;
+        force_search(mode, &mut r, &mut tracking);
+        let err = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).unwrap_err();
+        assert_eq!(err.position, 0, "mode {mode}");
     }
 
     #[test]

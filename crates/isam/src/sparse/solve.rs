@@ -92,20 +92,22 @@ impl SqrtInformation {
         assert_eq!(theta.len(), self.dim(), "θ must have one entry per scalar column of R");
         let view = ThetaView::new(theta);
         // SAFETY: one thread; θ has R's dimension.
-        unsafe { self.solve_rows(first.min(self.len())..self.len(), view, scale) }
+        unsafe { self.solve_rows(first.min(self.len())..self.len(), view, scale, None) }
     }
 
     /// Solve the block rows `rows` from the last down ([`SqrtInformation::solve_row`] for each),
-    /// with the AVX2 + FMA build of the kernel when the CPU has it (see `simd`).
+    /// with the AVX2 + FMA build of the kernel when the CPU has it (see `simd`). The pivots of
+    /// every row are checked, or with `Some(unchecked)` only those of the rows flagged there (the
+    /// others passed the check and have not changed since: see `ChangeTracking`).
     ///
     /// # Safety
-    /// As [`SqrtInformation::solve_row`], for every row in turn.
-    pub(super) unsafe fn solve_rows(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    /// As [`SqrtInformation::solve_row`], for every row in turn; `unchecked` has R's length.
+    pub(super) unsafe fn solve_rows(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>, unchecked: Option<&[bool]>) -> Result<(), SingularPivot> {
         #[cfg(target_arch = "x86_64")]
         if super::simd::has_avx2_fma() {
-            return self.solve_rows_avx2(rows, view, scale);
+            return self.solve_rows_avx2(rows, view, scale, unchecked);
         }
-        self.solve_rows_generic(rows, view, scale)
+        self.solve_rows_generic(rows, view, scale, unchecked)
     }
 
     /// Back-substitution of every row with the AVX2 build (`avx2`) or the portable one (tests).
@@ -118,10 +120,10 @@ impl SqrtInformation {
         unsafe {
             #[cfg(target_arch = "x86_64")]
             if avx2 && super::simd::has_avx2_fma() {
-                return self.solve_rows_avx2(rows, view, None);
+                return self.solve_rows_avx2(rows, view, None, None);
             }
             let _ = avx2;
-            self.solve_rows_generic(rows, view, None)
+            self.solve_rows_generic(rows, view, None, None)
         }
     }
 
@@ -131,8 +133,8 @@ impl SqrtInformation {
     /// As [`SqrtInformation::solve_rows`], and the CPU must have AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn solve_rows_avx2(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
-        self.solve_rows_generic(rows, view, scale)
+    unsafe fn solve_rows_avx2(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>, unchecked: Option<&[bool]>) -> Result<(), SingularPivot> {
+        self.solve_rows_generic(rows, view, scale, unchecked)
     }
 
     /// The portable build of [`SqrtInformation::solve_rows`].
@@ -140,8 +142,9 @@ impl SqrtInformation {
     /// # Safety
     /// As [`SqrtInformation::solve_rows`].
     #[inline(always)]
-    unsafe fn solve_rows_generic(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    unsafe fn solve_rows_generic(&self, rows: Range<usize>, view: ThetaView, scale: Option<(&[f64], f64)>, unchecked: Option<&[bool]>) -> Result<(), SingularPivot> {
         let mut gathered = Vec::new();
+        let unchecked = unchecked.map(|flags| &flags[..self.len()]);
         // The rows live in separate allocations: ask for the panel, rhs and θ index of the row
         // PREFETCH_ROWS_AHEAD below while this one is solved (the first ones all at once).
         for k in rows.clone().rev().skip(1).take(PREFETCH_ROWS_AHEAD - 1) {
@@ -151,7 +154,8 @@ impl SqrtInformation {
             if k >= rows.start + PREFETCH_ROWS_AHEAD {
                 self.prefetch_row(k - PREFETCH_ROWS_AHEAD);
             }
-            self.solve_row(k, view, &mut gathered, scale)?;
+            let check = unchecked.is_none_or(|flags| flags[k]);
+            self.solve_row(k, view, &mut gathered, scale, check)?;
         }
         Ok(())
     }
@@ -216,12 +220,15 @@ impl SqrtInformation {
         }
     }
 
-    /// Solve block row `k` of Rθ = d given θ of every block to its right.
+    /// Solve block row `k` of Rθ = d given θ of every block to its right, checking its pivots
+    /// ([`inverse_pivot`]) if `check`, else only dividing by them (a row whose pivots passed the
+    /// check and which has not changed since: the fixed-dimension kernel then skips about a
+    /// fifth of its instructions).
     ///
     /// # Safety
     /// θ of the blocks in row `k`'s pattern must be final.
     #[inline(always)]
-    pub(super) unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    pub(super) unsafe fn solve_row(&self, k: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>, check: bool) -> Result<(), SingularPivot> {
         let row = self.row(k);
         let base = self.scalar_offset(k);
         // The common dimensions with a current θ index: all d rows in one pass, θ read straight
@@ -229,14 +236,17 @@ impl SqrtInformation {
         // θ_K in registers (`solve_indexed`: a full back-substitution of Victoria Park's final R
         // 247 → 184 µs, Manhattan's 158 → 119 µs).
         if let Some(index) = self.theta_index(k) {
-            match row.dim() {
-                2 => return solve_indexed::<2>(k, &row.values, index, &row.rhs, base, theta, scale),
-                3 => return solve_indexed::<3>(k, &row.values, index, &row.rhs, base, theta, scale),
-                6 => return solve_indexed::<6>(k, &row.values, index, &row.rhs, base, theta, scale),
+            match (row.dim(), check) {
+                (2, true) => return solve_indexed::<2, true>(k, &row.values, index, &row.rhs, base, theta, scale),
+                (3, true) => return solve_indexed::<3, true>(k, &row.values, index, &row.rhs, base, theta, scale),
+                (6, true) => return solve_indexed::<6, true>(k, &row.values, index, &row.rhs, base, theta, scale),
+                (2, false) => return solve_indexed::<2, false>(k, &row.values, index, &row.rhs, base, theta, scale),
+                (3, false) => return solve_indexed::<3, false>(k, &row.values, index, &row.rhs, base, theta, scale),
+                (6, false) => return solve_indexed::<6, false>(k, &row.values, index, &row.rhs, base, theta, scale),
                 _ => {}
             }
         }
-        self.solve_row_gathered(k, base, theta, gathered, scale)
+        self.solve_row_gathered(k, base, theta, gathered, scale, check)
     }
 
     /// [`SqrtInformation::solve_row`] for the other dimensions, or without a current θ index:
@@ -246,7 +256,7 @@ impl SqrtInformation {
     /// # Safety
     /// As [`SqrtInformation::solve_row`]; `base` is row `k`'s scalar offset.
     #[inline(never)]
-    unsafe fn solve_row_gathered(&self, k: usize, base: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+    unsafe fn solve_row_gathered(&self, k: usize, base: usize, theta: ThetaView, gathered: &mut Vec<f64>, scale: Option<(&[f64], f64)>, check: bool) -> Result<(), SingularPivot> {
         let row = self.row(k);
         let d = row.dim();
         let w = row.width();
@@ -265,7 +275,7 @@ impl SqrtInformation {
         }
         for i in (0..d).rev() {
             let r = &row.values[i * w..(i + 1) * w];
-            let inverse = inverse_pivot(k, i, r[i], scale.map(|(squares, tolerance)| (squares[base + i], tolerance)))?;
+            let inverse = if check { inverse_pivot(k, i, r[i], scale.map(|(squares, tolerance)| (squares[base + i], tolerance)))? } else { 1.0 / r[i] };
             let off_i = if i < 8 { off[i] } else { dot(&r[d..], gathered) };
             let mut acc = row.rhs[i] - off_i;
             for j in (i + 1)..d {
@@ -306,23 +316,24 @@ fn inverse_pivot(k: usize, i: usize, pivot: f64, scale: Option<(f64, f64)>) -> R
 /// [`SqrtInformation::solve_row_gathered`], with θ_K kept in registers (not read back from θ,
 /// whose store would delay the next scalar). Pivot checks as there. The bounds are checked once
 /// per row (not per scalar), so that the row's bookkeeping stays small beside its products: a
-/// Victoria Park block row has about ten scalars right of its diagonal block.
+/// Victoria Park block row has about ten scalars right of its diagonal block. Without `CHECK`,
+/// 1/r_ii is taken unchecked (same bits for a pivot that passes).
 ///
 /// # Safety
 /// As [`indexed_dot`].
 #[inline(always)]
-unsafe fn solve_indexed<const D: usize>(k: usize, values: &[f64], index: &[u32], rhs: &[f64], base: usize, theta: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
+unsafe fn solve_indexed<const D: usize, const CHECK: bool>(k: usize, values: &[f64], index: &[u32], rhs: &[f64], base: usize, theta: ThetaView, scale: Option<(&[f64], f64)>) -> Result<(), SingularPivot> {
     let w = D + index.len();
     assert!(D <= 8 && values.len() == D * w && rhs.len() == D && base + D <= theta.len, "block row {k} does not fit its dimension");
     // (one bounds check for the row's entries of the scale)
-    let scale = scale.map(|(squares, tolerance)| (&squares[base..base + D], tolerance));
+    let scale = if CHECK { scale.map(|(squares, tolerance)| (&squares[base..base + D], tolerance)) } else { None };
     let mut off = [0.0f64; 8];
     indexed_dot::<D>(values, w, D, index, theta, &mut off);
     let mut x = [0.0f64; D];
     let out = theta.ptr.add(base);
     for i in (0..D).rev() {
         let r = values.as_ptr().add(i * w);
-        let inverse = inverse_pivot(k, i, *r.add(i), scale.map(|(squares, tolerance)| (squares[i], tolerance)))?;
+        let inverse = if CHECK { inverse_pivot(k, i, *r.add(i), scale.map(|(squares, tolerance)| (squares[i], tolerance)))? } else { 1.0 / *r.add(i) };
         let mut acc = *rhs.get_unchecked(i) - off[i];
         for j in (i + 1)..D {
             acc -= *r.add(j) * x[j];
