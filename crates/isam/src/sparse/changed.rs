@@ -865,13 +865,26 @@ mod tests {
         assert_close(&theta, &[1.0, 2.0, 3.0]);
     }
 
-    /// A prior x1 = `value` on the chain of [`add_chain_link`]: rows 1 and 2 are touched (not 0),
-    /// and x1 moves, so row 0 is solved again through its pattern.
-    fn add_prior_on_x1(value: f64, r: &mut SqrtInformation, ws: &mut Workspace, tracking: &mut ChangeTracking) {
-        r.add_linearized_rows(&[1], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![value] }, ws);
+    /// A prior x_`position` = `value` on the chain of [`add_chain_link`], the rows it touches
+    /// recorded. On x1: rows 1 and 2 are touched (not 0), and x1 moves, so row 0 is solved again
+    /// through its pattern; on x0: row 0 changes.
+    fn add_prior(position: usize, value: f64, r: &mut SqrtInformation, ws: &mut Workspace, tracking: &mut ChangeTracking) {
+        r.add_linearized_rows(&[position], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![value] }, ws);
         for &t in ws.touched() {
             tracking.touch(t);
         }
+    }
+
+    /// The chain of [`add_chain_link`] over three scalars, solved once by a changed-only solve
+    /// with `scale`.
+    fn solved_chain(scale: Option<(&[f64], f64)>) -> (SqrtInformation, Workspace, ChangeTracking, Vec<f64>) {
+        let mut r = SqrtInformation::new();
+        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
+        for k in 0..3 {
+            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
+        }
+        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, scale)), 3);
+        (r, ws, tracking, theta)
     }
 
     /// The next changed-only solve of `r` forced to be a sweep (0), a push (1) or a pull (2).
@@ -879,6 +892,13 @@ mod tests {
         r.ensure_dependants();
         tracking.last_moved = if mode == 0 { r.len() } else { 0 };
         tracking.last_solved = if mode == 1 { 0 } else { usize::MAX / PULL_FRACTION };
+    }
+
+    /// The position of the pivot a changed-only solve of `mode` ([`force_search`]) refuses
+    /// against the scale `squares` (tolerance 1e-8); panics if it solves.
+    fn refused_at(mode: usize, r: &mut SqrtInformation, tracking: &mut ChangeTracking, theta: &mut Vec<f64>, squares: &[f64]) -> usize {
+        force_search(mode, r, tracking);
+        r.back_substitute_changed(theta, tracking, 0.0, Some((squares, 1e-8))).unwrap_err().position
     }
 
     #[test]
@@ -889,14 +909,9 @@ mod tests {
     }
 
     fn pivot_checked_until_changed(mode: usize) {
-        let mut r = SqrtInformation::new();
-        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
-        for k in 0..3 {
-            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
-        }
-        let normal = vec![1.0; r.dim()];
-        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&normal, 1e-8)))), 3);
-        add_prior_on_x1(5.0, &mut r, &mut ws, &mut tracking);
+        let normal = vec![1.0; 3];
+        let (mut r, mut ws, mut tracking, mut theta) = solved_chain(Some((&normal, 1e-8)));
+        add_prior(1, 5.0, &mut r, &mut ws, &mut tracking);
         assert!(!tracking.touched[0] && tracking.touched[1]);
         // Row 0 is solved again (x1 moved) but has not changed: a scale that would call its
         // pivot negligible is not applied to it, and the solution is a full back-substitution's.
@@ -909,11 +924,8 @@ mod tests {
         r.back_substitute(&mut reference).unwrap();
         assert_eq!(theta, reference);
         // once row 0 changes, its pivot is checked again
-        r.add_linearized_rows(&[0], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] }, &mut ws);
-        ws.touched().iter().for_each(|&t| tracking.touch(t));
-        force_search(mode, &mut r, &mut tracking);
-        let err = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).unwrap_err();
-        assert_eq!(err.position, 0, "mode {mode}");
+        add_prior(0, 1.0, &mut r, &mut ws, &mut tracking);
+        assert_eq!(refused_at(mode, &mut r, &mut tracking, &mut theta, &huge), 0, "mode {mode}");
     }
 
     #[test]
@@ -924,26 +936,18 @@ mod tests {
     }
 
     fn pivot_checked_after_suffix(mode: usize) {
-        let mut r = SqrtInformation::new();
-        let (mut ws, mut tracking, mut theta) = (Workspace::default(), ChangeTracking::new(), Vec::new());
-        for k in 0..3 {
-            add_chain_link(k, &mut r, &mut ws, &mut tracking, &mut theta);
-        }
-        assert_eq!(rows_solved(r.back_substitute_changed(&mut theta, &mut tracking, 0.0, None)), 3);
+        let (mut r, mut ws, mut tracking, mut theta) = solved_chain(None);
         // Row 0 changes, then the rows from position 1 on are solved by other means and the
         // rows before taken as solved (the solver's new-variables shortcut): nothing is touched,
         // but row 0's pivot has not been checked since it changed.
-        r.add_linearized_rows(&[0], &LinearizedRows { rows: 1, blocks: vec![vec![1.0]], rhs: vec![1.0] }, &mut ws);
-        ws.touched().iter().for_each(|&t| tracking.touch(t));
+        add_prior(0, 1.0, &mut r, &mut ws, &mut tracking);
         r.back_substitute_from(&mut theta, 1, None).unwrap();
         tracking.settle_suffix(r.scalar_offset(1), &theta);
         assert!(!tracking.touched.contains(&true));
-        add_prior_on_x1(5.0, &mut r, &mut ws, &mut tracking);
+        add_prior(1, 5.0, &mut r, &mut ws, &mut tracking);
         let mut huge = vec![1.0; r.dim()];
         huge[0] = 1e20;
-        force_search(mode, &mut r, &mut tracking);
-        let err = r.back_substitute_changed(&mut theta, &mut tracking, 0.0, Some((&huge, 1e-8))).unwrap_err();
-        assert_eq!(err.position, 0, "mode {mode}");
+        assert_eq!(refused_at(mode, &mut r, &mut tracking, &mut theta, &huge), 0, "mode {mode}");
     }
 
     #[test]
