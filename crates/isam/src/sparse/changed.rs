@@ -525,10 +525,7 @@ impl SqrtInformation {
         let (touched_rows, ancestor_rows) = (&touched[..len], &mut ancestor_moved[..len]);
         let heads = self.pattern_heads();
         // the parent in the elimination tree: the first block right of the diagonal
-        let parent = |k: usize| match heads {
-            Some(heads) => super::head_parent(&heads[k]),
-            None => super::parent_of(&self.rows[k]),
-        };
+        let parent = |k: usize| super::parent_in(heads, &self.rows, k);
         for k in (0..len).rev() {
             if stops && k < lowest_touched && k < lowest_reached {
                 break;

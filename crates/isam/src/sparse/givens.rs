@@ -301,7 +301,7 @@ fn union_of_patterns(row_cols: &[usize], row_offsets: &[usize], pending_cols: &[
 
 /// Whether every block of the ascending pattern `part` is in the ascending pattern `whole`.
 #[inline]
-fn is_subset(part: &[usize], whole: &[usize]) -> bool {
+pub(super) fn is_subset(part: &[usize], whole: &[usize]) -> bool {
     let mut u = 0;
     for &p in part {
         while u < whole.len() && whole[u] < p {

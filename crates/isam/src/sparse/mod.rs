@@ -209,6 +209,17 @@ fn head_parent(head: &PatternHead) -> u32 {
     }
 }
 
+/// Row `k`'s parent ([`NO_PARENT`] for a root): from the pattern heads `heads` when they are
+/// current ([`SqrtInformation::pattern_heads`]), else from the row itself. Taking `heads` once
+/// lets a walk over many rows make that choice once.
+#[inline(always)]
+fn parent_in(heads: Option<&[PatternHead]>, rows: &[BlockRow], k: usize) -> u32 {
+    match heads {
+        Some(heads) => head_parent(&heads[k]),
+        None => parent_of(&rows[k]),
+    }
+}
+
 /// Cache lines prefetched per scalar row by [`SqrtInformation::prefetch_row`].
 const PREFETCH_LINES: usize = 2;
 
@@ -355,7 +366,7 @@ impl SqrtInformation {
     /// it has one.
     #[inline]
     pub(crate) fn parent(&self, k: usize) -> Option<usize> {
-        let parent = if self.heads.len() == self.rows.len() { head_parent(&self.heads[k]) } else { parent_of(&self.rows[k]) };
+        let parent = parent_in(self.pattern_heads(), &self.rows, k);
         (parent != NO_PARENT).then_some(parent as usize)
     }
 
@@ -379,11 +390,7 @@ impl SqrtInformation {
     /// so (a row's pattern past its parent lies in its parent's), and the Givens updates keep it:
     /// the partial reordering relies on it (`parts_entering`), and a loaded R is checked for it.
     pub(crate) fn first_row_outside_its_parent(&self) -> Option<usize> {
-        self.rows.iter().enumerate().position(|(_, row)| {
-            let Some(&parent) = row.cols.get(1) else { return false };
-            let mut of_parent = self.rows[parent].cols.iter();
-            !row.cols[2..].iter().all(|c| of_parent.any(|p| p == c))
-        })
+        self.rows.iter().position(|row| row.cols.get(1).is_some_and(|&parent| !givens::is_subset(&row.cols[2..], &self.rows[parent].cols)))
     }
 
     /// Build the transposed pattern ([`SqrtInformation::dependants`]) unless it is current.
@@ -474,13 +481,7 @@ impl SqrtInformation {
             };
             let panel = row.values.as_ptr() as *const i8;
             for i in 0..d {
-                let start = panel.wrapping_add(i * row_bytes);
-                for line in 0..PREFETCH_LINES {
-                    if line * 64 < row_bytes {
-                        // SAFETY: prefetching has no side effects; the address is inside the row.
-                        unsafe { _mm_prefetch(start.wrapping_add(line * 64), _MM_HINT_T0) };
-                    }
-                }
+                lines(panel.wrapping_add(i * row_bytes), row_bytes);
             }
             lines(row.rhs.as_ptr() as *const i8, std::mem::size_of_val(row.rhs.as_slice()));
             if let Some(index) = index {
