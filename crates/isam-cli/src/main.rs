@@ -20,10 +20,20 @@ use std::path::PathBuf;
 
 use std::process::ExitCode;
 
-/// mimalloc: a batch step frees the previous R and linearization (tens of thousands of small
-/// vectors) and allocates new ones; glibc's malloc spent ~15% of a run on that. Built with
-/// `no_thp`: with transparent huge pages the kernel spent ~8% of a run clearing 2 MiB pages for
-/// mimalloc's fresh arenas.
+/// jemalloc: the solver frees and allocates tens of thousands of small vectors per reordering (R's
+/// block rows; a batch step frees the previous R and linearization and builds new ones). glibc's
+/// malloc spent ~15% of a run on that; mimalloc, which pops each block off a free list stored in
+/// the freed block itself, stalled on that cold read (5-6% of Victoria Park's samples in
+/// `_mi_page_malloc_zero`). jemalloc's thread cache is an array of pointers: Victoria Park's
+/// reorderings ran 0.73x as long and its whole run 0.88x (median of 10 alternating rounds against
+/// mimalloc; bench/results.md, session 26).
+#[cfg(not(target_env = "msvc"))]
+#[global_allocator]
+static GLOBAL: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
+
+/// mimalloc under MSVC, where jemalloc does not build. Built with `no_thp`: with transparent huge
+/// pages the kernel spent ~8% of a run clearing 2 MiB pages for mimalloc's fresh arenas.
+#[cfg(target_env = "msvc")]
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
