@@ -5,6 +5,11 @@
 
 use std::fmt;
 
+/// A map from keys, by rustc-hash's multiply-rotate hash of the key's 64 bits: the solver looks up
+/// a variable's index for every factor it adds, and the standard library's SipHash was ~0.7% of a
+/// run (`Values`, `FactorGraph`).
+pub(crate) type KeyMap<V> = std::collections::HashMap<Key, V, rustc_hash::FxBuildHasher>;
+
 /// The key of one variable: a character (`x` for poses, `l` for landmarks, anything else for user
 /// variables) and a 56-bit index.
 #[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]

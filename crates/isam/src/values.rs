@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::geometry::{LieGroup, Point2, Point3, Pose2, Pose3, Rot2, Rot3};
 use crate::key::Key;
 use std::any::{Any, TypeId};
-use std::collections::HashMap;
+use crate::key::KeyMap;
 use std::fmt;
 
 /// A variable type: a smooth manifold with the solver's chart (paper Appendix, eqs. 24-29).
@@ -403,7 +403,7 @@ point_manifold!(Point3, "Point3", 3);
 /// A set of variable values keyed by [`Key`], kept in insertion order.
 #[derive(Clone, Debug, Default)]
 pub struct Values {
-    index: HashMap<Key, usize>,
+    index: KeyMap<usize>,
     keys: Vec<Key>,
     values: Vec<Variable>,
 }

@@ -7,13 +7,13 @@ use crate::error::{Error, Result};
 use crate::factors::{chi2, linearize, Factor, Linearization};
 use crate::key::Key;
 use crate::values::{Values, Variable, VariableKind};
-use std::collections::HashMap;
+use crate::key::KeyMap;
 
 /// Variables and factors of a least-squares problem (paper eq. 5).
 #[derive(Debug, Default)]
 pub struct FactorGraph {
     keys: Vec<Key>,
-    index: HashMap<Key, usize>,
+    index: KeyMap<usize>,
     kinds: Vec<VariableKind>,
     factors: Vec<Box<dyn Factor>>,
     factor_variables: Vec<Vec<usize>>,
