@@ -13,9 +13,18 @@
 
 use pyo3::prelude::*;
 
-/// mimalloc for the solver's allocations (batch steps free and rebuild R and the linearization:
-/// many small vectors, ~15% of a run with the system allocator). Unlike the CLI, built without
-/// `no_thp`: that would turn transparent huge pages off for the user's whole Python process.
+/// jemalloc for the solver's allocations (reorderings and batch steps free and rebuild R's rows
+/// and the linearization: many small vectors, ~15% of a run with the system allocator), as in the
+/// CLI (`crates/isam-cli/src/main.rs` says why not mimalloc). It allocates only the extension's
+/// Rust memory (the build is prefixed: Python's own malloc is untouched), and is built without
+/// initial-exec TLS, which a library loaded by `dlopen` may not have.
+#[cfg(not(target_env = "msvc"))]
+#[global_allocator]
+static GLOBAL: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
+
+/// mimalloc under MSVC, where jemalloc does not build (without `no_thp`: that would turn
+/// transparent huge pages off for the user's whole Python process).
+#[cfg(target_env = "msvc")]
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
