@@ -15,9 +15,8 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::{LieGroup, Point2, Point3, Pose2, Pose3, Rot2, Rot3};
-use crate::key::Key;
+use crate::key::{Key, KeyMap};
 use std::any::{Any, TypeId};
-use crate::key::KeyMap;
 use std::fmt;
 
 /// A variable type: a smooth manifold with the solver's chart (paper Appendix, eqs. 24-29).

@@ -5,9 +5,8 @@
 
 use crate::error::{Error, Result};
 use crate::factors::{chi2, linearize, Factor, Linearization};
-use crate::key::Key;
+use crate::key::{Key, KeyMap};
 use crate::values::{Values, Variable, VariableKind};
-use crate::key::KeyMap;
 
 /// Variables and factors of a least-squares problem (paper eq. 5).
 #[derive(Debug, Default)]

@@ -411,7 +411,8 @@ pub(super) fn eliminate_assembled(rows: &mut [BlockRow]) -> Result<(), SingularP
     let threads = super::parallel::threads();
     let split = if threads > 1 {
         let dims: Vec<usize> = rows.iter().map(|r| r.dim()).collect();
-        let patterns: Vec<Vec<usize>> = rows.iter().map(|r| r.cols.clone()).collect();
+        // (the rows' patterns borrowed, not copied: this runs at every partial reordering)
+        let patterns: Vec<&[usize]> = rows.iter().map(|r| r.cols.as_slice()).collect();
         TreeSplit::plan(&dims, &patterns)
     } else {
         None

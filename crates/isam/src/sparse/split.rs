@@ -46,16 +46,16 @@ const MAX_OPENED: usize = 4096;
 impl TreeSplit {
     /// The split of the tree of R's row patterns (`patterns[k]` the block pattern of row k,
     /// starting with k, ascending) and dimensions `dims`, or `None` when two threads would not pay.
-    pub(crate) fn plan(dims: &[usize], patterns: &[Vec<usize>]) -> Option<TreeSplit> {
+    pub(crate) fn plan<P: AsRef<[usize]>>(dims: &[usize], patterns: &[P]) -> Option<TreeSplit> {
         TreeSplit::plan_above(dims, patterns, MIN_WORK)
     }
 
     /// [`TreeSplit::plan`] for factorizations of at least `min_work` estimated flops.
-    pub(crate) fn plan_above(dims: &[usize], patterns: &[Vec<usize>], min_work: f64) -> Option<TreeSplit> {
+    pub(crate) fn plan_above<P: AsRef<[usize]>>(dims: &[usize], patterns: &[P], min_work: f64) -> Option<TreeSplit> {
         let n = patterns.len();
         let mut work = vec![0.0f64; n];
         let mut parent = vec![usize::MAX; n];
-        for (k, pattern) in patterns.iter().enumerate() {
+        for (k, pattern) in patterns.iter().map(AsRef::as_ref).enumerate() {
             let d = dims[k] as f64;
             let w = pattern.iter().skip(1).map(|&p| dims[p]).sum::<usize>() as f64;
             work[k] = d * w * (w + 1.0) / 2.0 + d * d * w + d * d * d;
